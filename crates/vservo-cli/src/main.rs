@@ -1,0 +1,69 @@
+//! `vservo`: visual servoing experiments, reports, and motion estimation on image files.
+
+mod cmd;
+mod error;
+mod imageio;
+mod plot;
+mod scenario;
+
+use clap::{CommandFactory, Parser, Subcommand};
+
+use crate::error::{CliError, CliResult};
+
+/// Visual servoing from one camera: the experiments of Firouzi & Najjaran (2010) and
+/// Crétual & Chaumette (1998), and the tools they are made of.
+#[derive(Debug, Parser)]
+#[command(name = "vservo", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run built-in scenarios (all of them by default) or a scenario file, and write a report.
+    Run(cmd::run::RunArgs),
+    /// List the built-in scenarios.
+    List,
+    /// Print a built-in scenario's file, every parameter with its unit.
+    Show {
+        /// The scenario's name (see `vservo list`).
+        name: String,
+    },
+    /// Print a shell completion script.
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+}
+
+fn dispatch(cli: Cli) -> CliResult<()> {
+    match cli.command {
+        Command::Run(args) => cmd::run::run(&args),
+        Command::List => {
+            for b in scenario::BUILTINS {
+                println!("{:<22} {}", b.name, b.description);
+            }
+            Ok(())
+        }
+        Command::Show { name } => match scenario::builtin(&name) {
+            Some(b) => {
+                print!("{}", b.toml);
+                Ok(())
+            }
+            None => Err(CliError::Input(format!("no built-in scenario `{name}` (see `vservo list`)"))),
+        },
+        Command::Completions { shell } => {
+            clap_complete::generate(shell, &mut Cli::command(), "vservo", &mut std::io::stdout());
+            Ok(())
+        }
+    }
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = dispatch(cli) {
+        eprintln!("vservo: {e}");
+        std::process::exit(e.exit_code());
+    }
+}

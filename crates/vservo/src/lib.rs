@@ -1,0 +1,26 @@
+//! # vservo
+//!
+//! Visual servoing in Rust: a camera on a pan-tilt head or a 6-DOF arm that finds a moving
+//! object, keeps it centred, and estimates its distance and motion on the way.
+//!
+//! One concept a module:
+//! - [`camera`]: intrinsics, pixel and normalized coordinates, projection;
+//! - [`pose`]: poses, twists, the exponential map, twist transforms;
+//! - [`feature`]: visual features and their interaction matrices;
+//! - [`robot`]: the robots carrying the camera (pan-tilt head, free camera);
+//! - [`estimation`]: Kalman filters and the papers' estimators;
+//! - [`image`]: gray-level images in memory.
+//!
+//! Errors are values ([`Error`]): bad input returns an error, never a panic.
+
+#![warn(missing_docs)]
+
+pub mod camera;
+pub mod error;
+pub mod estimation;
+pub mod feature;
+pub mod image;
+pub mod pose;
+pub mod robot;
+
+pub use error::{Error, Result};
