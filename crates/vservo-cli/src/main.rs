@@ -30,6 +30,8 @@ enum Command {
         /// The scenario's name (see `vservo list`).
         name: String,
     },
+    /// Run the built-in benchmarks (rendering, pyramids, motion estimation, control loops).
+    Bench(cmd::bench::BenchArgs),
     /// Print a shell completion script.
     Completions {
         /// The shell.
@@ -53,6 +55,7 @@ fn dispatch(cli: Cli) -> CliResult<()> {
             }
             None => Err(CliError::Input(format!("no built-in scenario `{name}` (see `vservo list`)"))),
         },
+        Command::Bench(args) => cmd::bench::run(&args),
         Command::Completions { shell } => {
             clap_complete::generate(shell, &mut Cli::command(), "vservo", &mut std::io::stdout());
             Ok(())

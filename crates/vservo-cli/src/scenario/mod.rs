@@ -5,6 +5,8 @@
 //! prints exactly what `vservo run NAME` runs. A new scenario joins `vservo run` (and the
 //! report) by adding its file to [`BUILTINS`] and its runner to [`runners`].
 
+pub mod batch;
+
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
