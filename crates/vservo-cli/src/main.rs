@@ -4,6 +4,7 @@ mod cmd;
 mod error;
 mod imageio;
 mod plot;
+mod report;
 mod scenario;
 
 use clap::{CommandFactory, Parser, Subcommand};

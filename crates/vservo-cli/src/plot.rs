@@ -183,3 +183,35 @@ pub fn save_rgb_png(path: &Path, width: u32, height: u32, buffer: Vec<u8>) -> Cl
     })?;
     img.save(path).map_err(|e| CliError::Run(format!("{}: {e}", path.display())))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_chart_is_drawn_with_text_and_lines() {
+        let dir = std::env::temp_dir().join(format!("vservo-plot-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let chart = Chart {
+            title: "test chart",
+            x_label: "sample",
+            y_label: "value",
+            equal_axes: false,
+            y_down: false,
+        };
+        let series = vec![
+            Series::line("sin", (0..100).map(|i| (f64::from(i), (f64::from(i) / 10.0).sin())).collect()),
+            Series::dashed("cos", (0..100).map(|i| (f64::from(i), (f64::from(i) / 10.0).cos())).collect()),
+        ];
+        let png = line_chart(&dir, "chart", &chart, &series).unwrap();
+        let img = image::open(&png).unwrap().to_rgb8();
+        assert_eq!(img.dimensions(), SIZE);
+        let blue = img.pixels().filter(|p| p.0 == [0, 114, 178]).count();
+        assert!(blue > 100, "the first series is drawn ({blue} pixels)");
+        let svg = std::fs::read_to_string(dir.join("chart.svg")).unwrap();
+        assert!(svg.contains("test chart") && svg.contains("sample"));
+        if std::env::var_os("VSERVO_KEEP_TEST_OUTPUT").is_none() {
+            std::fs::remove_dir_all(&dir).unwrap();
+        }
+    }
+}

@@ -88,7 +88,9 @@ pub fn run(args: &RunArgs) -> CliResult<()> {
     }
     let staged = StagedDir::new(&args.out)?;
     let mut outcomes = Vec::new();
+    let bar = scenario::batch::progress_bar(!args.quiet && jobs.len() > 1, jobs.len() as u64, "scenarios");
     for (name, text, source, runner) in jobs {
+        bar.set_message(name.clone());
         let dir = staged.path().join(name);
         std::fs::create_dir_all(&dir).map_err(|e| CliError::io(&dir, e))?;
         let options = RunOptions {
@@ -105,7 +107,17 @@ pub fn run(args: &RunArgs) -> CliResult<()> {
             serde_json::to_string_pretty(&outcome.summary).map_err(|e| CliError::Run(e.to_string()))?;
         std::fs::write(&summary_path, json).map_err(|e| CliError::io(&summary_path, e))?;
         outcomes.push(outcome);
+        bar.inc(1);
     }
+    bar.finish_and_clear();
+    let command: Vec<String> = std::env::args().collect();
+    crate::report::write_report(staged.path(), &outcomes, &command.join(" "))?;
+    let all = serde_json::json!({ "scenarios": outcomes.iter().map(|o| serde_json::json!({
+        "name": o.name, "title": o.title, "metrics": o.metrics, "summary": o.summary,
+    })).collect::<Vec<_>>() });
+    let all_path = staged.path().join("summary.json");
+    let text = serde_json::to_string_pretty(&all).map_err(|e| CliError::Run(e.to_string()))?;
+    std::fs::write(&all_path, text).map_err(|e| CliError::io(&all_path, e))?;
     let out = staged.commit()?;
     if args.json {
         let all: Vec<&Outcome> = outcomes.iter().collect();
@@ -116,7 +128,7 @@ pub fn run(args: &RunArgs) -> CliResult<()> {
         );
     } else {
         print!("{}", summary_table(&outcomes));
-        println!("wrote {}", out.display());
+        println!("\nwrote {} (open {}/report.html)", out.display(), out.display());
     }
     Ok(())
 }

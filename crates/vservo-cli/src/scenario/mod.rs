@@ -111,7 +111,8 @@ pub fn builtin(name: &str) -> Option<&'static Builtin> {
 
 /// The `kind` of a scenario file, checked against the known runners.
 pub fn kind_of(text: &str, source: &str) -> CliResult<&'static dyn Runner> {
-    let table: toml::Table = toml::from_str(text).map_err(|e| CliError::input(source, toml_message(&e)))?;
+    let table: toml::Table = parse_located(text, source)?;
+    reject_non_finite(&table, "", text, source)?;
     let kind = match table.get("kind") {
         Some(toml::Value::String(k)) => k.clone(),
         Some(_) => return Err(CliError::input(source, "key `kind` must be a string")),
@@ -131,19 +132,37 @@ fn kinds() -> Vec<&'static str> {
     runners().iter().map(|r| r.kind()).collect()
 }
 
-/// Parses a scenario file into its typed configuration; errors name the file, the key, and
-/// the line and column.
-pub fn parse<T: serde::de::DeserializeOwned>(text: &str, source: &str) -> CliResult<T> {
-    toml::from_str(text).map_err(|e| CliError::input(source, toml_message(&e)))
-}
-
-/// A TOML error as one readable message with its line and column.
-pub fn toml_message(e: &toml::de::Error) -> String {
-    let msg = e.message().trim().to_string();
-    match e.span() {
-        Some(span) => format!("{msg} (at byte {}..{})", span.start, span.end),
-        None => msg,
+/// Refuses any NaN or infinite number anywhere in a scenario file, naming its key and line:
+/// no scenario parameter is meaningful as NaN, so this one check covers every runner.
+fn reject_non_finite(table: &toml::Table, prefix: &str, text: &str, source: &str) -> CliResult<()> {
+    fn check(value: &toml::Value, key: &str, text: &str, source: &str) -> CliResult<()> {
+        match value {
+            toml::Value::Float(f) if !f.is_finite() => {
+                // The key as written on its line: the last dotted segment, without indices.
+                let bare = key.split('[').next().unwrap_or(key);
+                let leaf = bare.rsplit('.').next().unwrap_or(bare);
+                let line = text
+                    .lines()
+                    .position(|l| {
+                        let l = l.trim_start();
+                        l.starts_with(leaf) && l[leaf.len()..].trim_start().starts_with('=')
+                    })
+                    .map(|i| format!("line {}: ", i + 1))
+                    .unwrap_or_default();
+                Err(CliError::input(source, format!("{line}`{key}` = {f} is not a finite number")))
+            }
+            toml::Value::Table(t) => reject_non_finite(t, key, text, source),
+            toml::Value::Array(a) => {
+                a.iter().enumerate().try_for_each(|(i, v)| check(v, &format!("{key}[{i}]"), text, source))
+            }
+            _ => Ok(()),
+        }
     }
+    for (k, v) in table {
+        let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        check(v, &key, text, source)?;
+    }
+    Ok(())
 }
 
 /// Line and column (1-based) of a byte offset in `text`.
@@ -224,5 +243,54 @@ impl StagedDir {
 impl Drop for StagedDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.staging);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn non_finite_numbers_are_refused_with_their_key_and_line() {
+        let text = "kind = \"x\"\n[camera]\nfocal = 500.0\nnoise = nan\n";
+        let table: toml::Table = toml::from_str(text).unwrap();
+        let err = reject_non_finite(&table, "", text, "s.toml").unwrap_err().to_string();
+        assert!(err.contains("s.toml") && err.contains("line 4") && err.contains("`camera.noise`"), "{err}");
+        let text = "gains = [1.0, inf]\n";
+        let table: toml::Table = toml::from_str(text).unwrap();
+        let err = reject_non_finite(&table, "", text, "s.toml").unwrap_err().to_string();
+        assert!(err.contains("line 1") && err.contains("`gains[1]`"), "{err}");
+    }
+
+    #[test]
+    fn parse_errors_carry_line_and_column() {
+        #[derive(Debug, serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        #[allow(dead_code)]
+        struct Config {
+            gain: f64,
+        }
+        let err = parse_located::<Config>("gain = 1.0\ngian = 2.0\n", "s.toml").unwrap_err().to_string();
+        assert!(err.starts_with("s.toml: line 2, column 1:") && err.contains("gian"), "{err}");
+    }
+
+    #[test]
+    fn staged_directory_replaces_the_target_only_on_commit() {
+        let root = std::env::temp_dir().join(format!("vservo-staged-{}", std::process::id()));
+        let target = root.join("out");
+        std::fs::create_dir_all(&target).unwrap();
+        std::fs::write(target.join("old.txt"), "old").unwrap();
+        {
+            let staged = StagedDir::new(&target).unwrap();
+            std::fs::write(staged.path().join("new.txt"), "new").unwrap();
+            // Dropped without commit: the earlier output stays as it was.
+        }
+        assert!(target.join("old.txt").exists() && !target.join("new.txt").exists());
+        let staged = StagedDir::new(&target).unwrap();
+        std::fs::write(staged.path().join("new.txt"), "new").unwrap();
+        staged.commit().unwrap();
+        assert!(!target.join("old.txt").exists() && target.join("new.txt").exists());
+        assert_eq!(std::fs::read_dir(&root).unwrap().count(), 1, "no staging directory left behind");
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }
