@@ -9,6 +9,7 @@
 //! - [`feature`]: visual features and their interaction matrices;
 //! - [`robot`]: the robots carrying the camera (pan-tilt head, free camera);
 //! - [`estimation`]: Kalman filters and the papers' estimators;
+//! - [`servo`]: the image-based servo task (stacked features, interaction matrix choices, gains);
 //! - [`image`]: gray-level images in memory.
 //!
 //! Errors are values ([`Error`]): bad input returns an error, never a panic.
@@ -22,5 +23,6 @@ pub mod feature;
 pub mod image;
 pub mod pose;
 pub mod robot;
+pub mod servo;
 
 pub use error::{Error, Result};
