@@ -6,6 +6,7 @@
 //! report) by adding its file to [`BUILTINS`] and its runner to [`runners`].
 
 pub mod batch;
+pub mod servo_points;
 
 use std::path::{Path, PathBuf};
 
@@ -97,11 +98,22 @@ pub struct Builtin {
 }
 
 /// Every built-in scenario, in the order `vservo run` runs them.
-pub const BUILTINS: &[Builtin] = &[];
+pub const BUILTINS: &[Builtin] = &[
+    Builtin {
+        name: "visp-point",
+        description: "one point, desired interaction matrix: ViSP's run, iteration by iteration",
+        toml: include_str!("../../scenarios/visp-point.toml"),
+    },
+    Builtin {
+        name: "visp-four-points",
+        description: "four points, mean interaction matrix, twist clamping: ViSP's run",
+        toml: include_str!("../../scenarios/visp-four-points.toml"),
+    },
+];
 
 /// Every runner.
 pub fn runners() -> Vec<&'static dyn Runner> {
-    vec![]
+    vec![&servo_points::PointServoRunner]
 }
 
 /// The built-in scenario called `name`.
