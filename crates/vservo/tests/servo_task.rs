@@ -202,3 +202,39 @@ fn adaptive_gain_is_evaluated_at_the_command_infinity_norm() {
     assert!((s.diagnostics.gain - gain.value(x)).abs() < 1e-15);
     assert!((s.command[0] - gain.value(x) * 0.1).abs() < 1e-15);
 }
+
+/// The number of points may change at run time: the task re-forms `L*` and keeps going.
+#[test]
+fn the_number_of_points_can_change_at_run_time() {
+    let object = square(0.2);
+    let c_star_m_o = Isometry3::translation(0.0, 0.0, 1.0);
+    let start = Isometry3::translation(0.05, -0.03, 1.2);
+    let mut task = ServoTask::<_, 6>::new(
+        project_points(&c_star_m_o, &object).unwrap(),
+        InteractionMatrixChoice::Mean,
+        Gain::constant(1.0).unwrap(),
+    )
+    .unwrap();
+    let mut camera = FreeCamera::new(Isometry3::identity());
+    let mut visible = object.clone();
+    let mut last_k = 0;
+    for k in 0..200 {
+        if k == 50 {
+            // One point is lost: three remain (k = 6, still rank 6).
+            visible.truncate(3);
+            task.set_desired_features(project_points(&c_star_m_o, &visible).unwrap()).unwrap();
+        }
+        let c_m_o = camera.camera_pose().inverse() * start;
+        // Four features against three desired ones is refused, not truncated.
+        if k == 50 {
+            assert!(task.set_features(project_points(&c_m_o, &object).unwrap()).is_err());
+        }
+        task.set_features(project_points(&c_m_o, &visible).unwrap()).unwrap();
+        let (step, _) = task.step(&mut camera, 0.04).unwrap();
+        last_k = step.diagnostics.error.len();
+        assert_eq!(step.diagnostics.rank, 6);
+    }
+    assert_eq!(last_k, 6);
+    let c_m_o = camera.camera_pose().inverse() * start;
+    assert!((c_m_o.translation.vector - c_star_m_o.translation.vector).norm() < 1e-3);
+}

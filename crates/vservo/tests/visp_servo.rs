@@ -3,9 +3,9 @@
 //! `servoSimuFourPoints2DCamVelocity` (four points, mean interaction matrix, twist clamping).
 //! Same models, so the same numbers at every iteration, to the precision ViSP printed.
 
-use nalgebra::{Isometry3, Matrix6, Point3, Vector6};
+use nalgebra::{DVector, Isometry3, Matrix6, Point3, Vector6};
 use vservo::camera::NormalizedPoint;
-use vservo::feature::PointFeature;
+use vservo::feature::{InteractionMatrix, PointFeature};
 use vservo::robot::{FreeCamera, Robot};
 use vservo::servo::{project_points, Gain, InteractionMatrixChoice, ServoTask};
 
@@ -32,7 +32,7 @@ fn simulate(
     choice: InteractionMatrixChoice,
     iterations: usize,
     dt: f64,
-) -> Vec<Row> {
+) -> (Vec<Row>, InteractionMatrix, DVector<f64>) {
     let mut camera = FreeCamera::new(Isometry3::identity());
     let w_m_o = camera.camera_pose() * c_m_o_start;
     let limits = Vector6::new(1.0, 1.0, 1.0, 90f64.to_radians(), 90f64.to_radians(), 90f64.to_radians());
@@ -56,7 +56,8 @@ fn simulate(
             excess_axes: step.diagnostics.saturated_axes,
         });
     }
-    rows
+    // The task's last interaction matrix and error, as ViSP's `task.print()` shows them.
+    (rows, task.interaction_matrix().unwrap(), task.error().unwrap())
 }
 
 /// Half a unit in the last digit ViSP printed (`1.2656` → 5e-5, `9.48307e-12` → 5e-18).
@@ -111,7 +112,7 @@ fn stdout_sumsq(text: &str) -> Vec<(usize, String)> {
 fn one_point_desired_interaction_matrix_matches_visp() {
     let object = [Point3::origin()];
     let desired = vec![PointFeature::new(NormalizedPoint::new(0.0, 0.0), 1.0).unwrap()];
-    let rows = simulate(
+    let (rows, _, _) = simulate(
         &object,
         Isometry3::translation(0.1, 0.2, 2.0),
         desired,
@@ -162,7 +163,7 @@ fn four_points_mean_interaction_matrix_with_clamping_matches_visp() {
         .iter()
         .map(|&(x, y)| PointFeature::new(NormalizedPoint::new(x, y), 1.0).unwrap())
         .collect();
-    let rows = simulate(
+    let (rows, last_l, last_e) = simulate(
         &object,
         Isometry3::translation(0.1, 0.2, 2.0),
         desired,
@@ -201,6 +202,22 @@ fn four_points_mean_interaction_matrix_with_clamping_matches_visp() {
         check("final Z", 1500, p.depth, "9.99989");
         check("final |x|", 1500, p.point.x.abs(), "0.100001");
     }
+    // ViSP's final `task.print()` (10 significant digits): the mean interaction matrix and
+    // the error vector, whose components are ~1e-6 after 1500 iterations.
+    let excerpt = data("servoSimuFourPoints2DCamVelocity.stdout-excerpt.txt");
+    let lines: Vec<&str> = excerpt.lines().collect();
+    let at = lines.iter().rposition(|l| l.starts_with("Interaction Matrix Ls")).unwrap();
+    for r in 0..8 {
+        for (c, v) in lines[at + 1 + r].split_whitespace().enumerate() {
+            check(&format!("final L[{r}][{c}]"), 1500, last_l[(r, c)], v);
+        }
+    }
+    let at = lines.iter().rposition(|l| l.starts_with("Error vector")).unwrap();
+    let mut max_e_rel = 0f64;
+    for (i, v) in lines[at + 1].split_whitespace().enumerate() {
+        max_e_rel = max_e_rel.max(check(&format!("final e[{i}]"), 1500, last_e[i], v));
+    }
+    println!("four points: final error vector within {max_e_rel:.3e} (relative) of ViSP's");
     println!(
         "four points: max relative deviation of ||e||² from ViSP's printed values {max_rel:.3e}, \
          {max_digits:.3} units of the last printed digit"
@@ -248,8 +265,8 @@ fn exact_40_ms_drifts_from_visp() {
     let object = [Point3::origin()];
     let desired = || vec![PointFeature::new(NormalizedPoint::new(0.0, 0.0), 1.0).unwrap()];
     let start = Isometry3::translation(0.1, 0.2, 2.0);
-    let exact = simulate(&object, start, desired(), InteractionMatrixChoice::Desired, 100, 0.040);
-    let float = simulate(&object, start, desired(), InteractionMatrixChoice::Desired, 100, DT);
+    let (exact, _, _) = simulate(&object, start, desired(), InteractionMatrixChoice::Desired, 100, 0.040);
+    let (float, _, _) = simulate(&object, start, desired(), InteractionMatrixChoice::Desired, 100, DT);
     let csv = data("servoSimuPoint2DCamVelocity1.replica.csv");
     let last: Vec<f64> = csv.lines().last().unwrap().split(',').map(|v| v.parse().unwrap()).collect();
     let rel = |ours: f64| (ours - last[1]).abs() / last[1];
