@@ -25,8 +25,9 @@ pub struct ColoredNoiseParameters {
 }
 
 impl Default for ColoredNoiseParameters {
-    /// `ρ = 0.3`, `σR² = 1e-6`, `σQ1² = 1e-8`, `σQ2² = 1e-8`: trusts the measured image
-    /// velocity for noise-free simulated features, filters moderately otherwise.
+    /// `ρ = 0.3`, `σR² = 1e-6`, `σQ1² = 1e-8`, `σQ2² = 1e-8`, set for noise-free simulated
+    /// features (the tests' moving target); with measured features set `σR²` to the variance
+    /// of the measured error rate.
     fn default() -> Self {
         Self { rho: 0.3, sigma_r2: 1e-6, sigma_q1_2: 1e-8, sigma_q2_2: 1e-8 }
     }

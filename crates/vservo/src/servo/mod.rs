@@ -16,7 +16,7 @@
 //! `||e||²` at every iteration of ViSP's two example runs to the digits ViSP printed, the
 //! final error vector of the four-point run to 3e-10). One convention matters: ViSP's
 //! simulated camera (`vpSimulatorCamera`) is said to step every 40 ms, but its period is
-//! initialised from the float literal `0.040f`, i.e. `(double)0.040f =
+//! initialised from the float literal `0.040f` (`vpRobotSimulator.cpp`), i.e. `(double)0.040f =
 //! 0.039999999105930328` s; simulate with that `dt` to reproduce ViSP, with exactly 0.040 a
 //! run drifts by ~7e-10 (relative) an iteration.
 //!
