@@ -51,9 +51,9 @@ pub fn write_report(out_dir: &Path, outcomes: &[Outcome], command: &str) -> CliR
     }
     html.push_str("</nav>\n");
     for o in outcomes {
-        let _ = write!(
+        let _ = writeln!(
             html,
-            "<section id=\"{}\"><h2>{} — {}</h2>\n",
+            "<section id=\"{}\"><h2>{} — {}</h2>",
             escape(&o.name),
             escape(&o.name),
             escape(&o.title)

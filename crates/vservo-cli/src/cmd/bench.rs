@@ -23,11 +23,16 @@ impl BenchCase {
     }
 }
 
+/// A group of benchmarks: the prefix of its names and the function that prepares them.
+type Group = (&'static str, fn() -> Vec<BenchCase>);
+
 /// Every built-in benchmark whose name contains `filter` (all with `None`). Cases are built
 /// lazily per group so a filter skips the set-up of the others.
 pub fn cases(filter: Option<&str>) -> Vec<BenchCase> {
-    let groups: Vec<(&str, fn() -> Vec<BenchCase>)> =
-        vec![("loop/visp-four-points", crate::scenario::servo_points::bench_cases)];
+    let groups: Vec<Group> = vec![
+        ("loop/visp-four-points", crate::scenario::servo_points::bench_cases),
+        // more groups
+    ];
     let mut out = Vec::new();
     for (prefix, make) in groups {
         // A group is built when the filter could match one of its names.
