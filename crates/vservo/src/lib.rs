@@ -9,18 +9,22 @@
 //! - [`feature`]: visual features and their interaction matrices;
 //! - [`robot`]: the robots carrying the camera (pan-tilt head, free camera);
 //! - [`estimation`]: Kalman filters and the papers' estimators;
-//! - [`image`]: gray-level images in memory.
+//! - [`image`]: gray-level images in memory;
+//! - [`control`]: control laws (pan-tilt point tracking);
+//! - [`simulation`]: seeded simulated experiments (the paper's `triangle`).
 //!
 //! Errors are values ([`Error`]): bad input returns an error, never a panic.
 
 #![warn(missing_docs)]
 
 pub mod camera;
+pub mod control;
 pub mod error;
 pub mod estimation;
 pub mod feature;
 pub mod image;
 pub mod pose;
 pub mod robot;
+pub mod simulation;
 
 pub use error::{Error, Result};

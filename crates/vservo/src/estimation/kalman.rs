@@ -174,6 +174,36 @@ impl<const N: usize, const M: usize> LinearKalmanFilter<N, M> {
     }
 }
 
+impl<const N: usize, const M: usize> LinearKalmanFilter<N, M> {
+    /// Update with a measurement `z = h x + r`, `r ~ N(0, r)`, of any size `K` and its own
+    /// measurement matrix `h` for this update only (a measurement model that changes from
+    /// one sample to the next, e.g. the two directions perpendicular to a bearing ray);
+    /// Joseph's form as [`update_with_noise`](Self::update_with_noise). The stored
+    /// innovation and gain (of size `M`) are left untouched.
+    pub fn update_with_model<const K: usize>(
+        &mut self,
+        z: &SVector<f64, K>,
+        h: &SMatrix<f64, K, N>,
+        r: &SMatrix<f64, K, K>,
+    ) -> Result<Innovation<K>> {
+        check_finite("measurement", z)?;
+        check_finite("measurement matrix", h)?;
+        check_finite("measurement noise", r)?;
+        let residual = z - h * self.x;
+        let ph_t = self.p * h.transpose();
+        let s = symmetrize(h * ph_t + r);
+        let s_inv = s.try_inverse().ok_or_else(|| Error::Singular {
+            what: "innovation covariance",
+            detail: "H P Hᵀ + R is not invertible".into(),
+        })?;
+        let k = ph_t * s_inv;
+        self.x += k * residual;
+        let i_kh = SMatrix::<f64, N, N>::identity() - k * h;
+        self.p = symmetrize(i_kh * self.p * i_kh.transpose() + k * r * k.transpose());
+        Ok(Innovation { residual, covariance: s })
+    }
+}
+
 impl<const N: usize> LinearKalmanFilter<N, N> {
     /// A random walk measured directly: `F = I`, `H = I`. With
     /// [`predict_with_input`](Self::predict_with_input) it is also the constant-velocity

@@ -1,7 +1,12 @@
 //! Estimators: linear Kalman filters and the state models of the two papers.
 
+pub mod depth_motion;
 pub mod kalman;
 
+pub use depth_motion::{
+    DepthMotionConfig, DepthMotionEstimate, DepthMotionEstimator, DepthQuality, ImageMotionMode,
+    ImageMotionSource,
+};
 pub use kalman::{
     ColoredNoiseAccelerationFilter, ColoredNoiseVelocityFilter, ConstantVelocityPositionFilter, Innovation,
     LinearKalmanFilter, SignalFilter,

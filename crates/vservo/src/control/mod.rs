@@ -1,0 +1,5 @@
+//! Control laws: from a visual error (and estimates of what moves) to robot commands.
+
+pub mod pan_tilt_tracking;
+
+pub use pan_tilt_tracking::{PanTiltTracking, TrackingCommand};

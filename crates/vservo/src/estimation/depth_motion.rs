@@ -1,0 +1,1062 @@
+//! Distance and object motion from one tracked image point on a moving camera
+//! (Firouzi & Najjaran 2010, Sec. IV; SPEC section 4), with the observability handling the
+//! paper leaves out.
+//!
+//! Pipeline, one call of [`DepthMotionEstimator::update`] a frame:
+//!
+//! 1. the frame's bearing ray (optical centre `C_k`, unit direction `u_k = R_bc,k (x, y, 1)/‖·‖`)
+//!    joins a window of the last `W` frames;
+//! 2. the **bearing-window least squares** ([`bearing_window_least_squares`]) solves
+//!    `[u_k]x (P - a ΔP - C_k) = 0` for the position now `P` and the motion per sample `ΔP`
+//!    (`W = 3` is the paper's minimal solution), with a covariance;
+//! 3. the **motion filter** (random walk, `ΔP⁻ = ΔP`, `Σ⁻ = Σ + Q_Δ`) is updated by the
+//!    least-squares `ΔP`, direction by direction, skipping the directions the window cannot
+//!    see;
+//! 4. the **position filter** (`P⁻ = P + ΔP̂`, `Σ⁻ = Σ + Σ_ΔP + Q_P`) is updated by the bearing
+//!    (the two directions across the ray, always well measured) and, only when the window
+//!    makes it observable, by the distance along the ray `C + z̃ u`;
+//! 5. outputs: the depth `Z = z_cᵀ (P̂ - C)` with its standard deviation and a
+//!    [`DepthQuality`], and the image motion `dp̂/dt` with its covariance, fusing the 3-D
+//!    prediction with the image-space measurement `Δp - Lq Δq` (which needs no 3-D estimate).
+//!
+//! Why the care: with the optical centre on the optical axis, `L2` in front of the tilt axis
+//! point `H`, an object held on the optical axis has every bearing ray through `H`, and the
+//! window has the one-parameter family of solutions `P = H + μ (P_true - H)`, `ΔP = μ ΔP_true`.
+//! Depth is observable only while the object is off the axis, so it fades as tracking gets
+//! better. The estimator then reports a growing uncertainty and propagates its last good
+//! estimate instead of feeding the collapsed least-squares depth to the controller.
+
+use std::collections::VecDeque;
+
+use nalgebra::{
+    Isometry3, Matrix2, Matrix3, Matrix6, Point3, SMatrix, SymmetricEigen, Vector2, Vector3, Vector6,
+};
+
+use crate::camera::{project, NormalizedPoint};
+use crate::error::{finite, positive, Error, Result};
+use crate::estimation::kalman::LinearKalmanFilter;
+
+/// One frame's bearing ray: the optical centre and the unit direction towards the object,
+/// both in the base frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BearingObservation {
+    /// Optical centre `C_k`.
+    pub centre: Point3<f64>,
+    /// Unit direction `u_k = R_bc,k (x, y, 1) / ‖(x, y, 1)‖`.
+    pub bearing: Vector3<f64>,
+}
+
+impl BearingObservation {
+    /// The bearing of the normalized image point `p` seen by a camera at pose `b_m_c`.
+    pub fn from_image(b_m_c: &Isometry3<f64>, p: NormalizedPoint) -> Result<Self> {
+        finite("image point x", p.x)?;
+        finite("image point y", p.y)?;
+        let bearing = (b_m_c.rotation * Vector3::new(p.x, p.y, 1.0)).normalize();
+        Ok(Self { centre: Point3::from(b_m_c.translation.vector), bearing })
+    }
+}
+
+/// The solution of the bearing-window least squares.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindowSolution {
+    /// Object position at the newest frame, `P`.
+    pub position: Point3<f64>,
+    /// Object motion per sample, `ΔP`.
+    pub motion: Vector3<f64>,
+    /// Covariance of `(P, ΔP)` (6×6), already scaled by the residual when the residual says
+    /// the per-frame sigmas were optimistic.
+    pub covariance: Matrix6<f64>,
+    /// Distance along the newest bearing, `z̃ = u_nowᵀ (P - C_now)`.
+    pub range: f64,
+    /// Variance of `z̃`.
+    pub range_variance: f64,
+    /// Weighted residual sum of squares over its degrees of freedom (`2W - 6`); `None` for
+    /// the minimal 3-frame case (no redundancy).
+    pub residual_per_dof: Option<f64>,
+    /// Reciprocal condition number of the (centred) normal matrix, `λ_min / λ_max`.
+    pub reciprocal_condition: f64,
+}
+
+/// The bearing-window least squares of SPEC section 4: for each frame `k` of the window,
+/// oldest first, of age `a = now - k`,
+///
+/// ```text
+/// [u_k]x (P - a ΔP - C_k) = 0          (2 independent rows a frame)
+/// ```
+///
+/// solved for the 6 unknowns `(P, ΔP)`, each frame weighted by the standard deviation
+/// `sigmas[k]` (a length: how far the object may lie off the ray) so that the residual is
+/// the perpendicular distance of the object from each ray. Three frames are the paper's
+/// minimal solution (6 equations, 6 unknowns). Directions of `(P, ΔP)` that the rays do not
+/// fix (all rays through one point) get a huge, not infinite, variance: eigenvalues of the
+/// normal matrix are floored at `1e-14` of the largest.
+///
+/// When there is redundancy (`W ≥ 4`) and the residual per degree of freedom exceeds 1, the
+/// covariance is multiplied by it: the motion model (constant `ΔP`) was broken, e.g. at a
+/// corner of the object's path, and the solution is worth less than the sigmas say.
+///
+/// ```
+/// use nalgebra::{Point3, Vector3};
+/// use vservo::estimation::depth_motion::{bearing_window_least_squares, BearingObservation};
+/// // A camera moving sideways watches an object moving at (0, 0.1, 0) a sample.
+/// let obs: Vec<_> = (0..5)
+///     .map(|k| {
+///         let centre = Point3::new(0.0, 0.0, 0.5 * k as f64);
+///         let object = Point3::new(10.0, 0.1 * k as f64, 1.0);
+///         BearingObservation { centre, bearing: (object - centre).normalize() }
+///     })
+///     .collect();
+/// let s = bearing_window_least_squares(&obs, &[1e-3; 5]).unwrap();
+/// assert!((s.motion - Vector3::new(0.0, 0.1, 0.0)).norm() < 1e-9);
+/// assert!((s.position - Point3::new(10.0, 0.4, 1.0)).norm() < 1e-9);
+/// ```
+pub fn bearing_window_least_squares(
+    observations: &[BearingObservation],
+    sigmas: &[f64],
+) -> Result<WindowSolution> {
+    let w = observations.len();
+    if w < 3 {
+        return Err(Error::SizeMismatch {
+            what: "bearing window",
+            expected: "at least 3 frames".into(),
+            got: w.to_string(),
+        });
+    }
+    if sigmas.len() != w {
+        return Err(Error::SizeMismatch {
+            what: "bearing window sigmas",
+            expected: w.to_string(),
+            got: sigmas.len().to_string(),
+        });
+    }
+    // Centre the coordinates on the mean optical centre: the centres move by ~L2, the
+    // object is ~10 L2 away; centring keeps the normal matrix well scaled.
+    let origin = observations.iter().fold(Vector3::zeros(), |s, o| s + o.centre.coords) / w as f64;
+    let mut n_pp = Matrix3::zeros();
+    let mut n_pd = Matrix3::zeros();
+    let mut n_dd = Matrix3::zeros();
+    let mut b_p = Vector3::zeros();
+    let mut b_d = Vector3::zeros();
+    for (k, (o, &sigma)) in observations.iter().zip(sigmas).enumerate() {
+        positive("bearing window sigma", sigma)?;
+        for v in o.bearing.iter().chain(o.centre.coords.iter()) {
+            finite("bearing observation", *v)?;
+        }
+        let a = (w - 1 - k) as f64;
+        let u = o.bearing.normalize();
+        // [u]xᵀ[u]x = I - u uᵀ: the projector across the ray.
+        let proj = (Matrix3::identity() - u * u.transpose()) / (sigma * sigma);
+        let c = o.centre.coords - origin;
+        n_pp += proj;
+        n_pd -= a * proj;
+        n_dd += a * a * proj;
+        b_p += proj * c;
+        b_d -= a * (proj * c);
+    }
+    let mut normal = Matrix6::zeros();
+    normal.fixed_view_mut::<3, 3>(0, 0).copy_from(&n_pp);
+    normal.fixed_view_mut::<3, 3>(0, 3).copy_from(&n_pd);
+    normal.fixed_view_mut::<3, 3>(3, 0).copy_from(&n_pd.transpose());
+    normal.fixed_view_mut::<3, 3>(3, 3).copy_from(&n_dd);
+    let mut rhs = Vector6::zeros();
+    rhs.fixed_rows_mut::<3>(0).copy_from(&b_p);
+    rhs.fixed_rows_mut::<3>(3).copy_from(&b_d);
+
+    let eig = SymmetricEigen::new(normal);
+    let lmax = eig.eigenvalues.max();
+    if !(lmax.is_finite() && lmax > 0.0) {
+        return Err(Error::Singular {
+            what: "bearing window normal matrix",
+            detail: format!("λ_max = {lmax}"),
+        });
+    }
+    let floor = 1e-14 * lmax;
+    let lmin = eig.eigenvalues.min().max(0.0);
+    let mut solution = Vector6::zeros();
+    let mut covariance = Matrix6::zeros();
+    for i in 0..6 {
+        let v = eig.eigenvectors.column(i);
+        let l = eig.eigenvalues[i];
+        // The same floored inverse for the solution and its covariance, so that the two
+        // stay consistent: a poorly seen direction gets a noisy value and a variance to
+        // match (cutting it out of the solution instead collapses the depth toward the
+        // head while the variance still looks moderate).
+        let l = l.max(floor);
+        solution += v * (v.dot(&rhs) / l);
+        covariance += v * v.transpose() / l;
+    }
+    let p_rel = solution.fixed_rows::<3>(0).into_owned();
+    let motion = solution.fixed_rows::<3>(3).into_owned();
+
+    let mut rss = 0.0;
+    for (k, (o, &sigma)) in observations.iter().zip(sigmas).enumerate() {
+        let a = (w - 1 - k) as f64;
+        let u = o.bearing.normalize();
+        let d = p_rel - a * motion - (o.centre.coords - origin);
+        let perp = d - u * u.dot(&d);
+        rss += perp.norm_squared() / (sigma * sigma);
+    }
+    let dof = 2 * w as i64 - 6;
+    let residual_per_dof = (dof > 0).then(|| rss / dof as f64);
+    if let Some(r) = residual_per_dof {
+        if r > 1.0 {
+            covariance *= r;
+        }
+    }
+    let newest = observations[w - 1];
+    let position = Point3::from(p_rel + origin);
+    let u_now = newest.bearing.normalize();
+    let range = u_now.dot(&(position - newest.centre));
+    let mut g = Vector6::zeros();
+    g.fixed_rows_mut::<3>(0).copy_from(&u_now);
+    let range_variance = (g.transpose() * covariance * g)[(0, 0)];
+    Ok(WindowSolution {
+        position,
+        motion,
+        covariance: symmetrize(covariance),
+        range,
+        range_variance,
+        residual_per_dof,
+        reciprocal_condition: lmin / lmax,
+    })
+}
+
+/// The paper's minimal solution: three frames, two vector equations
+/// `P_t+1 - P_t = ΔP`, `P_t+2 - P_t = 2 ΔP`, six unknowns; equal weights `sigma`.
+pub fn three_frame_solution(observations: &[BearingObservation; 3], sigma: f64) -> Result<WindowSolution> {
+    bearing_window_least_squares(observations, &[sigma; 3])
+}
+
+/// How far the reported depth can be trusted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum DepthQuality {
+    /// No estimate yet: the prior depth with the prior's standard deviation.
+    Prior,
+    /// This frame's window measured the distance along the ray.
+    Measured,
+    /// The distance was not observable this frame: the last good estimate propagated by the
+    /// motion model, its standard deviation growing.
+    Held,
+}
+
+impl DepthQuality {
+    /// A short name (`prior`, `measured`, `held`).
+    pub fn name(self) -> &'static str {
+        match self {
+            DepthQuality::Prior => "prior",
+            DepthQuality::Measured => "measured",
+            DepthQuality::Held => "held",
+        }
+    }
+}
+
+/// Where the image-motion output came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ImageMotionSource {
+    /// No estimate yet (zero, with a large covariance).
+    None,
+    /// The image-space measurement `Δp - Lq Δq` only (the 3-D motion not available).
+    Image,
+    /// The 3-D estimate only.
+    Spatial,
+    /// Both, fused by their covariances.
+    Fused,
+}
+
+impl ImageMotionSource {
+    /// A short name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ImageMotionSource::None => "none",
+            ImageMotionSource::Image => "image",
+            ImageMotionSource::Spatial => "spatial",
+            ImageMotionSource::Fused => "fused",
+        }
+    }
+}
+
+/// How the image-motion output is formed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ImageMotionMode {
+    /// The 3-D prediction `π(P̂ + ΔP̂) - π(P̂)` only (the paper's way).
+    Spatial,
+    /// The filtered image-space measurement `Δp - Lq Δq` only.
+    Image,
+    /// Both fused by their covariances; either alone when the other is not available.
+    Fused,
+}
+
+/// How the window least squares and the filters are put together.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EstimatorStructure {
+    /// The paper's structure: each frame, the window least squares measures `(P, ΔP)`, which
+    /// feed the motion filter and the position filter separately (no cross-covariance).
+    /// Overconfident when the depth fades: the object's velocity jitter makes the deviations
+    /// from the constant-velocity line a random walk, correlated from frame to frame, and the
+    /// window treats them as independent.
+    WindowLeastSquares,
+    /// The same two filters as one, `x = (P, ΔP)`, `P⁻ = P + ΔP`, `ΔP⁻ = ΔP`, keeping their
+    /// cross-covariance, measured by each frame's bearing directly (the two directions across
+    /// the ray: a linear measurement, `e_iᵀ P = e_iᵀ C`). The position jitter is the process
+    /// noise of `P`, so the random walk is modelled exactly; the window least squares only
+    /// starts the filter.
+    BearingFilter,
+}
+
+/// Parameters of the [`DepthMotionEstimator`]; every one has a physical meaning.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthMotionConfig {
+    /// Frames in the least-squares window, `W ≥ 3` (3: the paper's minimal case).
+    pub window: usize,
+    /// Standard deviation of the image measurement (normalized units ≈ radians near the
+    /// centre). Zero means noise-free images; a numerical floor of `1e-6` is used then.
+    pub image_sigma: f64,
+    /// Standard deviation of the object's velocity jitter, per component, per sample
+    /// (length/sample): the object's motion is `ΔP + n_k` with white `n_k`.
+    pub motion_jitter_sigma: f64,
+    /// Standard deviation of the change of `ΔP` per sample (the motion filter's random walk,
+    /// length/sample²): the object's manoeuvres.
+    pub motion_change_sigma: f64,
+    /// Plausible depth range `[min, max]` (length): outputs are clamped into it and the
+    /// prior's standard deviation is its width over √12.
+    pub depth_min: f64,
+    /// See `depth_min`.
+    pub depth_max: f64,
+    /// Depth reported before any estimate (the paper's `ẑ = 1` when not estimated).
+    pub prior_depth: f64,
+    /// A window distance `z̃` whose relative standard deviation exceeds this is not fed to
+    /// the position filter (it carries next to nothing; feeding it only adds bias).
+    pub max_relative_range_sigma: f64,
+    /// A window motion direction with a standard deviation above this (length/sample) is not
+    /// fed to the motion filter: it says less than the fact that objects are not that fast.
+    pub max_motion_sigma: f64,
+    /// Standard deviation of a sudden change of `ΔP` (length/sample) assumed when the
+    /// bearing innovation says the motion model broke (manoeuvre detection).
+    pub motion_jump_sigma: f64,
+    /// How the image-motion output is formed.
+    pub image_motion: ImageMotionMode,
+    /// How the least squares and the filters are put together.
+    pub structure: EstimatorStructure,
+    /// Multiply the window covariance by `W` before feeding it to the filters: consecutive
+    /// windows share `W - 1` frames, so each frame's information would otherwise be counted
+    /// `W` times and the filters would be `W` times too confident.
+    pub overlap_inflation: bool,
+}
+
+impl DepthMotionConfig {
+    /// Checks every parameter.
+    pub fn validate(&self) -> Result<()> {
+        if self.window < 3 {
+            return Err(Error::InvalidParameter {
+                name: "window",
+                value: self.window as f64,
+                allowed: "at least 3 frames",
+            });
+        }
+        for (name, v) in [
+            ("image sigma", self.image_sigma),
+            ("motion jitter sigma", self.motion_jitter_sigma),
+            ("motion change sigma", self.motion_change_sigma),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::InvalidParameter { name, value: v, allowed: "a finite number >= 0" });
+            }
+        }
+        positive("depth min", self.depth_min)?;
+        positive("depth max", self.depth_max)?;
+        if self.depth_min >= self.depth_max {
+            return Err(Error::InvalidParameter {
+                name: "depth max",
+                value: self.depth_max,
+                allowed: "greater than depth min",
+            });
+        }
+        positive("prior depth", self.prior_depth)?;
+        positive("max relative range sigma", self.max_relative_range_sigma)?;
+        positive("max motion sigma", self.max_motion_sigma)?;
+        if !(self.motion_jump_sigma.is_finite() && self.motion_jump_sigma >= 0.0) {
+            return Err(Error::InvalidParameter {
+                name: "motion jump sigma",
+                value: self.motion_jump_sigma,
+                allowed: "a finite number >= 0",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// What the estimator says after one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthMotionEstimate {
+    /// Depth of the object in the current camera, `Z` (clamped to the depth bounds).
+    pub depth: f64,
+    /// Its standard deviation.
+    pub depth_sigma: f64,
+    /// How the depth was obtained this frame.
+    pub depth_quality: DepthQuality,
+    /// Estimated object position (base frame), if the filters are running.
+    pub position: Option<Point3<f64>>,
+    /// Estimated object motion per sample (base frame), if the filters are running.
+    pub motion: Option<Vector3<f64>>,
+    /// Covariance of `motion`.
+    pub motion_covariance: Option<Matrix3<f64>>,
+    /// Predicted image motion of the next step caused by the object's own motion,
+    /// `dp̂/dt` (normalized units per sample).
+    pub image_motion: Vector2<f64>,
+    /// Its covariance.
+    pub image_motion_covariance: Matrix2<f64>,
+    /// Where `image_motion` came from.
+    pub image_motion_source: ImageMotionSource,
+}
+
+/// The distance and object-motion estimator (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct DepthMotionEstimator {
+    config: DepthMotionConfig,
+    window: VecDeque<BearingObservation>,
+    motion_filter: Option<LinearKalmanFilter<3, 3>>,
+    position_filter: Option<LinearKalmanFilter<3, 3>>,
+    image_filter: Option<LinearKalmanFilter<2, 2>>,
+    joint_filter: Option<LinearKalmanFilter<6, 6>>,
+    previous: Option<(Isometry3<f64>, NormalizedPoint, f64)>,
+    last: Option<DepthMotionEstimate>,
+}
+
+/// Floor of the image sigma (normalized units): 1e-4 is 0.05 px at a 500 px focal length,
+/// the sub-pixel precision of a good point detector. Noise-free simulated images are exact
+/// to ~1e-15, but no real measurement is, and weights of 1e12 only amplify round-off.
+const IMAGE_SIGMA_FLOOR: f64 = 1e-4;
+
+impl DepthMotionEstimator {
+    /// An estimator; refuses an invalid configuration.
+    pub fn new(config: DepthMotionConfig) -> Result<Self> {
+        config.validate()?;
+        Ok(Self {
+            config,
+            window: VecDeque::with_capacity(config.window + 1),
+            motion_filter: None,
+            position_filter: None,
+            image_filter: None,
+            joint_filter: None,
+            previous: None,
+            last: None,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &DepthMotionConfig {
+        &self.config
+    }
+
+    /// The last estimate, if any.
+    pub fn last(&self) -> Option<&DepthMotionEstimate> {
+        self.last.as_ref()
+    }
+
+    fn prior_sigma(&self) -> f64 {
+        (self.config.depth_max - self.config.depth_min) / 12f64.sqrt()
+    }
+
+    fn image_sigma(&self) -> f64 {
+        self.config.image_sigma.max(IMAGE_SIGMA_FLOOR)
+    }
+
+    /// Per-frame standard deviation across the ray (a length) at range `range` for a frame
+    /// of age `a`: the image noise seen at that range, and the random-walk drift of an
+    /// object with velocity jitter away from the constant-velocity line, `√a σ_v`.
+    fn ray_sigma(&self, range: f64, age: usize) -> f64 {
+        let s_img = self.image_sigma() * range;
+        let s_mot = self.config.motion_jitter_sigma * (age as f64).sqrt();
+        (s_img * s_img + s_mot * s_mot).sqrt()
+    }
+
+    fn clamp_depth(&self, z: f64) -> f64 {
+        z.clamp(self.config.depth_min, self.config.depth_max)
+    }
+
+    /// The paper's structure (see [`EstimatorStructure::WindowLeastSquares`]); returns
+    /// whether the depth was measured and the state `(P, ΔP)` with a block-diagonal
+    /// covariance.
+    #[allow(clippy::type_complexity)]
+    fn window_pipeline(
+        &mut self,
+        obs: &BearingObservation,
+    ) -> Result<(bool, Option<(Vector6<f64>, Matrix6<f64>)>)> {
+        let obs = *obs;
+        let s_img = self.image_sigma();
+        // Range hint for the weights: the filtered estimate, else the prior, inside bounds.
+        let range_hint = match (&self.position_filter, self.last) {
+            (Some(pf), _) => self.clamp_depth((Point3::from(*pf.state()) - obs.centre).norm()),
+            (None, Some(l)) => l.depth,
+            (None, None) => self.clamp_depth(self.config.prior_depth),
+        };
+
+        // --- 1. Predict the filters one sample ahead.
+        if let (Some(mf), Some(pf)) = (self.motion_filter.as_mut(), self.position_filter.as_mut()) {
+            let dp = *mf.state();
+            // Position prediction: P⁻ = P + ΔP̂, Σ⁻ = Σ + Σ_ΔP + Q_P (the jitter of one sample).
+            let q_p = Matrix3::identity() * self.config.motion_jitter_sigma.powi(2) + mf.covariance();
+            pf.set_state_noise(q_p);
+            pf.predict_with_input(&dp);
+            mf.predict();
+        }
+
+        // --- 2. The window least squares, when the window is full.
+        let mut depth_measured = false;
+        if self.window.len() >= 3 {
+            let w = self.window.len();
+            let sigmas: Vec<f64> = (0..w).map(|k| self.ray_sigma(range_hint, w - 1 - k)).collect();
+            let obs_vec: Vec<BearingObservation> = self.window.iter().copied().collect();
+            if let Ok(sol) = bearing_window_least_squares(&obs_vec, &sigmas) {
+                let inflate = if self.config.overlap_inflation { w as f64 } else { 1.0 };
+                let cov = sol.covariance * inflate;
+                let range_var = sol.range_variance * inflate;
+                let range_ok = sol.range.is_finite()
+                    && sol.range > 0.0
+                    && range_var.sqrt() <= self.config.max_relative_range_sigma * sol.range;
+                let motion_cov: Matrix3<f64> = cov.fixed_view::<3, 3>(3, 3).into_owned();
+                match (self.motion_filter.as_mut(), self.position_filter.as_mut()) {
+                    (Some(mf), Some(pf)) => {
+                        update_observable_directions(
+                            mf,
+                            &sol.motion,
+                            &motion_cov,
+                            self.config.max_motion_sigma,
+                        )?;
+                        if range_ok {
+                            let z_meas = obs.centre + obs.bearing * sol.range;
+                            update_along_ray(pf, &z_meas.coords, &obs.bearing, range_var)?;
+                            depth_measured = true;
+                        }
+                    }
+                    _ => {
+                        // Start the filters only from an observable window.
+                        let motion_ok =
+                            symmetric_max_eigenvalue(&motion_cov).sqrt() <= self.config.max_motion_sigma;
+                        if range_ok && motion_ok {
+                            let z = self.clamp_depth(sol.range);
+                            let position = obs.centre + obs.bearing * z;
+                            let across = Matrix3::identity() - obs.bearing * obs.bearing.transpose();
+                            let p0 = obs.bearing * obs.bearing.transpose() * range_var
+                                + across * (s_img * z).powi(2);
+                            let q_d = Matrix3::identity() * self.config.motion_change_sigma.powi(2);
+                            self.motion_filter = Some(LinearKalmanFilter::random_walk(
+                                sol.motion, motion_cov, q_d, motion_cov,
+                            )?);
+                            self.position_filter =
+                                Some(LinearKalmanFilter::random_walk(position.coords, p0, q_d, p0)?);
+                            depth_measured = true;
+                        }
+                    }
+                }
+            }
+        }
+
+        // --- 3. The bearing itself: the two directions across the ray, always measured.
+        if let Some(pf) = self.position_filter.as_mut() {
+            let range = (Point3::from(*pf.state()) - obs.centre).norm().max(self.config.depth_min);
+            update_across_ray(pf, &obs, (s_img * range).powi(2))?;
+        }
+
+        let state = match (&self.position_filter, &self.motion_filter) {
+            (Some(pf), Some(mf)) => {
+                let mut x = Vector6::zeros();
+                x.fixed_rows_mut::<3>(0).copy_from(pf.state());
+                x.fixed_rows_mut::<3>(3).copy_from(mf.state());
+                let mut c = Matrix6::zeros();
+                c.fixed_view_mut::<3, 3>(0, 0).copy_from(pf.covariance());
+                c.fixed_view_mut::<3, 3>(3, 3).copy_from(mf.covariance());
+                Some((x, c))
+            }
+            _ => None,
+        };
+        Ok((depth_measured, state))
+    }
+
+    /// The joint filter (see [`EstimatorStructure::BearingFilter`]).
+    #[allow(clippy::type_complexity)]
+    fn bearing_filter(
+        &mut self,
+        obs: &BearingObservation,
+        b_m_c: &Isometry3<f64>,
+        p: NormalizedPoint,
+    ) -> Result<(bool, Option<(Vector6<f64>, Matrix6<f64>)>)> {
+        let s_img = self.image_sigma();
+        let mut measured = false;
+        if let Some(f) = self.joint_filter.as_mut() {
+            f.predict();
+            let pos = Point3::from(f.state().fixed_rows::<3>(0).into_owned());
+            // The image point itself is the measurement (an extended Kalman update,
+            // linearized at the prediction), not the ray: the pseudo-linear form
+            // `e_iᵀ (P - C) = 0` puts the noisy bearing into the measurement matrix, and
+            // that errors-in-variables bias pulls the depth toward the camera on noisy
+            // images.
+            let var = s_img * s_img;
+            let c_m_b = b_m_c.inverse();
+            let (h, predicted) = match projection_jacobian(&c_m_b, &pos) {
+                Ok(r) => r,
+                Err(_) => {
+                    // The estimate went behind the camera: drop it and start again from the
+                    // window, reporting the prior meanwhile.
+                    self.joint_filter = None;
+                    return Ok((false, None));
+                }
+            };
+            let residual = Vector2::new(p.x, p.y) - predicted;
+            // Manoeuvre detection: an innovation beyond the 0.99 quantile of χ²(2) (9.21)
+            // says the constant-velocity model broke (a corner); the motion may then have
+            // jumped by ~`motion_jump_sigma`, and the filter is told so before it updates,
+            // instead of explaining the jump by a wrong (collapsed) depth.
+            let s_mat = h * f.covariance() * h.transpose() + Matrix2::identity() * var;
+            let nis = s_mat
+                .try_inverse()
+                .map_or(f64::INFINITY, |si| (residual.transpose() * si * residual)[(0, 0)]);
+            if nis > 9.21 {
+                // The jump δ happened during the last step, so it moved the position as
+                // well: P⁻ = P + ΔP + δ, ΔP⁻ = ΔP + δ, i.e. Σ⁻ += [I; I] σ_j² [I I].
+                let j = SMatrix::<f64, 6, 3>::from_fn(|r, c| if r % 3 == c { 1.0 } else { 0.0 });
+                let p = f.covariance() + j * j.transpose() * self.config.motion_jump_sigma.powi(2);
+                f.set_covariance(p);
+            }
+            let before = ray_variance(f, &obs.bearing);
+            let z_lin = residual + h * f.state();
+            f.update_with_model(&z_lin, &h, &(Matrix2::identity() * var))?;
+            // Depth bounds: a state that left them along the ray is put back on the bound
+            // (a constrained filter); the collapse toward the optical centre that a
+            // bearing-only filter drifts into on noisy data stops there.
+            let pos = Point3::from(f.state().fixed_rows::<3>(0).into_owned());
+            let along = obs.bearing.dot(&(pos - obs.centre));
+            let bounded = along.clamp(self.config.depth_min, self.config.depth_max);
+            if bounded != along {
+                let mut x = *f.state();
+                let moved = pos.coords + obs.bearing * (bounded - along);
+                x.fixed_rows_mut::<3>(0).copy_from(&moved);
+                f.set_state(x);
+            }
+            let after = ray_variance(f, &obs.bearing);
+            let z = obs.bearing.dot(&(Point3::from(f.state().fixed_rows::<3>(0).into_owned()) - obs.centre));
+            // The frame measured the distance when it shrank the variance along the ray and
+            // what is left is informative.
+            measured =
+                after < 0.99 * before && after.sqrt() <= self.config.max_relative_range_sigma * z.abs();
+        } else if self.window.len() >= 5.min(self.config.window) {
+            // Start from the window least squares once it sees the distance (5 frames: the
+            // paper's minimal 3 are too fragile with a jittering object).
+            let w = self.window.len();
+            let obs_vec: Vec<BearingObservation> = self.window.iter().copied().collect();
+            // Two passes: the weights need the range, which the first pass gives.
+            let mut range_hint = self.clamp_depth(self.config.prior_depth);
+            let mut solution = None;
+            for _ in 0..2 {
+                let sigmas: Vec<f64> = (0..w).map(|k| self.ray_sigma(range_hint, w - 1 - k)).collect();
+                solution = bearing_window_least_squares(&obs_vec, &sigmas).ok();
+                match &solution {
+                    Some(sol) if sol.range.is_finite() => range_hint = self.clamp_depth(sol.range),
+                    _ => break,
+                }
+            }
+            if let Some(sol) = solution {
+                let range_ok = sol.range.is_finite()
+                    && sol.range > self.config.depth_min
+                    && sol.range_variance.sqrt() <= self.config.max_relative_range_sigma * sol.range;
+                if range_ok {
+                    let mut x = Vector6::zeros();
+                    x.fixed_rows_mut::<3>(0).copy_from(&sol.position.coords);
+                    x.fixed_rows_mut::<3>(3).copy_from(&sol.motion);
+                    // The window's covariance, inflated by W for its correlated errors.
+                    let mut p0 = sol.covariance * w as f64;
+                    // Not tighter than the image noise across the ray at that range.
+                    let u = obs.bearing;
+                    let floor = (Matrix3::identity() - u * u.transpose()) * (s_img * sol.range).powi(2);
+                    let block = p0.fixed_view::<3, 3>(0, 0) + floor;
+                    p0.fixed_view_mut::<3, 3>(0, 0).copy_from(&block);
+                    let mut f_mat = Matrix6::identity();
+                    f_mat.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
+                    let mut q = Matrix6::zeros();
+                    // Position: the object's velocity jitter, white, enters the position once
+                    // a step. Motion: its slow drift, a random walk.
+                    q.fixed_view_mut::<3, 3>(0, 0)
+                        .copy_from(&(Matrix3::identity() * self.config.motion_jitter_sigma.powi(2)));
+                    q.fixed_view_mut::<3, 3>(3, 3)
+                        .copy_from(&(Matrix3::identity() * self.config.motion_change_sigma.powi(2)));
+                    self.joint_filter = Some(LinearKalmanFilter::new(
+                        x,
+                        p0,
+                        f_mat,
+                        q,
+                        Matrix6::identity(),
+                        Matrix6::identity(),
+                    )?);
+                    measured = true;
+                }
+            }
+        }
+        Ok((measured, self.joint_filter.as_ref().map(|f| (*f.state(), *f.covariance()))))
+    }
+
+    /// Feeds the frame seen by the camera at pose `b_m_c` with the object at the normalized
+    /// image point `p`; returns the estimate after it. The camera pose is the robot's (known
+    /// from the joints); only `p` is measured.
+    pub fn update(&mut self, b_m_c: &Isometry3<f64>, p: NormalizedPoint) -> Result<DepthMotionEstimate> {
+        for v in b_m_c.translation.vector.iter().chain(b_m_c.rotation.coords.iter()) {
+            finite("camera pose", *v)?;
+        }
+        let obs = BearingObservation::from_image(b_m_c, p)?;
+        self.window.push_back(obs);
+        while self.window.len() > self.config.window {
+            self.window.pop_front();
+        }
+        let s_img = self.image_sigma();
+
+        let (depth_measured, state) = match self.config.structure {
+            EstimatorStructure::WindowLeastSquares => self.window_pipeline(&obs)?,
+            EstimatorStructure::BearingFilter => self.bearing_filter(&obs, b_m_c, p)?,
+        };
+
+        // --- Depth output: Z = z_cᵀ (P̂ - C), σ² = z_cᵀ Σ_P z_c.
+        let z_c = b_m_c.rotation * Vector3::z();
+        let (depth, depth_sigma, quality, position) = match &state {
+            Some((x, cov)) => {
+                let pos = Point3::from(x.fixed_rows::<3>(0).into_owned());
+                let z = z_c.dot(&(pos - obs.centre));
+                let cpp: Matrix3<f64> = cov.fixed_view::<3, 3>(0, 0).into_owned();
+                let var = (z_c.transpose() * cpp * z_c)[(0, 0)];
+                let quality = if depth_measured { DepthQuality::Measured } else { DepthQuality::Held };
+                // The clamp is a bound on the truth: the standard deviation never needs to
+                // exceed the width of the bounds.
+                let sigma = var.max(0.0).sqrt().min(self.config.depth_max - self.config.depth_min);
+                (self.clamp_depth(z), sigma, quality, Some(pos))
+            }
+            None => {
+                (self.clamp_depth(self.config.prior_depth), self.prior_sigma(), DepthQuality::Prior, None)
+            }
+        };
+
+        // --- 5. Image motion: image-space measurement Δp - (camera-induced motion).
+        let mut image_est: Option<(Vector2<f64>, Matrix2<f64>)> = None;
+        if let Some((prev_pose, prev_p, prev_depth)) = self.previous {
+            let induced = camera_induced_image_point(&prev_pose, prev_p, prev_depth, b_m_c);
+            if let Ok(moved) = induced {
+                let meas = Vector2::new(p.x - moved.x, p.y - moved.y);
+                let z_ref = depth.max(self.config.depth_min);
+                // Measurement noise: two image noises, the object's jitter seen at the
+                // depth, and the error of the camera-induced part from the depth error
+                // (the parallax of the camera's translation, ~|t| σ_Z / Z²).
+                let t = (b_m_c.translation.vector - prev_pose.translation.vector).norm();
+                let parallax = t * depth_sigma / (z_ref * z_ref);
+                let r = Matrix2::identity()
+                    * (2.0 * s_img * s_img
+                        + (self.config.motion_jitter_sigma / z_ref).powi(2)
+                        + parallax.powi(2));
+                // Random walk of the image motion: the object's manoeuvres seen at the depth.
+                let q = Matrix2::identity() * (self.config.motion_change_sigma / z_ref).powi(2);
+                match self.image_filter.as_mut() {
+                    Some(f) => {
+                        f.set_state_noise(q);
+                        f.predict();
+                        f.update_with_noise(&meas, &r)?;
+                    }
+                    None => {
+                        self.image_filter = Some(LinearKalmanFilter::random_walk(meas, r, q, r)?);
+                    }
+                }
+                let f = self.image_filter.as_ref().map(|f| (*f.state(), *f.covariance()));
+                image_est = f;
+            }
+        }
+        let spatial_est = state.as_ref().and_then(|(x, cov)| spatial_image_motion(b_m_c, x, cov).ok());
+        let (image_motion, image_motion_covariance, source) =
+            match (self.config.image_motion, spatial_est, image_est) {
+                (ImageMotionMode::Spatial, Some((m, c)), _) => (m, c, ImageMotionSource::Spatial),
+                (ImageMotionMode::Image, _, Some((m, c))) => (m, c, ImageMotionSource::Image),
+                (ImageMotionMode::Fused, Some((ms, cs)), Some((mi, ci))) => match fuse(&ms, &cs, &mi, &ci) {
+                    Some((m, c)) => (m, c, ImageMotionSource::Fused),
+                    None => (ms, cs, ImageMotionSource::Spatial),
+                },
+                (ImageMotionMode::Fused, Some((m, c)), None) => (m, c, ImageMotionSource::Spatial),
+                (ImageMotionMode::Fused, None, Some((m, c))) => (m, c, ImageMotionSource::Image),
+                _ => (Vector2::zeros(), Matrix2::identity(), ImageMotionSource::None),
+            };
+
+        self.previous = Some((*b_m_c, p, depth));
+        let estimate = DepthMotionEstimate {
+            depth,
+            depth_sigma,
+            depth_quality: quality,
+            position,
+            motion: state.as_ref().map(|(x, _)| x.fixed_rows::<3>(3).into_owned()),
+            motion_covariance: state.as_ref().map(|(_, c)| c.fixed_view::<3, 3>(3, 3).into_owned()),
+            image_motion,
+            image_motion_covariance,
+            image_motion_source: source,
+        };
+        self.last = Some(estimate);
+        Ok(estimate)
+    }
+}
+
+/// Where the image point `p` seen at depth `depth` by a camera at `b_m_c_prev` would be seen
+/// by the camera at `b_m_c_now` if the object had not moved: the camera-induced part of the
+/// image motion. `p_now` minus it is the image motion of the object's own motion, the exact
+/// (rigid) form of `Δp - Lq Δq`, to which it reduces to first order in `Δq`.
+pub fn camera_induced_image_point(
+    b_m_c_prev: &Isometry3<f64>,
+    p: NormalizedPoint,
+    depth: f64,
+    b_m_c_now: &Isometry3<f64>,
+) -> Result<NormalizedPoint> {
+    positive("depth", depth)?;
+    let point_b = b_m_c_prev * Point3::new(p.x * depth, p.y * depth, depth);
+    Ok(project(&b_m_c_now.inverse(), &point_b)?.0)
+}
+
+/// The 3-D prediction of the next step's image motion, `π(P̂ + ΔP̂) - π(P̂)` in the current
+/// camera, with its covariance by a numerical Jacobian over `(P, ΔP)`.
+fn spatial_image_motion(
+    b_m_c: &Isometry3<f64>,
+    x: &Vector6<f64>,
+    cov: &Matrix6<f64>,
+) -> Result<(Vector2<f64>, Matrix2<f64>)> {
+    let c_m_b = b_m_c.inverse();
+    let f = |p: &Vector3<f64>, d: &Vector3<f64>| -> Result<Vector2<f64>> {
+        let (a, _) = project(&c_m_b, &Point3::from(*p))?;
+        let (b, _) = project(&c_m_b, &Point3::from(p + d))?;
+        Ok(Vector2::new(b.x - a.x, b.y - a.y))
+    };
+    let (pos, dp) = (x.fixed_rows::<3>(0).into_owned(), x.fixed_rows::<3>(3).into_owned());
+    let m = f(&pos, &dp)?;
+    let mut jac = SMatrix::<f64, 2, 6>::zeros();
+    for i in 0..6 {
+        let h = if i < 3 { 1e-4 * pos.norm().max(1.0) } else { 1e-4 * dp.norm().max(1e-2) };
+        let (mut p1, mut d1) = (pos, dp);
+        if i < 3 {
+            p1[i] += h;
+        } else {
+            d1[i - 3] += h;
+        }
+        let col = (f(&p1, &d1)? - m) / h;
+        jac.set_column(i, &col);
+    }
+    Ok((m, jac * cov * jac.transpose()))
+}
+
+/// Inverse-covariance fusion of two estimates of the same 2-vector.
+fn fuse(
+    a: &Vector2<f64>,
+    ca: &Matrix2<f64>,
+    b: &Vector2<f64>,
+    cb: &Matrix2<f64>,
+) -> Option<(Vector2<f64>, Matrix2<f64>)> {
+    let ia = ca.try_inverse()?;
+    let ib = cb.try_inverse()?;
+    let c = (ia + ib).try_inverse()?;
+    Some((c * (ia * a + ib * b), c))
+}
+
+fn symmetrize<const N: usize>(m: SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
+    (m + m.transpose()) * 0.5
+}
+
+fn symmetric_max_eigenvalue(m: &Matrix3<f64>) -> f64 {
+    SymmetricEigen::new(symmetrize(*m)).eigenvalues.max()
+}
+
+/// Updates `filter` (which measures its state directly) with `z ~ N(x, r)` one eigen-direction
+/// of `r` at a time (they are independent), skipping the directions whose standard deviation
+/// exceeds `max_sigma`: what the window could not see is not fed in as if measured.
+fn update_observable_directions(
+    filter: &mut LinearKalmanFilter<3, 3>,
+    z: &Vector3<f64>,
+    r: &Matrix3<f64>,
+    max_sigma: f64,
+) -> Result<()> {
+    let eig = SymmetricEigen::new(symmetrize(*r));
+    for i in 0..3 {
+        let var = eig.eigenvalues[i];
+        if !(var.is_finite() && var > 0.0) || var.sqrt() > max_sigma {
+            continue;
+        }
+        let e = eig.eigenvectors.column(i).into_owned();
+        let h = SMatrix::<f64, 1, 3>::from_row_slice(e.as_slice());
+        filter.update_with_model(
+            &SMatrix::<f64, 1, 1>::new(e.dot(z)),
+            &h,
+            &SMatrix::<f64, 1, 1>::new(var),
+        )?;
+    }
+    Ok(())
+}
+
+/// Updates the position filter with the distance along the ray: the component along `u` of
+/// the measured point `z = C + z̃ u`, with variance `var`.
+fn update_along_ray(
+    filter: &mut LinearKalmanFilter<3, 3>,
+    z: &Vector3<f64>,
+    u: &Vector3<f64>,
+    var: f64,
+) -> Result<()> {
+    let h = SMatrix::<f64, 1, 3>::from_row_slice(u.as_slice());
+    filter.update_with_model(&SMatrix::<f64, 1, 1>::new(u.dot(z)), &h, &SMatrix::<f64, 1, 1>::new(var))?;
+    Ok(())
+}
+
+/// Updates the position filter with the bearing: the object lies on the ray, i.e. its
+/// components along two unit vectors across the ray equal the optical centre's, each with
+/// variance `var` (the image noise seen at the object's range).
+fn update_across_ray(
+    filter: &mut LinearKalmanFilter<3, 3>,
+    obs: &BearingObservation,
+    var: f64,
+) -> Result<()> {
+    let u = obs.bearing.normalize();
+    let helper = if u.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let e1 = u.cross(&helper).normalize();
+    let e2 = u.cross(&e1);
+    let h = SMatrix::<f64, 2, 3>::from_rows(&[e1.transpose(), e2.transpose()]);
+    let z = Vector2::new(e1.dot(&obs.centre.coords), e2.dot(&obs.centre.coords));
+    filter.update_with_model(&z, &h, &(Matrix2::identity() * var))?;
+    Ok(())
+}
+
+/// The image point of `point_b` in the camera `c_m_b` and its Jacobian with respect to the
+/// joint state `(P, ΔP)` (zero in `ΔP`).
+fn projection_jacobian(
+    c_m_b: &Isometry3<f64>,
+    point_b: &Point3<f64>,
+) -> Result<(SMatrix<f64, 2, 6>, Vector2<f64>)> {
+    let pc = c_m_b * point_b;
+    if pc.z.is_nan() || pc.z <= 0.0 {
+        return Err(Error::BehindCamera { depth: pc.z });
+    }
+    let (x, y, iz) = (pc.x / pc.z, pc.y / pc.z, 1.0 / pc.z);
+    let d_pc = SMatrix::<f64, 2, 3>::new(iz, 0.0, -x * iz, 0.0, iz, -y * iz);
+    let d_p = d_pc * c_m_b.rotation.to_rotation_matrix().matrix();
+    let mut h = SMatrix::<f64, 2, 6>::zeros();
+    h.fixed_view_mut::<2, 3>(0, 0).copy_from(&d_p);
+    Ok((h, Vector2::new(x, y)))
+}
+
+/// Variance of the joint filter's position along the unit direction `u`.
+fn ray_variance(filter: &LinearKalmanFilter<6, 6>, u: &Vector3<f64>) -> f64 {
+    let cpp: Matrix3<f64> = filter.covariance().fixed_view::<3, 3>(0, 0).into_owned();
+    (u.transpose() * cpp * u)[(0, 0)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ray(centre: Point3<f64>, object: Point3<f64>) -> BearingObservation {
+        BearingObservation { centre, bearing: (object - centre).normalize() }
+    }
+
+    /// The paper's minimal case: three frames, six equations, exact on noise-free data.
+    #[test]
+    fn three_frames_recover_position_and_motion_exactly() {
+        let dp = Vector3::new(0.02, 0.15, -0.01);
+        let obs: [BearingObservation; 3] = std::array::from_fn(|k| {
+            let c = Point3::new(0.3 * k as f64, -0.2 * (k * k) as f64, 10.0 + 0.1 * k as f64);
+            ray(c, Point3::new(5.0, -15.0, 4.0) + dp * k as f64)
+        });
+        let s = three_frame_solution(&obs, 1e-3).unwrap();
+        assert!((s.motion - dp).norm() < 1e-9, "{:?}", s.motion);
+        assert!((s.position - (Point3::new(5.0, -15.0, 4.0) + dp * 2.0)).norm() < 1e-8);
+        assert!(s.residual_per_dof.is_none());
+    }
+
+    /// SPEC section 4's degeneracy: every ray through one point `H` leaves the scaling
+    /// `P = H + μ (P_true - H)` free; the range variance must then be huge, not small.
+    #[test]
+    fn rays_through_one_point_make_the_range_unobservable() {
+        let h = Point3::new(0.0, 0.0, 10.0);
+        let dp = Vector3::new(0.0, 0.15, 0.0);
+        let obs: Vec<_> = (0..10)
+            .map(|k| {
+                let object = Point3::new(12.0, -5.0 + 0.15 * k as f64, 8.0);
+                let u = (object - h).normalize();
+                ray(h + u * 2.0, object)
+            })
+            .collect();
+        let s = bearing_window_least_squares(&obs, &[1e-3; 10]).unwrap();
+        let range_true = (obs[9].centre - (Point3::new(12.0, -5.0, 8.0) + dp * 9.0)).norm();
+        assert!(s.range_variance.sqrt() > 10.0 * range_true, "σ {}", s.range_variance.sqrt());
+        assert!(s.reciprocal_condition < 1e-10);
+        // The same object seen from centres off the line through H: well determined.
+        let obs2: Vec<_> = (0..10)
+            .map(|k| {
+                let object = Point3::new(12.0, -5.0 + 0.15 * k as f64, 8.0);
+                let c = Point3::new(2.0 * (0.3 * k as f64).cos(), 2.0 * (0.3 * k as f64).sin(), 10.0);
+                ray(c, object)
+            })
+            .collect();
+        let s2 = bearing_window_least_squares(&obs2, &[1e-3; 10]).unwrap();
+        assert!(s2.range_variance.sqrt() < 0.01 * s2.range, "σ {}", s2.range_variance.sqrt());
+    }
+
+    /// The covariance of the window solution is the right one: over many noisy windows the
+    /// normalized squared range error averages ~1 (χ² with one degree of freedom).
+    #[test]
+    fn window_covariance_is_consistent_with_its_errors() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let noise = Normal::new(0.0, 1.0).unwrap();
+        let sigma = 0.01;
+        let mut nees = 0.0;
+        let n = 400;
+        for _ in 0..n {
+            let obs: Vec<_> = (0..12)
+                .map(|k| {
+                    let c = Point3::new(2.0 * (0.2 * k as f64).cos(), 2.0 * (0.2 * k as f64).sin(), 10.0);
+                    let object = Point3::new(12.0, -5.0 + 0.1 * k as f64, 8.0);
+                    let u = (object - c).normalize();
+                    let helper = if u.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+                    let e1 = u.cross(&helper).normalize();
+                    let e2 = u.cross(&e1);
+                    let range = (object - c).norm();
+                    let off = (e1 * noise.sample(&mut rng) + e2 * noise.sample(&mut rng)) * sigma * range;
+                    ray(c, object + off)
+                })
+                .collect();
+            let sigmas: Vec<f64> =
+                obs.iter().map(|o| sigma * (Point3::new(12.0, -4.0, 8.0) - o.centre).norm()).collect();
+            let s = bearing_window_least_squares(&obs, &sigmas).unwrap();
+            let truth = (Point3::new(12.0, -5.0 + 1.1, 8.0) - obs[11].centre).norm();
+            nees += (s.range - truth).powi(2) / s.range_variance;
+        }
+        let mean = nees / n as f64;
+        assert!((0.6..1.6).contains(&mean), "mean normalized squared error {mean}");
+    }
+
+    #[test]
+    fn refuses_bad_windows() {
+        let o = ray(Point3::origin(), Point3::new(1.0, 0.0, 0.0));
+        assert!(bearing_window_least_squares(&[o, o], &[1.0, 1.0]).is_err());
+        assert!(bearing_window_least_squares(&[o, o, o], &[1.0, 1.0]).is_err());
+        assert!(bearing_window_least_squares(&[o, o, o], &[1.0, 0.0, 1.0]).is_err());
+        let bad = BearingObservation { centre: Point3::new(f64::NAN, 0.0, 0.0), bearing: Vector3::x() };
+        assert!(bearing_window_least_squares(&[o, o, bad], &[1.0; 3]).is_err());
+        let cfg = DepthMotionConfig { window: 2, ..test_config() };
+        assert!(DepthMotionEstimator::new(cfg).is_err());
+        let cfg = DepthMotionConfig { depth_min: 5.0, depth_max: 1.0, ..test_config() };
+        assert!(DepthMotionEstimator::new(cfg).is_err());
+    }
+
+    pub(crate) fn test_config() -> DepthMotionConfig {
+        DepthMotionConfig {
+            window: 10,
+            image_sigma: 0.0,
+            motion_jitter_sigma: 5.8e-4,
+            motion_change_sigma: 7e-3,
+            depth_min: 0.5,
+            depth_max: 100.0,
+            prior_depth: 1.0,
+            max_relative_range_sigma: 0.5,
+            max_motion_sigma: 1.0,
+            motion_jump_sigma: 0.1,
+            image_motion: ImageMotionMode::Fused,
+            overlap_inflation: true,
+            structure: EstimatorStructure::BearingFilter,
+        }
+    }
+}

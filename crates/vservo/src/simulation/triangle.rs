@@ -1,0 +1,588 @@
+//! The `triangle` scenario of Firouzi & Najjaran (2010), Sec. V (SPEC section 4): a
+//! pan-tilt head tracks an object that goes round a triangle in 600 samples.
+
+use nalgebra::{Point3, Vector2, Vector3, Vector6};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::camera::{project, NormalizedPoint};
+use crate::control::PanTiltTracking;
+use crate::error::{finite, positive, Error, Result};
+use crate::estimation::depth_motion::{DepthMotionConfig, DepthMotionEstimator, DepthQuality};
+use crate::robot::{PanTiltHead, Robot};
+
+/// What the controller knows (the paper's Table 1, plus the oracle).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Condition {
+    /// No estimation: the constant depth guess `ẑ` and `dp̂/dt = 0`.
+    None,
+    /// Estimated depth, `dp̂/dt = 0`.
+    Distance,
+    /// Estimated depth and estimated image motion.
+    DistanceMotion,
+    /// The true depth and the true image motion of the next step: the lower bound.
+    Oracle,
+}
+
+/// The four conditions, in the table's order.
+pub const CONDITIONS: [Condition; 4] =
+    [Condition::None, Condition::Distance, Condition::DistanceMotion, Condition::Oracle];
+
+impl Condition {
+    /// The name used in files (`none`, `distance`, `distance_motion`, `oracle`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Condition::None => "none",
+            Condition::Distance => "distance",
+            Condition::DistanceMotion => "distance_motion",
+            Condition::Oracle => "oracle",
+        }
+    }
+    /// The paper's Table 1 value (MSE), if it has one.
+    pub fn paper_mse(self) -> Option<f64> {
+        match self {
+            Condition::None => Some(0.0877),
+            Condition::Distance => Some(0.0508),
+            Condition::DistanceMotion => Some(0.0298),
+            Condition::Oracle => None,
+        }
+    }
+    fn uses_estimated_depth(self) -> bool {
+        matches!(self, Condition::Distance | Condition::DistanceMotion)
+    }
+}
+
+/// Active depth perception: when the depth is poorly known, move the set point off the
+/// image centre so that the bearing rays stop passing through the tilt-axis point and the
+/// distance becomes observable again.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActiveDepth {
+    /// Offset of the set point from the centre (normalized units), along `x`.
+    pub offset: f64,
+    /// The offset is applied while the relative depth standard deviation `σ_Z / Z` exceeds
+    /// this.
+    pub trigger_relative_sigma: f64,
+    /// `Some(n)`: dither, the offset's sign flips every `n` samples (the object's mean
+    /// position stays at the centre); `None`: hold the object off centre.
+    pub dither_period: Option<usize>,
+}
+
+/// The scenario's parameters (units: the paper's length unit, samples, radians).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TriangleConfig {
+    /// Height of the tilt axis, `L1`.
+    pub l1: f64,
+    /// Optical centre in front of the tilt axis, `L2`.
+    pub l2: f64,
+    /// Corners of the path, visited in order and back to the first.
+    pub corners: [Point3<f64>; 3],
+    /// Samples per side.
+    pub samples_per_side: usize,
+    /// Samples of the run (the paper: 600).
+    pub samples: usize,
+    /// Half-width of the uniform white noise on each velocity component (length/sample).
+    pub velocity_noise: f64,
+    /// Control gain `λ` per sample.
+    pub gain: f64,
+    /// Depth used when it is not estimated (and before the first estimate), `ẑ`.
+    pub depth_guess: f64,
+    /// Initial joints `q0` (rad).
+    pub initial_joints: Vector2<f64>,
+    /// Joint-rate limit (rad/sample), both joints.
+    pub rate_limit: f64,
+    /// Standard deviation of the image measurement noise (normalized units); 0 for none.
+    pub image_noise: f64,
+    /// Half-width of the field of view in normalized units (`|x|, |y| <= fov`); an object
+    /// outside it is lost.
+    pub field_of_view: f64,
+    /// The estimator's parameters (`image_sigma` and `motion_jitter_sigma` are set from
+    /// `image_noise` and `velocity_noise` by [`estimator_config`](Self::estimator_config)).
+    pub estimator: DepthMotionConfig,
+    /// Active depth perception, if any (conditions with estimated depth only).
+    pub active_depth: Option<ActiveDepth>,
+}
+
+impl TriangleConfig {
+    /// The paper's scenario (SPEC section 4), no image noise, and the estimator chosen from
+    /// the scenario's physics (see the comments).
+    pub fn paper() -> Self {
+        let corners =
+            [Point3::new(5.0, -15.0, 4.0), Point3::new(7.0, 16.0, 3.0), Point3::new(6.0, 2.0, 22.0)];
+        let velocity_noise = 0.001;
+        Self {
+            l1: 10.0,
+            l2: 2.0,
+            corners,
+            samples_per_side: 200,
+            samples: 600,
+            velocity_noise,
+            gain: 0.15,
+            depth_guess: 1.0,
+            initial_joints: Vector2::new(-2.25008, -1.14127),
+            // Well above the ~0.2 rad/sample the paper's Fig. 8 shows: a guard, not a limit
+            // that shapes the response.
+            rate_limit: 1.0,
+            image_noise: 0.0,
+            // The start, p ≈ (-1.90, -0.75), is seen: a very wide lens (±68°).
+            field_of_view: 2.5,
+            estimator: DepthMotionConfig {
+                // 20 frames: 10% of a side, so a corner biases the window for at most 20
+                // samples, while the baseline (the optical centre turns ~0.01 rad/sample
+                // on a radius L2) grows 7x over the 3-frame minimum.
+                window: 20,
+                image_sigma: 0.0,
+                motion_jitter_sigma: velocity_noise / 3f64.sqrt(),
+                // Between corners the mean velocity is constant: the random walk of ΔP only
+                // lets it drift by a tenth of the speed (0.15) over a side (200 samples),
+                // 0.1 · 0.15 / √200 ≈ 1e-3 length/sample². The corners are left to the
+                // manoeuvre detection (`motion_jump_sigma`).
+                motion_change_sigma: 1e-3,
+                // The scene: nothing closer than the head's own size, nothing beyond 100.
+                depth_min: 0.5,
+                depth_max: 100.0,
+                prior_depth: 1.0,
+                // A distance known to ±50% says little the filter does not already hold.
+                max_relative_range_sigma: 0.5,
+                // Objects here move < 0.2/sample; a direction measured worse than 1/sample
+                // says nothing.
+                max_motion_sigma: 1.0,
+                // The corners change each velocity component by up to 0.22/sample
+                // (|Δv| = 0.25 and 0.19): one sigma of 0.1 a component covers them.
+                motion_jump_sigma: 0.1,
+                image_motion: crate::estimation::ImageMotionMode::Fused,
+                overlap_inflation: true,
+                structure: crate::estimation::depth_motion::EstimatorStructure::BearingFilter,
+            },
+            active_depth: None,
+        }
+    }
+
+    /// Checks every parameter.
+    pub fn validate(&self) -> Result<()> {
+        positive("L1", self.l1)?;
+        positive("L2", self.l2)?;
+        for c in &self.corners {
+            for v in c.iter() {
+                finite("corner", *v)?;
+            }
+        }
+        if self.samples_per_side == 0 || self.samples == 0 {
+            return Err(Error::InvalidParameter {
+                name: "samples",
+                value: 0.0,
+                allowed: "at least one sample (and one a side)",
+            });
+        }
+        if !(self.velocity_noise.is_finite() && self.velocity_noise >= 0.0) {
+            return Err(Error::InvalidParameter {
+                name: "velocity noise",
+                value: self.velocity_noise,
+                allowed: "a finite number >= 0",
+            });
+        }
+        if !(self.gain > 0.0 && self.gain < 2.0) {
+            return Err(Error::InvalidParameter { name: "gain", value: self.gain, allowed: "0 < λ < 2" });
+        }
+        positive("depth guess", self.depth_guess)?;
+        finite("q0 pan", self.initial_joints[0])?;
+        finite("q0 tilt", self.initial_joints[1])?;
+        positive("rate limit", self.rate_limit)?;
+        if !(self.image_noise.is_finite() && self.image_noise >= 0.0) {
+            return Err(Error::InvalidParameter {
+                name: "image noise",
+                value: self.image_noise,
+                allowed: "a finite number >= 0",
+            });
+        }
+        positive("field of view", self.field_of_view)?;
+        if let Some(a) = &self.active_depth {
+            finite("active depth offset", a.offset)?;
+            if a.offset.abs() >= self.field_of_view {
+                return Err(Error::InvalidParameter {
+                    name: "active depth offset",
+                    value: a.offset,
+                    allowed: "inside the field of view",
+                });
+            }
+            positive("active depth trigger", a.trigger_relative_sigma)?;
+            if a.dither_period == Some(0) {
+                return Err(Error::InvalidParameter {
+                    name: "dither period",
+                    value: 0.0,
+                    allowed: "at least 1 sample",
+                });
+            }
+        }
+        self.estimator_config().validate()
+    }
+
+    /// The estimator's configuration, with the sensor and object noise it is told about
+    /// taken from the scenario: image sigma = the image noise, velocity jitter = the
+    /// standard deviation of the uniform velocity noise (half-width / √3).
+    pub fn estimator_config(&self) -> DepthMotionConfig {
+        DepthMotionConfig {
+            image_sigma: self.image_noise,
+            motion_jitter_sigma: self.velocity_noise / 3f64.sqrt(),
+            ..self.estimator
+        }
+    }
+
+    /// The object's positions `P_k` (k = 0..samples) and motions `ΔP_k = P_k+1 - P_k`
+    /// (k = 0..samples-1) for `seed`: per side constant velocity plus uniform white noise.
+    pub fn object_path(&self, seed: u64) -> (Vec<Point3<f64>>, Vec<Vector3<f64>>) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut p = self.corners[0];
+        let mut positions = Vec::with_capacity(self.samples + 1);
+        let mut motions = Vec::with_capacity(self.samples);
+        positions.push(p);
+        for k in 0..self.samples {
+            let side = (k / self.samples_per_side) % 3;
+            let nominal = (self.corners[(side + 1) % 3] - self.corners[side]) / self.samples_per_side as f64;
+            let h = self.velocity_noise;
+            let noise = if h > 0.0 {
+                Vector3::new(rng.gen_range(-h..=h), rng.gen_range(-h..=h), rng.gen_range(-h..=h))
+            } else {
+                Vector3::zeros()
+            };
+            let d = nominal + noise;
+            motions.push(d);
+            p += d;
+            positions.push(p);
+        }
+        (positions, motions)
+    }
+}
+
+/// Why a run was lost.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LostReason {
+    /// The object left the field of view (its true image point).
+    OutOfView {
+        /// Where it was.
+        point: NormalizedPoint,
+    },
+    /// The object got behind the camera.
+    BehindCamera {
+        /// Its depth.
+        depth: f64,
+    },
+    /// The controller refused (singular head, invalid estimate).
+    Controller(String),
+}
+
+impl std::fmt::Display for LostReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LostReason::OutOfView { point } => write!(f, "left the view at ({:.3}, {:.3})", point.x, point.y),
+            LostReason::BehindCamera { depth } => write!(f, "behind the camera (Z = {depth:.3})"),
+            LostReason::Controller(e) => write!(f, "controller: {e}"),
+        }
+    }
+}
+
+/// One sample of a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Sample index (time, in samples).
+    pub k: usize,
+    /// Joints `q` at the sample (rad).
+    pub joints: Vector2<f64>,
+    /// Joint rates applied after the sample (rad/sample).
+    pub joint_rates: Vector2<f64>,
+    /// Camera twist `(v, ω)` in the camera frame (per sample).
+    pub camera_twist: Vector6<f64>,
+    /// The true image point.
+    pub point: NormalizedPoint,
+    /// The measured image point (with image noise).
+    pub measured: NormalizedPoint,
+    /// The set point used.
+    pub desired: NormalizedPoint,
+    /// True depth `Z`.
+    pub depth_true: f64,
+    /// Estimated depth (the estimator's, also in the conditions that do not use it).
+    pub depth_estimate: f64,
+    /// Its standard deviation.
+    pub depth_sigma: f64,
+    /// Its quality.
+    pub depth_quality: DepthQuality,
+    /// The depth the controller used.
+    pub depth_used: f64,
+    /// True object motion of the last step, `P_k - P_k-1` (base frame, per sample).
+    pub motion_true: Vector3<f64>,
+    /// Estimated object motion (zero before the filters start).
+    pub motion_estimate: Vector3<f64>,
+    /// True image motion of the next step caused by the object's motion alone.
+    pub image_motion_true: Vector2<f64>,
+    /// The image motion the controller used.
+    pub image_motion_used: Vector2<f64>,
+    /// The object's true position (base frame).
+    pub object: Point3<f64>,
+}
+
+/// One run of one condition.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunRecord {
+    /// The condition.
+    pub condition: Condition,
+    /// The seed.
+    pub seed: u64,
+    /// Every sample, up to the loss if lost.
+    pub samples: Vec<Sample>,
+    /// Where and why the run was lost, if it was.
+    pub lost: Option<(usize, LostReason)>,
+}
+
+impl RunRecord {
+    /// The figure of merit: mean over the samples of `|e|²`, `e` the true image point minus
+    /// the image centre (the paper's measure; with active depth the set point moves but the
+    /// goal stays the centre). `NaN` for a lost run.
+    pub fn mse(&self) -> f64 {
+        if self.lost.is_some() || self.samples.is_empty() {
+            return f64::NAN;
+        }
+        self.samples.iter().map(|s| s.point.x.powi(2) + s.point.y.powi(2)).sum::<f64>()
+            / self.samples.len() as f64
+    }
+
+    /// Relative depth errors `|Ẑ - Z| / Z` from sample `from` on.
+    pub fn depth_relative_errors(&self, from: usize) -> Vec<f64> {
+        self.samples
+            .iter()
+            .skip(from)
+            .map(|s| (s.depth_estimate - s.depth_true).abs() / s.depth_true)
+            .collect()
+    }
+
+    /// Share of the samples from `from` on whose true depth lies within two reported
+    /// standard deviations of the estimate.
+    pub fn depth_within_two_sigma(&self, from: usize) -> f64 {
+        let s: Vec<&Sample> = self.samples.iter().skip(from).collect();
+        if s.is_empty() {
+            return f64::NAN;
+        }
+        s.iter().filter(|s| (s.depth_estimate - s.depth_true).abs() <= 2.0 * s.depth_sigma).count() as f64
+            / s.len() as f64
+    }
+}
+
+/// Median of a sample (`NaN` for none or a NaN).
+pub fn median(values: &[f64]) -> f64 {
+    if values.is_empty() || values.iter().any(|v| v.is_nan()) {
+        return f64::NAN;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+impl TriangleConfig {
+    /// Runs `condition` for `seed`: the object path comes from `seed`, the image noise from
+    /// an independent stream of the same seed, so the four conditions of one seed see the
+    /// same object. The estimator runs in every condition (as an observer in `none` and
+    /// `oracle`). A lost object ends the run and is reported in [`RunRecord::lost`]; only an
+    /// invalid configuration is an error.
+    pub fn run(&self, condition: Condition, seed: u64) -> Result<RunRecord> {
+        self.validate()?;
+        let (positions, motions) = self.object_path(seed);
+        let mut image_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
+        let image_noise = Normal::new(0.0, self.image_noise.max(f64::MIN_POSITIVE))
+            .map_err(|e| Error::Estimation(format!("image noise: {e}")))?;
+        let mut head = PanTiltHead::new(self.l1, self.l2)?;
+        head.set_joint_positions(self.initial_joints)?;
+        let limits = Vector2::repeat(self.rate_limit);
+        let mut law = PanTiltTracking::new(self.gain)?.with_rate_limits(limits)?;
+        let mut estimator = DepthMotionEstimator::new(self.estimator_config())?;
+        let mut samples = Vec::with_capacity(self.samples);
+        let mut lost = None;
+        for k in 0..self.samples {
+            let object = positions[k];
+            let b_m_c = head.camera_pose();
+            let c_m_b = b_m_c.inverse();
+            let (point, depth_true) = match project(&c_m_b, &object) {
+                Ok(r) => r,
+                Err(_) => {
+                    let depth = (c_m_b * object).z;
+                    lost = Some((k, LostReason::BehindCamera { depth }));
+                    break;
+                }
+            };
+            if point.x.abs() > self.field_of_view || point.y.abs() > self.field_of_view {
+                lost = Some((k, LostReason::OutOfView { point }));
+                break;
+            }
+            let measured = if self.image_noise > 0.0 {
+                NormalizedPoint::new(
+                    point.x + image_noise.sample(&mut image_rng),
+                    point.y + image_noise.sample(&mut image_rng),
+                )
+            } else {
+                point
+            };
+            let estimate = match estimator.update(&b_m_c, measured) {
+                Ok(e) => e,
+                Err(e) => {
+                    lost = Some((k, LostReason::Controller(format!("estimator: {e}"))));
+                    break;
+                }
+            };
+            // The oracle's image motion: where the object's own next step moves its image
+            // with the camera still.
+            let image_motion_true = match project(&c_m_b, &(object + motions[k])) {
+                Ok((next, _)) => Vector2::new(next.x - point.x, next.y - point.y),
+                Err(_) => Vector2::zeros(),
+            };
+            let (depth_used, image_motion_used) = match condition {
+                Condition::None => (self.depth_guess, Vector2::zeros()),
+                Condition::Distance => (estimate.depth, Vector2::zeros()),
+                Condition::DistanceMotion => (estimate.depth, estimate.image_motion),
+                Condition::Oracle => (depth_true, image_motion_true),
+            };
+            let desired = match (&self.active_depth, condition.uses_estimated_depth()) {
+                (Some(a), true) if estimate.depth_sigma > a.trigger_relative_sigma * estimate.depth => {
+                    let sign = match a.dither_period {
+                        Some(n) if (k / n) % 2 == 1 => -1.0,
+                        _ => 1.0,
+                    };
+                    NormalizedPoint::new(sign * a.offset, 0.0)
+                }
+                _ => NormalizedPoint::new(0.0, 0.0),
+            };
+            law.set_desired(desired)?;
+            let q = head.joint_positions();
+            let command = match law.command(&head, &q, measured, depth_used, image_motion_used) {
+                Ok(c) => c,
+                Err(e) => {
+                    lost = Some((k, LostReason::Controller(e.to_string())));
+                    break;
+                }
+            };
+            let report = match head.step(&command.joint_rates, 1.0) {
+                Ok(r) => r,
+                Err(e) => {
+                    lost = Some((k, LostReason::Controller(e.to_string())));
+                    break;
+                }
+            };
+            let camera_twist = head.camera_jacobian_at(&q) * report.applied;
+            samples.push(Sample {
+                k,
+                joints: q,
+                joint_rates: report.applied,
+                camera_twist,
+                point,
+                measured,
+                desired,
+                depth_true,
+                depth_estimate: estimate.depth,
+                depth_sigma: estimate.depth_sigma,
+                depth_quality: estimate.depth_quality,
+                depth_used,
+                motion_true: if k == 0 { motions[0] } else { motions[k - 1] },
+                motion_estimate: estimate.motion.unwrap_or_else(Vector3::zeros),
+                image_motion_true,
+                image_motion_used,
+                object,
+            });
+        }
+        Ok(RunRecord { condition, seed, samples, lost })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn initial_joints_put_the_object_where_the_paper_shows_it() {
+        let c = TriangleConfig::paper();
+        let mut head = PanTiltHead::new(c.l1, c.l2).unwrap();
+        head.set_joint_positions(c.initial_joints).unwrap();
+        let (p, z) = project(&head.camera_pose().inverse(), &c.corners[0]).unwrap();
+        assert!((p.x + 1.90).abs() < 0.01 && (p.y + 0.75).abs() < 0.01, "{p:?}");
+        assert!(z > 0.0);
+    }
+
+    #[test]
+    fn the_path_closes_and_is_seeded() {
+        let c = TriangleConfig::paper();
+        let (p, m) = c.object_path(3);
+        assert_eq!(p.len(), 601);
+        assert_eq!(m.len(), 600);
+        // Back at the start up to the accumulated noise: 600 uniform(±0.001) steps, σ ≈ 0.014.
+        assert!((p[600] - c.corners[0]).norm() < 0.1);
+        assert!((p[200] - c.corners[1]).norm() < 0.1);
+        assert_eq!(c.object_path(3).0, p);
+        assert_ne!(c.object_path(4).0, p);
+    }
+
+    #[test]
+    fn invalid_configurations_are_refused() {
+        let mut c = TriangleConfig::paper();
+        c.gain = 2.5;
+        assert!(c.validate().is_err());
+        let mut c = TriangleConfig::paper();
+        c.estimator.window = 2;
+        assert!(c.run(Condition::None, 1).is_err());
+        let mut c = TriangleConfig::paper();
+        c.image_noise = f64::NAN;
+        assert!(c.validate().is_err());
+    }
+
+    /// A lost object is a reported outcome, not a panic or an error.
+    #[test]
+    fn a_lost_object_is_reported() {
+        let mut c = TriangleConfig::paper();
+        c.field_of_view = 1.0; // the start (x ≈ -1.9) is already outside
+        let r = c.run(Condition::Oracle, 1).unwrap();
+        assert!(matches!(r.lost, Some((0, LostReason::OutOfView { .. }))), "{:?}", r.lost);
+        assert!(r.mse().is_nan());
+    }
+
+    fn batch(noise: f64, seeds: std::ops::Range<u64>) -> Vec<[RunRecord; 4]> {
+        let mut c = TriangleConfig::paper();
+        c.image_noise = noise;
+        seeds.map(|s| CONDITIONS.map(|cond| c.run(cond, s).unwrap())).collect()
+    }
+
+    /// The paper's Table 1 shape, no image noise (seed 1).
+    #[test]
+    fn table_one_shape_without_image_noise() {
+        let runs = &batch(0.0, 1..2)[0];
+        let mse: Vec<f64> = runs.iter().map(|r| r.mse()).collect();
+        assert!(runs.iter().all(|r| r.lost.is_none()));
+        assert!(mse[0] > mse[1] && mse[1] > mse[2] && mse[2] >= mse[3], "{mse:?}");
+        for (m, paper) in mse.iter().zip([0.0877, 0.0508, 0.0298]) {
+            assert!((m / paper - 1.0).abs() <= 0.35, "{m} vs the paper's {paper}");
+        }
+        assert!(mse[2] <= 1.15 * mse[3], "distance_motion {} vs oracle {}", mse[2], mse[3]);
+    }
+
+    /// 100 seeds with image noise 0.002: nothing lost, distance_motion's median MSE within
+    /// 1.5x of the oracle's.
+    #[test]
+    fn noisy_images_over_100_seeds() {
+        let runs = batch(0.002, 1..101);
+        for r in runs.iter().flatten() {
+            assert!(r.lost.is_none(), "{} seed {} lost: {:?}", r.condition.name(), r.seed, r.lost);
+        }
+        let med = |i: usize| median(&runs.iter().map(|r| r[i].mse()).collect::<Vec<_>>());
+        assert!(med(2) <= 1.5 * med(3), "distance_motion {} vs oracle {}", med(2), med(3));
+    }
+
+    /// Depth honesty without image noise: after sample 100 the true depth lies within two
+    /// reported sigmas in at least 90% of the samples, in the conditions that use it.
+    #[test]
+    fn depth_is_honest_without_image_noise() {
+        let runs = &batch(0.0, 1..4);
+        for r in runs.iter().flatten() {
+            let share = r.depth_within_two_sigma(100);
+            assert!(share >= 0.9, "{} seed {}: {share}", r.condition.name(), r.seed);
+        }
+    }
+}
