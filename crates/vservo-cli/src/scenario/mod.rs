@@ -6,6 +6,7 @@
 //! report) by adding its file to [`BUILTINS`] and its runner to [`runners`].
 
 pub mod batch;
+pub mod triangle;
 
 use std::path::{Path, PathBuf};
 
@@ -97,11 +98,15 @@ pub struct Builtin {
 }
 
 /// Every built-in scenario, in the order `vservo run` runs them.
-pub const BUILTINS: &[Builtin] = &[];
+pub const BUILTINS: &[Builtin] = &[Builtin {
+    name: "triangle",
+    description: "pan-tilt tracking with distance and motion estimation (Firouzi & Najjaran 2010, Table 1)",
+    toml: include_str!("../../scenarios/triangle.toml"),
+}];
 
 /// Every runner.
 pub fn runners() -> Vec<&'static dyn Runner> {
-    vec![]
+    vec![&triangle::TriangleRunner]
 }
 
 /// The built-in scenario called `name`.

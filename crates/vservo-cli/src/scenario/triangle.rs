@@ -1,0 +1,550 @@
+//! The `triangle` scenario (Firouzi & Najjaran 2010, Sec. V): Table 1 and the paper's
+//! figures, over seeded batches, with and without image noise.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use nalgebra::{Point3, Vector2};
+use serde::Deserialize;
+use serde_json::json;
+use vservo::estimation::depth_motion::EstimatorStructure;
+use vservo::estimation::ImageMotionMode;
+use vservo::simulation::triangle::median;
+use vservo::simulation::{ActiveDepth, Condition, RunRecord, TriangleConfig, CONDITIONS};
+
+use crate::cmd::bench::BenchCase;
+use crate::error::{CliError, CliResult};
+use crate::plot::{line_chart, Chart, Series};
+use crate::scenario::{batch, check_range, parse_located, Figure, Metric, Outcome, RunOptions, Runner};
+
+/// The runner of `kind = "triangle"`.
+pub struct TriangleRunner;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EstimatorFile {
+    window: usize,
+    structure: String,
+    image_motion: String,
+    motion_change_sigma: f64,
+    motion_jump_sigma: f64,
+    depth_min: f64,
+    depth_max: f64,
+    max_relative_range_sigma: f64,
+    max_motion_sigma: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ActiveDepthFile {
+    enabled: bool,
+    offset: f64,
+    trigger_relative_sigma: f64,
+    dither_period: usize,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TriangleFile {
+    #[allow(dead_code)]
+    kind: String,
+    samples: usize,
+    samples_per_side: usize,
+    corners: [[f64; 3]; 3],
+    velocity_noise: f64,
+    l1: f64,
+    l2: f64,
+    initial_joints: [f64; 2],
+    gain: f64,
+    depth_guess: f64,
+    rate_limit: f64,
+    field_of_view: f64,
+    image_noise: f64,
+    estimator: EstimatorFile,
+    active_depth: ActiveDepthFile,
+}
+
+/// The typed configuration of a scenario file, ranges checked; `Some` active depth when
+/// enabled.
+fn config_from(
+    text: &str,
+    source: &str,
+    image_noise: Option<f64>,
+) -> CliResult<(TriangleConfig, Option<ActiveDepth>)> {
+    let f: TriangleFile = parse_located(text, source)?;
+    let r = |key: &str, v: f64, lo: f64, hi: f64| check_range(source, key, v, lo, hi);
+    if !(1..=100_000).contains(&f.samples) {
+        return Err(CliError::input(
+            source,
+            format!("`samples` = {} is out of range (1 to 100000)", f.samples),
+        ));
+    }
+    if !(1..=100_000).contains(&f.samples_per_side) {
+        return Err(CliError::input(source, "`samples_per_side` is out of range (1 to 100000)"));
+    }
+    if !(3..=200).contains(&f.estimator.window) {
+        return Err(CliError::input(source, "`estimator.window` is out of range (3 to 200)"));
+    }
+    for c in f.corners.iter().flatten() {
+        r("corners", *c, -1e6, 1e6)?;
+    }
+    r("velocity_noise", f.velocity_noise, 0.0, 1.0)?;
+    r("l1", f.l1, 1e-6, 1e6)?;
+    r("l2", f.l2, 1e-6, 1e6)?;
+    r("initial_joints", f.initial_joints[0], -10.0, 10.0)?;
+    r("initial_joints", f.initial_joints[1], -10.0, 10.0)?;
+    r("gain", f.gain, 1e-6, 1.999)?;
+    r("depth_guess", f.depth_guess, 1e-6, 1e6)?;
+    r("rate_limit", f.rate_limit, 1e-6, 10.0)?;
+    r("field_of_view", f.field_of_view, 1e-3, 100.0)?;
+    let noise = image_noise.unwrap_or(f.image_noise);
+    r("image_noise", noise, 0.0, 1.0)?;
+    let e = &f.estimator;
+    r("estimator.motion_change_sigma", e.motion_change_sigma, 0.0, 10.0)?;
+    r("estimator.motion_jump_sigma", e.motion_jump_sigma, 0.0, 10.0)?;
+    r("estimator.depth_min", e.depth_min, 1e-6, 1e6)?;
+    r("estimator.depth_max", e.depth_max, e.depth_min, 1e6)?;
+    r("estimator.max_relative_range_sigma", e.max_relative_range_sigma, 1e-6, 100.0)?;
+    r("estimator.max_motion_sigma", e.max_motion_sigma, 1e-9, 1e3)?;
+    let structure = match e.structure.as_str() {
+        "bearing_filter" => EstimatorStructure::BearingFilter,
+        "window_least_squares" => EstimatorStructure::WindowLeastSquares,
+        other => {
+            return Err(CliError::input(
+                source,
+                format!("`estimator.structure` = `{other}` (one of: bearing_filter, window_least_squares)"),
+            ))
+        }
+    };
+    let image_motion = match e.image_motion.as_str() {
+        "fused" => ImageMotionMode::Fused,
+        "spatial" => ImageMotionMode::Spatial,
+        "image" => ImageMotionMode::Image,
+        other => {
+            return Err(CliError::input(
+                source,
+                format!("`estimator.image_motion` = `{other}` (one of: fused, spatial, image)"),
+            ))
+        }
+    };
+    let a = &f.active_depth;
+    r("active_depth.offset", a.offset, -f.field_of_view, f.field_of_view)?;
+    r("active_depth.trigger_relative_sigma", a.trigger_relative_sigma, 1e-6, 100.0)?;
+    let active = a.enabled.then_some(ActiveDepth {
+        offset: a.offset,
+        trigger_relative_sigma: a.trigger_relative_sigma,
+        dither_period: (a.dither_period > 0).then_some(a.dither_period),
+    });
+    let mut c = TriangleConfig::paper();
+    c.samples = f.samples;
+    c.samples_per_side = f.samples_per_side;
+    c.corners = f.corners.map(|p| Point3::new(p[0], p[1], p[2]));
+    c.velocity_noise = f.velocity_noise;
+    c.l1 = f.l1;
+    c.l2 = f.l2;
+    c.initial_joints = Vector2::new(f.initial_joints[0], f.initial_joints[1]);
+    c.gain = f.gain;
+    c.depth_guess = f.depth_guess;
+    c.rate_limit = f.rate_limit;
+    c.field_of_view = f.field_of_view;
+    c.image_noise = noise;
+    c.estimator.window = e.window;
+    c.estimator.structure = structure;
+    c.estimator.image_motion = image_motion;
+    c.estimator.motion_change_sigma = e.motion_change_sigma;
+    c.estimator.motion_jump_sigma = e.motion_jump_sigma;
+    c.estimator.depth_min = e.depth_min;
+    c.estimator.depth_max = e.depth_max;
+    c.estimator.max_relative_range_sigma = e.max_relative_range_sigma;
+    c.estimator.max_motion_sigma = e.max_motion_sigma;
+    c.validate().map_err(|err| CliError::input(source, err))?;
+    Ok((c, active))
+}
+
+/// One row of the results: a condition's runs.
+struct ConditionRuns {
+    name: String,
+    paper: Option<f64>,
+    runs: Vec<RunRecord>,
+}
+
+impl ConditionRuns {
+    fn mse(&self) -> Vec<f64> {
+        self.runs.iter().map(RunRecord::mse).collect()
+    }
+    fn kept(&self) -> Vec<f64> {
+        self.mse().into_iter().filter(|m| m.is_finite()).collect()
+    }
+    fn lost(&self) -> usize {
+        self.runs.iter().filter(|r| r.lost.is_some()).count()
+    }
+    fn depth_rel_error_median(&self) -> f64 {
+        let all: Vec<f64> = self.runs.iter().flat_map(|r| r.depth_relative_errors(100)).collect();
+        median(&all)
+    }
+    fn depth_within_2sigma(&self) -> f64 {
+        let (mut inside, mut n) = (0usize, 0usize);
+        for r in &self.runs {
+            for s in r.samples.iter().skip(100) {
+                n += 1;
+                if (s.depth_estimate - s.depth_true).abs() <= 2.0 * s.depth_sigma {
+                    inside += 1;
+                }
+            }
+        }
+        if n == 0 {
+            f64::NAN
+        } else {
+            inside as f64 / n as f64
+        }
+    }
+}
+
+impl Runner for TriangleRunner {
+    fn kind(&self) -> &'static str {
+        "triangle"
+    }
+
+    fn run(&self, name: &str, text: &str, source: &str, options: &RunOptions) -> CliResult<Outcome> {
+        let (config, active) = config_from(text, source, options.image_noise)?;
+        // Quick: the same runs (the numbers do not change), fewer seeds and one figure.
+        let runs = if options.quick { options.runs.min(4) } else { options.runs };
+        let mut active_config = config.clone();
+        active_config.active_depth = active;
+        let per_seed = batch::run_seeds(runs, options.seed, options.progress, name, |seed| {
+            let mut out: Vec<RunRecord> = Vec::with_capacity(5);
+            for c in CONDITIONS {
+                out.push(config.run(c, seed)?);
+            }
+            if active.is_some() {
+                out.push(active_config.run(Condition::DistanceMotion, seed)?);
+            }
+            Ok(out)
+        })?;
+        let mut conditions: Vec<ConditionRuns> = CONDITIONS
+            .iter()
+            .map(|c| ConditionRuns { name: c.name().to_string(), paper: c.paper_mse(), runs: Vec::new() })
+            .collect();
+        if active.is_some() {
+            conditions.push(ConditionRuns {
+                name: "distance_motion_active".into(),
+                paper: None,
+                runs: Vec::new(),
+            });
+        }
+        for seed_runs in per_seed {
+            for (i, r) in seed_runs.into_iter().enumerate() {
+                conditions[i].runs.push(r);
+            }
+        }
+
+        let dir = &options.out_dir;
+        let mut files = Vec::new();
+        for c in &conditions {
+            let file = format!("{}.csv", c.name);
+            write_csv(&dir.join(&file), &c.runs[0])?;
+            files.push(file);
+        }
+        let figures = write_figures(dir, &conditions, options.quick)?;
+        files.push("summary.json".into());
+
+        let none_median = median(&conditions[0].kept());
+        let oracle_median = median(&conditions[3].kept());
+        let mut metrics = Vec::new();
+        for c in &conditions {
+            let m = median(&c.kept());
+            let paper = c.paper.map(|p| format!("{p}"));
+            metrics.push(Metric::new(
+                format!("MSE {} (median of {runs})", c.name),
+                m,
+                paper.as_deref(),
+                "normalized²",
+            ));
+        }
+        for c in &conditions {
+            if let Some((_, p90, max)) = batch::quantiles(&c.kept()) {
+                metrics.push(Metric::new(
+                    format!("MSE {} 90th percentile", c.name),
+                    p90,
+                    None,
+                    "normalized²",
+                ));
+                metrics.push(Metric::new(format!("MSE {} max", c.name), max, None, "normalized²"));
+            }
+        }
+        let paper_ratio = [1.0, 0.58, 0.34];
+        for (i, c) in conditions.iter().enumerate().skip(1) {
+            let ratio = median(&c.kept()) / none_median;
+            let paper = paper_ratio.get(i).map(|p| format!("{p}"));
+            metrics.push(Metric::new(format!("ratio {} / none", c.name), ratio, paper.as_deref(), ""));
+        }
+        metrics.push(Metric::new(
+            "ratio distance_motion / oracle",
+            median(&conditions[2].kept()) / oracle_median,
+            None,
+            "",
+        ));
+        for c in &conditions {
+            metrics.push(Metric::new(format!("lost runs {}", c.name), c.lost() as f64, None, "runs"));
+        }
+        for c in &conditions {
+            metrics.push(Metric::new(
+                format!("depth rel. error median {} (k >= 100)", c.name),
+                c.depth_rel_error_median(),
+                None,
+                "",
+            ));
+            metrics.push(Metric::new(
+                format!("depth within 2σ {} (k >= 100)", c.name),
+                c.depth_within_2sigma(),
+                None,
+                "share",
+            ));
+        }
+
+        let summary = json!({
+            "scenario": "triangle",
+            "runs": runs,
+            "seed": options.seed,
+            "image_noise": config.image_noise,
+            "conditions": conditions.iter().map(|c| json!({
+                "name": c.name,
+                "mse": c.mse().iter().map(|m| if m.is_finite() { json!(m) } else { json!(null) }).collect::<Vec<_>>(),
+                "mse_median": finite_or_null(median(&c.kept())),
+                "paper_mse": c.paper,
+                "lost": c.lost(),
+                "depth_rel_error_median": finite_or_null(c.depth_rel_error_median()),
+                "depth_within_2sigma": finite_or_null(c.depth_within_2sigma()),
+            })).collect::<Vec<_>>(),
+        });
+        Ok(Outcome {
+            name: name.to_string(),
+            title: "pan-tilt tracking with distance and motion estimation (Firouzi & Najjaran 2010, Table 1)"
+                .into(),
+            metrics,
+            figures,
+            files,
+            summary,
+        })
+    }
+}
+
+fn finite_or_null(x: f64) -> serde_json::Value {
+    if x.is_finite() {
+        json!(x)
+    } else {
+        serde_json::Value::Null
+    }
+}
+
+fn write_csv(path: &Path, run: &RunRecord) -> CliResult<()> {
+    let mut s = String::from(
+        "k,q1,q2,q1_rate,q2_rate,vx,vy,vz,wx,wy,wz,x,y,x_measured,y_measured,x_desired,y_desired,\
+         depth_true,depth_estimate,depth_sigma,depth_quality,depth_used,\
+         motion_true_x,motion_true_y,motion_true_z,motion_est_x,motion_est_y,motion_est_z,\
+         image_motion_true_x,image_motion_true_y,image_motion_used_x,image_motion_used_y,\
+         object_x,object_y,object_z\n",
+    );
+    for p in &run.samples {
+        let v = p.camera_twist;
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            p.k,
+            p.joints[0],
+            p.joints[1],
+            p.joint_rates[0],
+            p.joint_rates[1],
+            v[0],
+            v[1],
+            v[2],
+            v[3],
+            v[4],
+            v[5],
+            p.point.x,
+            p.point.y,
+            p.measured.x,
+            p.measured.y,
+            p.desired.x,
+            p.desired.y,
+            p.depth_true,
+            p.depth_estimate,
+            p.depth_sigma,
+            p.depth_quality.name(),
+            p.depth_used,
+            p.motion_true[0],
+            p.motion_true[1],
+            p.motion_true[2],
+            p.motion_estimate[0],
+            p.motion_estimate[1],
+            p.motion_estimate[2],
+            p.image_motion_true[0],
+            p.image_motion_true[1],
+            p.image_motion_used[0],
+            p.image_motion_used[1],
+            p.object.x,
+            p.object.y,
+            p.object.z
+        );
+    }
+    std::fs::write(path, s).map_err(|e| CliError::io(path, e))
+}
+
+fn series_k(run: &RunRecord, label: &str, f: impl Fn(&vservo::simulation::Sample) -> f64) -> Series {
+    Series::line(label, run.samples.iter().map(|s| (s.k as f64, f(s))).collect())
+}
+
+fn chart<'a>(title: &'a str, y: &'a str) -> Chart<'a> {
+    Chart { title, x_label: "sample", y_label: y, equal_axes: false, y_down: false }
+}
+
+fn write_figures(dir: &Path, conditions: &[ConditionRuns], quick: bool) -> CliResult<Vec<Figure>> {
+    let mut figures = Vec::new();
+    let mut add = |stem: &str, caption: &str, c: &Chart, series: Vec<Series>| -> CliResult<()> {
+        line_chart(dir, stem, c, &series)?;
+        figures.push(Figure { file: format!("{stem}.png"), caption: caption.into() });
+        Ok(())
+    };
+    // Fig. 10: the image-plane path of the three conditions (and the oracle).
+    let paths: Vec<Series> = conditions
+        .iter()
+        .take(4)
+        .map(|c| {
+            Series::line(c.name.clone(), c.runs[0].samples.iter().map(|s| (s.point.x, s.point.y)).collect())
+        })
+        .collect();
+    add(
+        "image_path",
+        "Image-plane path of the object, each condition (paper Fig. 10)",
+        &Chart { title: "image-plane path", x_label: "x", y_label: "y", equal_axes: true, y_down: true },
+        paths,
+    )?;
+    if quick {
+        return Ok(figures);
+    }
+    let dm = &conditions[2].runs[0];
+    add(
+        "object_trajectory",
+        "Object trajectory in the base frame, side (y, z) and top (y, x) projections (paper Fig. 3)",
+        &Chart {
+            title: "object trajectory (projections)",
+            x_label: "y",
+            y_label: "z / x",
+            equal_axes: true,
+            y_down: false,
+        },
+        vec![
+            Series::line("z against y", dm.samples.iter().map(|s| (s.object.y, s.object.z)).collect()),
+            Series::line("x against y", dm.samples.iter().map(|s| (s.object.y, s.object.x)).collect()),
+        ],
+    )?;
+    add(
+        "object_velocity",
+        "True (solid) and estimated (dashed) object velocity, distance_motion (paper Figs. 4-5)",
+        &chart("object velocity", "length/sample"),
+        vec![
+            series_k(dm, "true vx", |s| s.motion_true[0]),
+            series_k(dm, "true vy", |s| s.motion_true[1]),
+            series_k(dm, "true vz", |s| s.motion_true[2]),
+            Series::dashed(
+                "est. vx",
+                dm.samples.iter().map(|s| (s.k as f64, s.motion_estimate[0])).collect(),
+            ),
+            Series::dashed(
+                "est. vy",
+                dm.samples.iter().map(|s| (s.k as f64, s.motion_estimate[1])).collect(),
+            ),
+            Series::dashed(
+                "est. vz",
+                dm.samples.iter().map(|s| (s.k as f64, s.motion_estimate[2])).collect(),
+            ),
+        ],
+    )?;
+    add(
+        "distance",
+        "True and estimated distance with ±2σ, distance_motion (paper Fig. 6)",
+        &chart("object distance", "length"),
+        vec![
+            series_k(dm, "true Z", |s| s.depth_true),
+            series_k(dm, "estimated Z", |s| s.depth_estimate),
+            Series::dashed(
+                "Ẑ + 2σ",
+                dm.samples.iter().map(|s| (s.k as f64, s.depth_estimate + 2.0 * s.depth_sigma)).collect(),
+            ),
+            Series::dashed(
+                "Ẑ - 2σ",
+                dm.samples.iter().map(|s| (s.k as f64, s.depth_estimate - 2.0 * s.depth_sigma)).collect(),
+            ),
+        ],
+    )?;
+    add(
+        "camera_velocity",
+        "Camera linear and angular velocity, distance_motion (paper Fig. 7)",
+        &chart("camera velocity", "per sample"),
+        ["vx", "vy", "vz", "wx", "wy", "wz"]
+            .iter()
+            .enumerate()
+            .map(|(i, l)| series_k(dm, l, |s| s.camera_twist[i]))
+            .collect(),
+    )?;
+    add(
+        "joint_rates",
+        "Joint rates, distance_motion (paper Fig. 8)",
+        &chart("joint rates", "rad/sample"),
+        vec![series_k(dm, "q1'", |s| s.joint_rates[0]), series_k(dm, "q2'", |s| s.joint_rates[1])],
+    )?;
+    add(
+        "joint_angles",
+        "Joint angles, distance_motion (paper Fig. 9)",
+        &chart("joint angles", "degree"),
+        vec![
+            series_k(dm, "q1", |s| s.joints[0].to_degrees()),
+            series_k(dm, "q2", |s| s.joints[1].to_degrees()),
+        ],
+    )?;
+    Ok(figures)
+}
+
+/// `vservo bench` cases: `loop/triangle/run` times one whole 600-sample run of
+/// distance_motion (estimator + control law + head), single-threaded.
+pub fn bench_cases() -> Vec<BenchCase> {
+    let config = TriangleConfig::paper();
+    vec![BenchCase::new("loop/triangle/run", move || {
+        let r = config.run(Condition::DistanceMotion, 1).expect("the paper's configuration is valid");
+        std::hint::black_box(r.samples.len());
+    })]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BUILTIN: &str = include_str!("../../scenarios/triangle.toml");
+
+    #[test]
+    fn the_builtin_file_is_the_papers_scenario() {
+        let (c, active) = config_from(BUILTIN, "triangle.toml", None).unwrap();
+        let paper = TriangleConfig::paper();
+        assert_eq!(c.samples, paper.samples);
+        assert_eq!(c.corners, paper.corners);
+        assert_eq!(c.initial_joints, paper.initial_joints);
+        assert_eq!(c.estimator, paper.estimator);
+        assert_eq!(
+            (c.gain, c.l1, c.l2, c.velocity_noise),
+            (paper.gain, paper.l1, paper.l2, paper.velocity_noise)
+        );
+        assert!(active.is_some());
+    }
+
+    #[test]
+    fn bad_files_name_the_key() {
+        let bad = BUILTIN.replace("gain = 0.15", "gain = 3.0");
+        let e = config_from(&bad, "t.toml", None).unwrap_err().to_string();
+        assert!(e.contains("gain"), "{e}");
+        let bad = BUILTIN.replace("gain = 0.15", "gain = 0.15\ngian = 1.0");
+        let e = config_from(&bad, "t.toml", None).unwrap_err().to_string();
+        assert!(e.contains("line") && e.contains("gian"), "{e}");
+        let bad = BUILTIN.replace("structure = \"bearing_filter\"", "structure = \"magic\"");
+        assert!(config_from(&bad, "t.toml", None).is_err());
+    }
+}
