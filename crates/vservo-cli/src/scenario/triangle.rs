@@ -32,6 +32,7 @@ struct EstimatorFile {
     depth_max: f64,
     max_relative_range_sigma: f64,
     max_motion_sigma: f64,
+    hold_unobservable_depth: bool,
 }
 
 #[derive(Debug, Deserialize)]
@@ -157,6 +158,7 @@ fn config_from(
     c.estimator.depth_max = e.depth_max;
     c.estimator.max_relative_range_sigma = e.max_relative_range_sigma;
     c.estimator.max_motion_sigma = e.max_motion_sigma;
+    c.estimator.hold_unobservable_depth = e.hold_unobservable_depth;
     c.validate().map_err(|err| CliError::input(source, err))?;
     Ok((c, active))
 }

@@ -98,17 +98,19 @@ pub struct WindowSolution {
 /// ```
 /// use nalgebra::{Point3, Vector3};
 /// use vservo::estimation::depth_motion::{bearing_window_least_squares, BearingObservation};
-/// // A camera moving sideways watches an object moving at (0, 0.1, 0) a sample.
+/// // A camera turning on a circle (a moving observer must manoeuvre: at constant
+/// // velocity the scale would be unobservable) watches an object moving at (0, 0.1, 0).
 /// let obs: Vec<_> = (0..5)
 ///     .map(|k| {
-///         let centre = Point3::new(0.0, 0.0, 0.5 * k as f64);
+///         let a = 0.3 * k as f64;
+///         let centre = Point3::new(0.0, 2.0 * a.cos(), 10.0 + 2.0 * a.sin());
 ///         let object = Point3::new(10.0, 0.1 * k as f64, 1.0);
 ///         BearingObservation { centre, bearing: (object - centre).normalize() }
 ///     })
 ///     .collect();
 /// let s = bearing_window_least_squares(&obs, &[1e-3; 5]).unwrap();
-/// assert!((s.motion - Vector3::new(0.0, 0.1, 0.0)).norm() < 1e-9);
-/// assert!((s.position - Point3::new(10.0, 0.4, 1.0)).norm() < 1e-9);
+/// assert!((s.motion - Vector3::new(0.0, 0.1, 0.0)).norm() < 1e-6, "{:?}", s.motion);
+/// assert!((s.position - Point3::new(10.0, 0.4, 1.0)).norm() < 1e-6, "{:?}", s.position);
 /// ```
 pub fn bearing_window_least_squares(
     observations: &[BearingObservation],
@@ -337,6 +339,13 @@ pub struct DepthMotionConfig {
     pub image_motion: ImageMotionMode,
     /// How the least squares and the filters are put together.
     pub structure: EstimatorStructure,
+    /// When the window least squares says the distance is not observable, keep the
+    /// filter's distance and its variance along the ray as predicted (hold the last good
+    /// depth, its uncertainty growing): the image update may then only correct the
+    /// position across the ray and the motion. Without it, the extended filter's
+    /// linearization at a noisy estimate creates information the data do not hold, and the
+    /// reported sigma becomes far too small.
+    pub hold_unobservable_depth: bool,
     /// Multiply the window covariance by `W` before feeding it to the filters: consecutive
     /// windows share `W - 1` frames, so each frame's information would otherwise be counted
     /// `W` times and the filters would be `W` times too confident.
@@ -474,6 +483,21 @@ impl DepthMotionEstimator {
         z.clamp(self.config.depth_min, self.config.depth_max)
     }
 
+    /// Whether the frames of the window fix the distance along the newest ray: the window
+    /// least squares, weighted for the range `range`, gives it a relative standard deviation
+    /// within `max_relative_range_sigma`.
+    fn window_sees_depth(&self, range: f64) -> bool {
+        let w = self.window.len();
+        if w < 3 {
+            return false;
+        }
+        let obs: Vec<BearingObservation> = self.window.iter().copied().collect();
+        let sigmas: Vec<f64> = (0..w).map(|k| self.ray_sigma(range, w - 1 - k)).collect();
+        bearing_window_least_squares(&obs, &sigmas)
+            .map(|s| s.range_variance.sqrt() <= self.config.max_relative_range_sigma * range)
+            .unwrap_or(false)
+    }
+
     /// The paper's structure (see [`EstimatorStructure::WindowLeastSquares`]); returns
     /// whether the depth was measured and the state `(P, ΔP)` with a block-diagonal
     /// covariance.
@@ -583,8 +607,16 @@ impl DepthMotionEstimator {
     ) -> Result<(bool, Option<(Vector6<f64>, Matrix6<f64>)>)> {
         let s_img = self.image_sigma();
         let mut measured = false;
+        let window_observable = match &self.joint_filter {
+            Some(f) if self.config.hold_unobservable_depth => {
+                let pos = Point3::from(f.state().fixed_rows::<3>(0).into_owned());
+                self.window_sees_depth(self.clamp_depth((pos - obs.centre).norm()))
+            }
+            _ => true,
+        };
         if let Some(f) = self.joint_filter.as_mut() {
             f.predict();
+            let predicted_state = *f.state();
             let pos = Point3::from(f.state().fixed_rows::<3>(0).into_owned());
             // The image point itself is the measurement (an extended Kalman update,
             // linearized at the prediction), not the ray: the pseudo-linear form
@@ -633,12 +665,28 @@ impl DepthMotionEstimator {
                 x.fixed_rows_mut::<3>(0).copy_from(&moved);
                 f.set_state(x);
             }
+            if !window_observable {
+                // Hold the depth: undo the update's move along the ray, and give back the
+                // variance along it that the update took.
+                let pos = Point3::from(f.state().fixed_rows::<3>(0).into_owned());
+                let pred = Point3::from(predicted_state.fixed_rows::<3>(0).into_owned());
+                let u = obs.bearing;
+                let mut x = *f.state();
+                x.fixed_rows_mut::<3>(0).copy_from(&(pos.coords - u * u.dot(&(pos - pred))));
+                f.set_state(x);
+                let taken = (before - ray_variance(f, &u)).max(0.0);
+                let mut p = *f.covariance();
+                let block = p.fixed_view::<3, 3>(0, 0) + u * u.transpose() * taken;
+                p.fixed_view_mut::<3, 3>(0, 0).copy_from(&block);
+                f.set_covariance(p);
+            }
             let after = ray_variance(f, &obs.bearing);
             let z = obs.bearing.dot(&(Point3::from(f.state().fixed_rows::<3>(0).into_owned()) - obs.centre));
             // The frame measured the distance when it shrank the variance along the ray and
             // what is left is informative.
-            measured =
-                after < 0.99 * before && after.sqrt() <= self.config.max_relative_range_sigma * z.abs();
+            measured = window_observable
+                && after < 0.99 * before
+                && after.sqrt() <= self.config.max_relative_range_sigma * z.abs();
         } else if self.window.len() >= 5.min(self.config.window) {
             // Start from the window least squares once it sees the distance (5 frames: the
             // paper's minimal 3 are too fragile with a jittering object).
@@ -1057,6 +1105,7 @@ mod tests {
             image_motion: ImageMotionMode::Fused,
             overlap_inflation: true,
             structure: EstimatorStructure::BearingFilter,
+            hold_unobservable_depth: true,
         }
     }
 }

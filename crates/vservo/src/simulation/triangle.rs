@@ -153,6 +153,10 @@ impl TriangleConfig {
                 image_motion: crate::estimation::ImageMotionMode::Fused,
                 overlap_inflation: true,
                 structure: crate::estimation::depth_motion::EstimatorStructure::BearingFilter,
+                // Measured, not assumed: holding the depth when the window cannot see it
+                // made the no-noise coverage worse (0.974 vs 0.994 for distance_motion,
+                // seed 1) and did not help with image noise (0.224 either way, 100 seeds).
+                hold_unobservable_depth: false,
             },
             active_depth: None,
         }
