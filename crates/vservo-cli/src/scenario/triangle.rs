@@ -470,11 +470,11 @@ fn write_figures(dir: &Path, conditions: &[ConditionRuns], quick: bool) -> CliRe
             series_k(dm, "true Z", |s| s.depth_true),
             series_k(dm, "estimated Z", |s| s.depth_estimate),
             Series::dashed(
-                "Ẑ + 2σ",
+                "estimate + 2σ",
                 dm.samples.iter().map(|s| (s.k as f64, s.depth_estimate + 2.0 * s.depth_sigma)).collect(),
             ),
             Series::dashed(
-                "Ẑ - 2σ",
+                "estimate - 2σ",
                 dm.samples.iter().map(|s| (s.k as f64, s.depth_estimate - 2.0 * s.depth_sigma)).collect(),
             ),
         ],

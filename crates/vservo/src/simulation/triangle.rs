@@ -53,9 +53,10 @@ impl Condition {
     }
 }
 
-/// Active depth perception: when the depth is poorly known, move the set point off the
-/// image centre so that the bearing rays stop passing through the tilt-axis point and the
-/// distance becomes observable again.
+/// Active depth perception: when the depth is poorly known and the object is tracked (within
+/// twice the offset of the centre), move the set point off the image centre so that the
+/// bearing rays stop passing through the tilt-axis point and the distance becomes observable
+/// again.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ActiveDepth {
     /// Offset of the set point from the centre (normalized units), along `x`.
@@ -448,7 +449,13 @@ impl TriangleConfig {
                 Condition::Oracle => (depth_true, image_motion_true),
             };
             let desired = match (&self.active_depth, condition.uses_estimated_depth()) {
-                (Some(a), true) if estimate.depth_sigma > a.trigger_relative_sigma * estimate.depth => {
+                // Only once tracking is good (the object within twice the offset of the
+                // centre): the depth fades because tracking is good, and an offset during
+                // the initial transient would only change how hard the head is driven.
+                (Some(a), true)
+                    if estimate.depth_sigma > a.trigger_relative_sigma * estimate.depth
+                        && measured.x.hypot(measured.y) < 2.0 * a.offset.abs() =>
+                {
                     let sign = match a.dither_period {
                         Some(n) if (k / n) % 2 == 1 => -1.0,
                         _ => 1.0,
@@ -588,5 +595,31 @@ mod tests {
             let share = r.depth_within_two_sigma(100);
             assert!(share >= 0.9, "{} seed {}: {share}", r.condition.name(), r.seed);
         }
+    }
+
+    /// Active depth (a dithered set point, ±0.1 every 10 samples while σ_Z/Z > 2%) makes
+    /// the depth observable again under image noise: over 100 noisy seeds the true depth
+    /// lies within two reported sigmas in at least 90% of the samples after 100, and the
+    /// price in MSE stays within 1.5x of the oracle.
+    #[test]
+    fn dithered_active_depth_is_honest_under_image_noise() {
+        let mut c = TriangleConfig::paper();
+        c.image_noise = 0.002;
+        c.active_depth =
+            Some(ActiveDepth { offset: 0.1, trigger_relative_sigma: 0.02, dither_period: Some(10) });
+        let (mut inside, mut n, mut mse) = (0usize, 0usize, Vec::new());
+        for seed in 1..101 {
+            let r = c.run(Condition::DistanceMotion, seed).unwrap();
+            assert!(r.lost.is_none());
+            mse.push(r.mse());
+            for s in r.samples.iter().skip(100) {
+                n += 1;
+                inside += usize::from((s.depth_estimate - s.depth_true).abs() <= 2.0 * s.depth_sigma);
+            }
+        }
+        let share = inside as f64 / n as f64;
+        assert!(share >= 0.9, "within 2σ: {share}");
+        let oracle: Vec<f64> = (1..101).map(|s| c.run(Condition::Oracle, s).unwrap().mse()).collect();
+        assert!(median(&mse) <= 1.5 * median(&oracle), "{} vs {}", median(&mse), median(&oracle));
     }
 }
