@@ -9,14 +9,17 @@
 //! - [`feature`]: visual features and their interaction matrices;
 //! - [`robot`]: the robots carrying the camera (pan-tilt head, free camera);
 //! - [`estimation`]: Kalman filters and the papers' estimators;
+//! - [`image`]: gray-level images in memory;
 //! - [`servo`]: the image-based servo task (stacked features, interaction matrix choices, gains);
-//! - [`image`]: gray-level images in memory.
+//! - [`control`]: control laws (pan-tilt point tracking);
+//! - [`simulation`]: seeded simulated experiments (the paper's `triangle`).
 //!
 //! Errors are values ([`Error`]): bad input returns an error, never a panic.
 
 #![warn(missing_docs)]
 
 pub mod camera;
+pub mod control;
 pub mod error;
 pub mod estimation;
 pub mod feature;
@@ -24,5 +27,6 @@ pub mod image;
 pub mod pose;
 pub mod robot;
 pub mod servo;
+pub mod simulation;
 
 pub use error::{Error, Result};

@@ -31,7 +31,7 @@ type Group = (&'static str, fn() -> Vec<BenchCase>);
 pub fn cases(filter: Option<&str>) -> Vec<BenchCase> {
     let groups: Vec<Group> = vec![
         ("loop/visp-four-points", crate::scenario::servo_points::bench_cases),
-        // more groups
+        ("loop/triangle", crate::scenario::triangle::bench_cases),
     ];
     let mut out = Vec::new();
     for (prefix, make) in groups {
