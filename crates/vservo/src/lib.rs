@@ -9,7 +9,8 @@
 //! - [`feature`]: visual features and their interaction matrices;
 //! - [`robot`]: the robots carrying the camera (pan-tilt head, free camera);
 //! - [`estimation`]: Kalman filters and the papers' estimators;
-//! - [`image`]: gray-level images in memory.
+//! - [`image`]: gray-level images in memory;
+//! - [`render`]: images of textured planes seen by the camera.
 //!
 //! Errors are values ([`Error`]): bad input returns an error, never a panic.
 
@@ -21,6 +22,7 @@ pub mod estimation;
 pub mod feature;
 pub mod image;
 pub mod pose;
+pub mod render;
 pub mod robot;
 
 pub use error::{Error, Result};

@@ -1,0 +1,382 @@
+//! The renderer: the 8-bit gray image a pinhole camera takes of a [`Scene`].
+//!
+//! # Per pixel
+//!
+//! The ray through the centre of pixel `(u, v)` (integers, as in [`crate::camera`]) meets the
+//! plane of patch `p` where the plane-induced homography says. With `c_m_p = (R, t)`, `r1`,
+//! `r2` the first two columns of `R`, `K` the intrinsic matrix and `A` the patch-to-texel map
+//! of [`super::scene`]:
+//!
+//! ```text
+//! G = K [r1 r2 t],   M = A G⁻¹,   (a0, a1, a2) = M (u, v, 1)
+//! s = a0 / a2,   t = a1 / a2,   Z = 1 / a2
+//! ```
+//!
+//! (`G (X, Y, 1) = Z (u, v, 1)` for a plane point seen at depth `Z`). A patch is hit when
+//! `a2 > 0` (in front of the camera) and, for a rectangle, `(s, t)` is inside
+//! `[-0.5, W-0.5] × [-0.5, H-0.5]`; the nearest hit (largest `a2`) wins. A patch whose plane
+//! contains the optical centre (`G` singular) is seen edge-on and covers no pixel.
+//!
+//! # Filtering: trilinear mipmapping with the footprint from ray differentials
+//!
+//! The texture-coordinate Jacobian of the pixel, exact from the homography,
+//!
+//! ```text
+//! ∂s/∂u = (M00 - s M20) / a2,  ∂s/∂v = (M01 - s M21) / a2,
+//! ∂t/∂u = (M10 - t M20) / a2,  ∂t/∂v = (M11 - t M21) / a2,
+//! ```
+//!
+//! gives the pixel's footprint `ρ = max(|∂(s,t)/∂u|, |∂(s,t)/∂v|)` in texels and the level of
+//! detail `λ = log2 ρ`. The sample blends the bilinear samples of mipmap levels `⌊λ⌋` and
+//! `⌊λ⌋ + 1` ([`Texture::sample_trilinear`]); when the texture is magnified (`ρ ≤ 1`) that is
+//! plain bilinear interpolation of the source.
+//!
+//! Why mipmaps and not supersampling: the cost is a fixed 8 texel reads a pixel whatever the
+//! minification (supersampling needs `ρ²` samples a pixel to stop aliasing, so a receding
+//! plane would get ever slower, or alias again past its sample count); the box pyramid keeps
+//! the mean gray level exactly, so a minified texture does not shimmer; and magnified
+//! textures, the usual case in servoing close to a target, stay exactly bilinear, which keeps
+//! the geometry checks sharp. The price: the isotropic footprint (the larger axis) blurs a
+//! plane seen at a grazing angle more than needed along its short axis.
+//!
+//! The silhouette of a rectangle is point-sampled (no edge antialiasing): a pixel belongs
+//! to the patch its centre's ray hits.
+
+use nalgebra::{Isometry3, Matrix3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::camera::CameraIntrinsics;
+use crate::error::{finite, Error, Result};
+use crate::image::{GrayImage, GrayImageF32, Image};
+
+use super::scene::{check_pose, Extent, Scene};
+use super::texture::Addressing;
+
+/// How textures are filtered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TextureFilter {
+    /// Trilinear mipmapping, footprint from the ray differentials (the default).
+    #[default]
+    Trilinear,
+    /// Bilinear interpolation of the source only: aliases when minified. For comparisons.
+    Bilinear,
+}
+
+/// Settings of a [`Renderer`], checked by [`Renderer::new`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RenderSettings {
+    /// Gray level (0-255) of pixels whose ray hits no patch.
+    pub background: f64,
+    /// Standard deviation of the additive Gaussian sensor noise, in gray levels (0: none).
+    pub noise_sigma: f64,
+    /// Seed of the noise (ChaCha8); each frame continues the stream, see [`Renderer::reseed`].
+    pub noise_seed: u64,
+    /// Texture filtering.
+    pub filter: TextureFilter,
+    /// Whether to fill the per-pixel depth buffer ([`Renderer::depth`]).
+    pub depth: bool,
+    /// Whether to fill the per-pixel patch-label buffer ([`Renderer::labels`]).
+    pub labels: bool,
+}
+
+impl Default for RenderSettings {
+    /// Background 0, no noise, seed 0, trilinear, no depth, no labels.
+    fn default() -> Self {
+        Self {
+            background: 0.0,
+            noise_sigma: 0.0,
+            noise_seed: 0,
+            filter: TextureFilter::Trilinear,
+            depth: false,
+            labels: false,
+        }
+    }
+}
+
+/// What a frame contained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameInfo {
+    /// Number of pixels whose ray hit a patch (0: the image is all background).
+    pub covered_pixels: usize,
+}
+
+/// Per-frame geometry of one patch: its pixel-to-texel homography.
+#[derive(Debug, Clone, Copy)]
+struct PatchView {
+    patch: usize,
+    m: [f64; 9],
+    s_max: f64,
+    t_max: f64,
+    infinite: bool,
+    addressing: Addressing,
+    /// `M (0, v, 1)` for the current row.
+    row: [f64; 3],
+}
+
+/// Renders scenes into buffers it owns and reuses: no allocation per frame once the scene's
+/// patch count has been seen.
+///
+/// ```
+/// use std::sync::Arc;
+/// use nalgebra::Isometry3;
+/// use vservo::camera::CameraIntrinsics;
+/// use vservo::render::{Patch, RenderSettings, Renderer, Scene, Texture};
+/// let tex = Arc::new(Texture::noise(1, 128, 2.0, 40.0).unwrap());
+/// let mut scene = Scene::new();
+/// scene.push(Patch::infinite_plane(tex, 1.0, 1.0, Isometry3::translation(0.0, 0.0, 2.0)).unwrap());
+/// let cam = CameraIntrinsics::centred(300.0, 128, 96).unwrap();
+/// let settings = RenderSettings { depth: true, ..RenderSettings::default() };
+/// let mut renderer = Renderer::new(cam, settings).unwrap();
+/// let w_m_c = Isometry3::identity(); // camera at the world origin, looking along +z
+/// let info = renderer.render(&scene, &w_m_c, 0.0).unwrap();
+/// assert_eq!(info.covered_pixels, 128 * 96);
+/// assert_eq!(renderer.depth().unwrap().at(64, 48), 2.0);
+/// assert_eq!(renderer.image().dimensions(), (128, 96));
+/// ```
+#[derive(Debug, Clone)]
+pub struct Renderer {
+    intrinsics: CameraIntrinsics,
+    settings: RenderSettings,
+    image: GrayImage,
+    depth: Option<GrayImageF32>,
+    labels: Option<Image<u16>>,
+    views: Vec<PatchView>,
+    rng: ChaCha8Rng,
+}
+
+impl Renderer {
+    /// A renderer for a camera and settings. Refuses a background outside 0-255 and a
+    /// negative or non-finite noise level.
+    pub fn new(intrinsics: CameraIntrinsics, settings: RenderSettings) -> Result<Self> {
+        let bg = finite("background gray level", settings.background)?;
+        if !(0.0..=255.0).contains(&bg) {
+            return Err(Error::InvalidParameter {
+                name: "background gray level",
+                value: bg,
+                allowed: "0 to 255",
+            });
+        }
+        let sigma = finite("noise sigma", settings.noise_sigma)?;
+        if sigma < 0.0 {
+            return Err(Error::InvalidParameter {
+                name: "noise sigma",
+                value: sigma,
+                allowed: ">= 0 gray levels",
+            });
+        }
+        let (w, h) = (intrinsics.width() as usize, intrinsics.height() as usize);
+        Ok(Self {
+            intrinsics,
+            settings,
+            image: GrayImage::new(w, h),
+            depth: settings.depth.then(|| GrayImageF32::new(w, h)),
+            labels: settings.labels.then(|| Image::new(w, h)),
+            views: Vec::new(),
+            rng: ChaCha8Rng::seed_from_u64(settings.noise_seed),
+        })
+    }
+
+    /// The camera.
+    pub fn intrinsics(&self) -> &CameraIntrinsics {
+        &self.intrinsics
+    }
+    /// The settings.
+    pub fn settings(&self) -> &RenderSettings {
+        &self.settings
+    }
+    /// Restarts the noise stream from `seed` (e.g. one seed a frame for reproducible frames).
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+    }
+    /// The last rendered image.
+    pub fn image(&self) -> &GrayImage {
+        &self.image
+    }
+    /// The last frame's depth `Z` (metres, along the optical axis) per pixel,
+    /// `f32::INFINITY` where no patch was hit; `None` unless [`RenderSettings::depth`].
+    pub fn depth(&self) -> Option<&GrayImageF32> {
+        self.depth.as_ref()
+    }
+    /// The last frame's label per pixel: `index + 1` of the patch hit ([`Scene::push`]'s
+    /// index), 0 where none was; `None` unless [`RenderSettings::labels`].
+    pub fn labels(&self) -> Option<&Image<u16>> {
+        self.labels.as_ref()
+    }
+
+    /// Renders `scene` at time `time` (patch poses [`Scene::pose_at`]) from a camera at pose
+    /// `w_m_c` (the camera frame in the world frame; the camera looks along its `+z`).
+    ///
+    /// Errors: a non-finite pose or time, more than 65535 patches (labels are `u16`). A
+    /// camera that sees no patch (all behind it, edge-on or out of view) is not an error: the
+    /// image is the background level (plus noise), depth infinite, labels 0, and
+    /// [`FrameInfo::covered_pixels`] is 0.
+    pub fn render(&mut self, scene: &Scene, w_m_c: &Isometry3<f64>, time: f64) -> Result<FrameInfo> {
+        check_pose("camera pose w_m_c", w_m_c)?;
+        finite("time", time)?;
+        if scene.len() > usize::from(u16::MAX) {
+            return Err(Error::SizeMismatch {
+                what: "scene patch count",
+                expected: "at most 65535".into(),
+                got: scene.len().to_string(),
+            });
+        }
+        let c_m_w = w_m_c.inverse();
+        let k = Matrix3::new(
+            self.intrinsics.px(),
+            0.0,
+            self.intrinsics.u0(),
+            0.0,
+            self.intrinsics.py(),
+            self.intrinsics.v0(),
+            0.0,
+            0.0,
+            1.0,
+        );
+        self.views.clear();
+        for (index, patch) in scene.patches().iter().enumerate() {
+            let c_m_p = c_m_w * patch.pose_at(time);
+            let r = c_m_p.rotation.to_rotation_matrix();
+            let mut g = Matrix3::zeros();
+            g.set_column(0, &r.matrix().column(0));
+            g.set_column(1, &r.matrix().column(1));
+            g.set_column(2, &c_m_p.translation.vector);
+            let g = k * g;
+            // Edge-on (the plane contains the optical centre): no pixel sees the face.
+            let Some(g_inv) = g.try_inverse() else { continue };
+            let (tw, th) = (patch.texture().width() as f64, patch.texture().height() as f64);
+            let a = Matrix3::new(
+                tw / patch.width(),
+                0.0,
+                0.5 * (tw - 1.0),
+                0.0,
+                th / patch.height(),
+                0.5 * (th - 1.0),
+                0.0,
+                0.0,
+                1.0,
+            );
+            let m = a * g_inv;
+            if !m.iter().all(|x| x.is_finite()) {
+                continue;
+            }
+            self.views.push(PatchView {
+                patch: index,
+                m: [
+                    m[(0, 0)],
+                    m[(0, 1)],
+                    m[(0, 2)],
+                    m[(1, 0)],
+                    m[(1, 1)],
+                    m[(1, 2)],
+                    m[(2, 0)],
+                    m[(2, 1)],
+                    m[(2, 2)],
+                ],
+                s_max: tw - 0.5,
+                t_max: th - 0.5,
+                infinite: patch.extent() == Extent::Infinite,
+                addressing: patch.extent().addressing(),
+                row: [0.0; 3],
+            });
+        }
+        Ok(self.fill(scene))
+    }
+
+    /// Renders like [`Renderer::render`] and copies the image into `out`, which must have
+    /// the camera's size ([`Error::SizeMismatch`] otherwise).
+    pub fn render_into(
+        &mut self,
+        scene: &Scene,
+        w_m_c: &Isometry3<f64>,
+        time: f64,
+        out: &mut GrayImage,
+    ) -> Result<FrameInfo> {
+        out.check_size("render target", self.image.width(), self.image.height())?;
+        let info = self.render(scene, w_m_c, time)?;
+        out.as_mut_slice().copy_from_slice(self.image.as_slice());
+        Ok(info)
+    }
+
+    /// The pixel loop.
+    fn fill(&mut self, scene: &Scene) -> FrameInfo {
+        let Self { settings, image, depth, labels, views, rng, .. } = self;
+        let h = image.height();
+        let background = settings.background as f32;
+        let sigma = settings.noise_sigma as f32;
+        let trilinear = settings.filter == TextureFilter::Trilinear;
+        let patches = scene.patches();
+        let mut covered = 0;
+        for v in 0..h {
+            let vf = v as f64;
+            for view in views.iter_mut() {
+                let m = &view.m;
+                view.row = [m[1] * vf + m[2], m[4] * vf + m[5], m[7] * vf + m[8]];
+            }
+            let out_row = image.row_mut(v);
+            let mut depth_row = depth.as_mut().map(|d| d.row_mut(v));
+            let mut label_row = labels.as_mut().map(|l| l.row_mut(v));
+            for (u, out) in out_row.iter_mut().enumerate() {
+                let uf = u as f64;
+                let mut best_q = 0.0;
+                let mut best: Option<&PatchView> = None;
+                let (mut bs, mut bt) = (0.0, 0.0);
+                for view in views.iter() {
+                    let q = view.row[2] + view.m[6] * uf;
+                    if q > best_q {
+                        let inv = 1.0 / q;
+                        let s = (view.row[0] + view.m[0] * uf) * inv;
+                        let t = (view.row[1] + view.m[3] * uf) * inv;
+                        if view.infinite || (s >= -0.5 && s <= view.s_max && t >= -0.5 && t <= view.t_max) {
+                            best_q = q;
+                            best = Some(view);
+                            bs = s;
+                            bt = t;
+                        }
+                    }
+                }
+                let mut value = background;
+                if let Some(view) = best {
+                    covered += 1;
+                    let texture = patches[view.patch].texture();
+                    let m = &view.m;
+                    value = if trilinear {
+                        let inv = 1.0 / best_q;
+                        let dsdu = (m[0] - bs * m[6]) * inv;
+                        let dtdu = (m[3] - bt * m[6]) * inv;
+                        let dsdv = (m[1] - bs * m[7]) * inv;
+                        let dtdv = (m[4] - bt * m[7]) * inv;
+                        let rho2 = (dsdu * dsdu + dtdu * dtdu).max(dsdv * dsdv + dtdv * dtdv) as f32;
+                        if rho2 <= 1.0 {
+                            texture.sample_bilinear(0, bs, bt, view.addressing)
+                        } else {
+                            texture.sample_trilinear(bs, bt, 0.5 * rho2.log2(), view.addressing)
+                        }
+                    } else {
+                        texture.sample_bilinear(0, bs, bt, view.addressing)
+                    };
+                    if let Some(d) = depth_row.as_mut() {
+                        d[u] = (1.0 / best_q) as f32;
+                    }
+                    if let Some(l) = label_row.as_mut() {
+                        l[u] = (view.patch + 1) as u16;
+                    }
+                } else {
+                    if let Some(d) = depth_row.as_mut() {
+                        d[u] = f32::INFINITY;
+                    }
+                    if let Some(l) = label_row.as_mut() {
+                        l[u] = 0;
+                    }
+                }
+                if sigma > 0.0 {
+                    let n: f32 = StandardNormal.sample(rng);
+                    value += sigma * n;
+                }
+                *out = (value + 0.5).clamp(0.0, 255.0) as u8;
+            }
+        }
+        FrameInfo { covered_pixels: covered }
+    }
+}

@@ -1,0 +1,271 @@
+//! Gray textures with their mipmap pyramid, and the built-in procedural texture.
+//!
+//! # Texture coordinates
+//!
+//! A texture of `W × H` texels is addressed by continuous coordinates `(s, t)` in texels of
+//! level 0: `s` along the columns (left to right in the source image), `t` along the rows
+//! (top to bottom), **texel centres at integers**, like pixels in [`crate::camera`]. The
+//! texture therefore covers `[-0.5, W - 0.5] × [-0.5, H - 0.5]`: its outer edge is at the
+//! half-integers. Level `l` (width `W_l`) is addressed with `s_l = (s + 0.5) W_l / W - 0.5`,
+//! so every level covers the same square; odd sizes drop their last row or column when
+//! halved, which moves that level's content by at most half a texel of the level.
+
+use nalgebra::DMatrix;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::error::{positive, Error, Result};
+use crate::image::{GrayImage, GrayImageF32};
+
+/// What a sample outside `[-0.5, W - 0.5]` reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Addressing {
+    /// The nearest edge texel (finite patches: no bleeding of the opposite edge).
+    Clamp,
+    /// The texture repeats with period `W × H` (infinite planes, tiled).
+    Repeat,
+}
+
+/// A gray texture (gray levels 0-255 as `f32`) with its mipmap pyramid.
+///
+/// Level 0 is the source; level `l + 1` is the 2×2 box average of level `l`, down to 1×1.
+/// The box pyramid keeps the mean gray level at every level, which is what stops a
+/// minified texture from shimmering (see [`super::renderer`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Texture {
+    levels: Vec<GrayImageF32>,
+}
+
+impl Texture {
+    /// A texture from an 8-bit gray image (decode files in the caller; the library reads none).
+    ///
+    /// Refuses an empty image.
+    pub fn from_image(image: &GrayImage) -> Result<Self> {
+        Self::from_f32(image.to_f32())
+    }
+
+    /// A texture from `f32` gray levels; refuses an empty image or non-finite levels.
+    pub fn from_f32(image: GrayImageF32) -> Result<Self> {
+        let (w, h) = image.dimensions();
+        if w == 0 || h == 0 {
+            return Err(Error::SizeMismatch {
+                what: "texture image",
+                expected: "at least 1x1".into(),
+                got: format!("{w}x{h}"),
+            });
+        }
+        if let Some(&bad) = image.as_slice().iter().find(|p| !p.is_finite()) {
+            return Err(Error::InvalidParameter {
+                name: "texture gray level",
+                value: f64::from(bad),
+                allowed: "a finite number",
+            });
+        }
+        let mut levels = vec![image];
+        loop {
+            let last = levels.last().expect("at least level 0");
+            let (w, h) = last.dimensions();
+            if w == 1 && h == 1 {
+                break;
+            }
+            let next = downsample(last);
+            levels.push(next);
+        }
+        Ok(Self { levels })
+    }
+
+    /// The built-in procedural texture: seeded band-limited noise, `size × size` texels.
+    ///
+    /// White Gaussian noise (ChaCha8 from `seed`) filtered by a circular Gaussian of standard
+    /// deviation `correlation` texels, then scaled to mean 128 and standard deviation
+    /// `contrast` gray levels and clamped to 0-255. Its spectrum is the Gaussian
+    /// `exp(-2 (π σ f)²)`: band-limited in practice (down 40 dB at `f = 0.55 / σ`). The
+    /// filter wraps around, so the texture tiles without seams on an infinite plane.
+    ///
+    /// ```
+    /// use vservo::render::Texture;
+    /// let tex = Texture::noise(7, 64, 2.0, 40.0).unwrap();
+    /// assert_eq!((tex.width(), tex.height(), tex.level_count()), (64, 64, 7));
+    /// assert!((tex.mean() - 128.0).abs() < 2.0);
+    /// ```
+    pub fn noise(seed: u64, size: usize, correlation: f64, contrast: f64) -> Result<Self> {
+        positive("noise correlation length", correlation)?;
+        positive("noise contrast", contrast)?;
+        if size == 0 || size > 8192 {
+            return Err(Error::InvalidParameter {
+                name: "noise texture size",
+                value: size as f64,
+                allowed: "1 to 8192 texels",
+            });
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let white: Vec<f64> = (0..size * size).map(|_| StandardNormal.sample(&mut rng)).collect();
+        let field = DMatrix::from_vec(size, size, white);
+        let radius = (3.0 * correlation).ceil() as isize;
+        let kernel: Vec<f64> =
+            (-radius..=radius).map(|k| (-0.5 * (k as f64 / correlation).powi(2)).exp()).collect();
+        let norm: f64 = kernel.iter().sum();
+        let kernel: Vec<f64> = kernel.iter().map(|k| k / norm).collect();
+        let n = size as isize;
+        // Separable circular convolution: columns of the DMatrix first, then rows.
+        let blur = |m: &DMatrix<f64>, along_rows: bool| {
+            DMatrix::from_fn(size, size, |i, j| {
+                kernel
+                    .iter()
+                    .enumerate()
+                    .map(|(k, w)| {
+                        let d = k as isize - radius;
+                        if along_rows {
+                            w * m[((i as isize + d).rem_euclid(n) as usize, j)]
+                        } else {
+                            w * m[(i, (j as isize + d).rem_euclid(n) as usize)]
+                        }
+                    })
+                    .sum::<f64>()
+            })
+        };
+        let smooth = blur(&blur(&field, true), false);
+        let mean = smooth.mean();
+        let var = smooth.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (size * size) as f64;
+        let scale = if var > 0.0 { contrast / var.sqrt() } else { 0.0 };
+        // DMatrix is column-major; (i, j) = (row, column).
+        let image = GrayImageF32::from_fn(size, size, |u, v| {
+            (128.0 + scale * (smooth[(v, u)] - mean)).clamp(0.0, 255.0) as f32
+        });
+        Self::from_f32(image)
+    }
+
+    /// Width of level 0, in texels.
+    pub fn width(&self) -> usize {
+        self.levels[0].width()
+    }
+    /// Height of level 0, in texels.
+    pub fn height(&self) -> usize {
+        self.levels[0].height()
+    }
+    /// Number of mipmap levels (level 0 to 1×1).
+    pub fn level_count(&self) -> usize {
+        self.levels.len()
+    }
+    /// Mipmap level `l` (0 is the source), or `None` past the last.
+    pub fn level(&self, l: usize) -> Option<&GrayImageF32> {
+        self.levels.get(l)
+    }
+    /// Mean gray level of the source (and, up to odd-size trimming, of every level).
+    pub fn mean(&self) -> f64 {
+        let d = self.levels[0].as_slice();
+        d.iter().map(|&x| f64::from(x)).sum::<f64>() / d.len() as f64
+    }
+
+    /// Bilinear sample of level `level` (clamped to the last) at level-0 coordinates `(s, t)`.
+    ///
+    /// With `(s_l, t_l)` the level's coordinates, `i = ⌊s_l⌋`, `a = s_l - i` (same for `t`):
+    /// `T = (1-a)(1-b) T[i,j] + a(1-b) T[i+1,j] + (1-a) b T[i,j+1] + a b T[i+1,j+1]`.
+    pub fn sample_bilinear(&self, level: usize, s: f64, t: f64, addressing: Addressing) -> f32 {
+        let img = &self.levels[level.min(self.levels.len() - 1)];
+        bilinear(img, self.width(), self.height(), s, t, addressing)
+    }
+
+    /// Trilinear sample: linear blend of the bilinear samples of levels `⌊lod⌋` and
+    /// `⌊lod⌋ + 1`, `lod` clamped to `[0, level_count - 1]` (0 and below: pure bilinear).
+    pub fn sample_trilinear(&self, s: f64, t: f64, lod: f32, addressing: Addressing) -> f32 {
+        let max = (self.levels.len() - 1) as f32;
+        let lod = if lod > 0.0 { lod.min(max) } else { 0.0 };
+        let l0 = lod as usize;
+        let frac = lod - l0 as f32;
+        let a = self.sample_bilinear(l0, s, t, addressing);
+        if frac == 0.0 {
+            a
+        } else {
+            let b = self.sample_bilinear(l0 + 1, s, t, addressing);
+            a + frac * (b - a)
+        }
+    }
+}
+
+/// The 2×2 box average of `img` (sizes halved, floor, at least 1).
+fn downsample(img: &GrayImageF32) -> GrayImageF32 {
+    let (w, h) = img.dimensions();
+    let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+    GrayImageF32::from_fn(nw, nh, |i, j| {
+        let (x0, x1) = ((2 * i).min(w - 1), (2 * i + 1).min(w - 1));
+        let (y0, y1) = ((2 * j).min(h - 1), (2 * j + 1).min(h - 1));
+        0.25 * (img.at(x0, y0) + img.at(x1, y0) + img.at(x0, y1) + img.at(x1, y1))
+    })
+}
+
+#[inline]
+fn bilinear(img: &GrayImageF32, w0: usize, h0: usize, s: f64, t: f64, addressing: Addressing) -> f32 {
+    let (w, h) = img.dimensions();
+    let sl = if w == w0 { s } else { (s + 0.5) * (w as f64 / w0 as f64) - 0.5 };
+    let tl = if h == h0 { t } else { (t + 0.5) * (h as f64 / h0 as f64) - 0.5 };
+    let (fs, ft) = (sl.floor(), tl.floor());
+    let (a, b) = ((sl - fs) as f32, (tl - ft) as f32);
+    let (i, j) = (fs as i64, ft as i64);
+    let (x0, x1, y0, y1) = match addressing {
+        Addressing::Clamp => {
+            let cx = |x: i64| x.clamp(0, w as i64 - 1) as usize;
+            let cy = |y: i64| y.clamp(0, h as i64 - 1) as usize;
+            (cx(i), cx(i + 1), cy(j), cy(j + 1))
+        }
+        Addressing::Repeat => {
+            let x0 = i.rem_euclid(w as i64) as usize;
+            let y0 = j.rem_euclid(h as i64) as usize;
+            (x0, if x0 + 1 == w { 0 } else { x0 + 1 }, y0, if y0 + 1 == h { 0 } else { y0 + 1 })
+        }
+    };
+    let data = img.as_slice();
+    let (r0, r1) = (y0 * w, y1 * w);
+    let top = data[r0 + x0] + a * (data[r0 + x1] - data[r0 + x0]);
+    let bottom = data[r1 + x0] + a * (data[r1 + x1] - data[r1 + x0]);
+    top + b * (bottom - top)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pyramid_keeps_the_mean_and_bilinear_hits_texel_centres() {
+        let img = GrayImage::from_fn(16, 8, |u, v| ((u * 37 + v * 11) % 256) as u8);
+        let tex = Texture::from_image(&img).unwrap();
+        assert_eq!(tex.level_count(), 5); // 16x8, 8x4, 4x2, 2x1, 1x1
+        for l in 0..tex.level_count() {
+            let lvl = tex.level(l).unwrap();
+            let m = lvl.as_slice().iter().map(|&x| f64::from(x)).sum::<f64>() / lvl.as_slice().len() as f64;
+            assert!((m - tex.mean()).abs() < 1e-3, "level {l} mean {m} vs {}", tex.mean());
+        }
+        assert_eq!(tex.sample_bilinear(0, 3.0, 5.0, Addressing::Clamp), f32::from(img.at(3, 5)));
+        let mid = tex.sample_bilinear(0, 3.5, 5.0, Addressing::Clamp);
+        assert_eq!(mid, 0.5 * (f32::from(img.at(3, 5)) + f32::from(img.at(4, 5))));
+        // Repeat wraps the last column onto the first.
+        let wrap = tex.sample_bilinear(0, 15.5, 0.0, Addressing::Repeat);
+        assert_eq!(wrap, 0.5 * (f32::from(img.at(15, 0)) + f32::from(img.at(0, 0))));
+        // At the outer edge, clamp reads the edge texel.
+        assert_eq!(tex.sample_bilinear(0, -0.5, 0.0, Addressing::Clamp), f32::from(img.at(0, 0)));
+    }
+
+    #[test]
+    fn noise_is_seeded_and_band_limited() {
+        let a = Texture::noise(3, 64, 2.0, 40.0).unwrap();
+        let b = Texture::noise(3, 64, 2.0, 40.0).unwrap();
+        let c = Texture::noise(4, 64, 2.0, 40.0).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        let l0 = a.level(0).unwrap();
+        // Neighbouring texels are strongly correlated (σ = 2 texels: ρ(1) = exp(-1/16) ≈ 0.94).
+        let (mut num, mut den) = (0.0, 0.0);
+        for v in 0..64 {
+            for u in 0..64 {
+                let x = f64::from(l0.at(u, v)) - 128.0;
+                let y = f64::from(l0.at((u + 1) % 64, v)) - 128.0;
+                num += x * y;
+                den += x * x;
+            }
+        }
+        assert!(num / den > 0.85, "lag-1 correlation {}", num / den);
+        assert!(Texture::noise(3, 0, 2.0, 40.0).is_err());
+        assert!(Texture::noise(3, 64, f64::NAN, 40.0).is_err());
+    }
+}
