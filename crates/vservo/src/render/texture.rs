@@ -18,6 +18,9 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::error::{positive, Error, Result};
 use crate::image::{GrayImage, GrayImageF32};
 
+/// Largest texture side, in texels (texel coordinates are sampled in 16.16 fixed point).
+pub const MAX_SIZE: usize = 16384;
+
 /// What a sample outside `[-0.5, W - 0.5]` reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Addressing {
@@ -35,6 +38,10 @@ pub enum Addressing {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Texture {
     levels: Vec<GrayImageF32>,
+    /// `(65536 W_l / W, 65536 H_l / H)` per level (16.16 fixed-point texel coordinates).
+    scales: Vec<(f64, f64)>,
+    /// `(1 / W, 1 / H)`.
+    inverse_size: (f64, f64),
 }
 
 impl Texture {
@@ -45,13 +52,14 @@ impl Texture {
         Self::from_f32(image.to_f32())
     }
 
-    /// A texture from `f32` gray levels; refuses an empty image or non-finite levels.
+    /// A texture from `f32` gray levels; refuses an empty image, one larger than
+    /// [`MAX_SIZE`] on a side, or non-finite levels.
     pub fn from_f32(image: GrayImageF32) -> Result<Self> {
         let (w, h) = image.dimensions();
-        if w == 0 || h == 0 {
+        if w == 0 || h == 0 || w > MAX_SIZE || h > MAX_SIZE {
             return Err(Error::SizeMismatch {
                 what: "texture image",
-                expected: "at least 1x1".into(),
+                expected: format!("1x1 to {MAX_SIZE}x{MAX_SIZE}"),
                 got: format!("{w}x{h}"),
             });
         }
@@ -72,7 +80,11 @@ impl Texture {
             let next = downsample(last);
             levels.push(next);
         }
-        Ok(Self { levels })
+        let scales = levels
+            .iter()
+            .map(|l| (FIXED_ONE * l.width() as f64 / w as f64, FIXED_ONE * l.height() as f64 / h as f64))
+            .collect();
+        Ok(Self { levels, scales, inverse_size: (1.0 / w as f64, 1.0 / h as f64) })
     }
 
     /// The built-in procedural texture: seeded band-limited noise, `size × size` texels.
@@ -92,11 +104,11 @@ impl Texture {
     pub fn noise(seed: u64, size: usize, correlation: f64, contrast: f64) -> Result<Self> {
         positive("noise correlation length", correlation)?;
         positive("noise contrast", contrast)?;
-        if size == 0 || size > 8192 {
+        if size == 0 || size > MAX_SIZE {
             return Err(Error::InvalidParameter {
                 name: "noise texture size",
                 value: size as f64,
-                allowed: "1 to 8192 texels",
+                allowed: "1 to MAX_SIZE texels",
             });
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -162,23 +174,46 @@ impl Texture {
     ///
     /// With `(s_l, t_l)` the level's coordinates, `i = ⌊s_l⌋`, `a = s_l - i` (same for `t`):
     /// `T = (1-a)(1-b) T[i,j] + a(1-b) T[i+1,j] + (1-a) b T[i,j+1] + a b T[i+1,j+1]`.
+    /// The fractions `a`, `b` are kept to 1/65536 texel (16.16 fixed point, one conversion
+    /// instead of a floor: this is the renderer's innermost operation).
+    #[inline]
     pub fn sample_bilinear(&self, level: usize, s: f64, t: f64, addressing: Addressing) -> f32 {
-        let img = &self.levels[level.min(self.levels.len() - 1)];
-        bilinear(img, self.width(), self.height(), s, t, addressing)
+        let (s, t) = self.shifted(s, t, addressing);
+        self.bilinear_shifted(level, s, t, addressing)
+    }
+
+    /// `(s + 1/2, t + 1/2)`, wrapped into `[0, W) × [0, H)` (repeat) or clamped to
+    /// `[-1/2, W + 1/2]` (clamp), so the fixed-point conversion cannot overflow.
+    #[inline(always)]
+    fn shifted(&self, s: f64, t: f64, addressing: Addressing) -> (f64, f64) {
+        let (s, t) = (s + 0.5, t + 0.5);
+        let (w, h) = (self.width() as f64, self.height() as f64);
+        match addressing {
+            Addressing::Clamp => (s.clamp(-0.5, w + 0.5), t.clamp(-0.5, h + 0.5)),
+            Addressing::Repeat => (wrap(s, w, self.inverse_size.0), wrap(t, h, self.inverse_size.1)),
+        }
+    }
+
+    #[inline(always)]
+    fn bilinear_shifted(&self, level: usize, s: f64, t: f64, addressing: Addressing) -> f32 {
+        let level = level.min(self.levels.len() - 1);
+        bilinear(&self.levels[level], self.scales[level], s, t, addressing)
     }
 
     /// Trilinear sample: linear blend of the bilinear samples of levels `⌊lod⌋` and
     /// `⌊lod⌋ + 1`, `lod` clamped to `[0, level_count - 1]` (0 and below: pure bilinear).
+    #[inline]
     pub fn sample_trilinear(&self, s: f64, t: f64, lod: f32, addressing: Addressing) -> f32 {
         let max = (self.levels.len() - 1) as f32;
         let lod = if lod > 0.0 { lod.min(max) } else { 0.0 };
         let l0 = lod as usize;
         let frac = lod - l0 as f32;
-        let a = self.sample_bilinear(l0, s, t, addressing);
+        let (s, t) = self.shifted(s, t, addressing);
+        let a = self.bilinear_shifted(l0, s, t, addressing);
         if frac == 0.0 {
             a
         } else {
-            let b = self.sample_bilinear(l0 + 1, s, t, addressing);
+            let b = self.bilinear_shifted(l0 + 1, s, t, addressing);
             a + frac * (b - a)
         }
     }
@@ -195,31 +230,57 @@ fn downsample(img: &GrayImageF32) -> GrayImageF32 {
     })
 }
 
-#[inline]
-fn bilinear(img: &GrayImageF32, w0: usize, h0: usize, s: f64, t: f64, addressing: Addressing) -> f32 {
+const FIXED_ONE: f64 = 65536.0;
+
+/// Bilinear sample of one level at shifted level-0 coordinates `(s + 1/2, t + 1/2)`
+/// (see [`Texture::shifted`]); `scale` is `(65536 W_l / W, 65536 H_l / H)`.
+#[inline(always)]
+fn bilinear(img: &GrayImageF32, (sx, sy): (f64, f64), s: f64, t: f64, addressing: Addressing) -> f32 {
     let (w, h) = img.dimensions();
-    let sl = if w == w0 { s } else { (s + 0.5) * (w as f64 / w0 as f64) - 0.5 };
-    let tl = if h == h0 { t } else { (t + 0.5) * (h as f64 / h0 as f64) - 0.5 };
-    let (fs, ft) = (sl.floor(), tl.floor());
-    let (a, b) = ((sl - fs) as f32, (tl - ft) as f32);
-    let (i, j) = (fs as i64, ft as i64);
+    // Level coordinates s_l = (s + 1/2) W_l / W - 1/2, in 16.16 fixed point; the arithmetic
+    // shift is the floor, negative values included.
+    let fs = (s * sx - 0.5 * FIXED_ONE) as i32;
+    let ft = (t * sy - 0.5 * FIXED_ONE) as i32;
+    let (i, j) = (fs >> 16, ft >> 16);
+    const INV: f32 = 1.0 / 65536.0;
+    let (a, b) = ((fs & 0xffff) as f32 * INV, (ft & 0xffff) as f32 * INV);
+    let (wi, hi) = (w as i32, h as i32);
     let (x0, x1, y0, y1) = match addressing {
         Addressing::Clamp => {
-            let cx = |x: i64| x.clamp(0, w as i64 - 1) as usize;
-            let cy = |y: i64| y.clamp(0, h as i64 - 1) as usize;
-            (cx(i), cx(i + 1), cy(j), cy(j + 1))
+            (i.clamp(0, wi - 1), (i + 1).clamp(0, wi - 1), j.clamp(0, hi - 1), (j + 1).clamp(0, hi - 1))
         }
         Addressing::Repeat => {
-            let x0 = i.rem_euclid(w as i64) as usize;
-            let y0 = j.rem_euclid(h as i64) as usize;
-            (x0, if x0 + 1 == w { 0 } else { x0 + 1 }, y0, if y0 + 1 == h { 0 } else { y0 + 1 })
+            // Wrapped coordinates put `i` in [-1, w - 1].
+            let x0 = if i < 0 { i + wi } else { i.min(wi - 1) };
+            let y0 = if j < 0 { j + hi } else { j.min(hi - 1) };
+            let x1 = if x0 + 1 >= wi { 0 } else { x0 + 1 };
+            let y1 = if y0 + 1 >= hi { 0 } else { y0 + 1 };
+            (x0, x1, y0, y1)
         }
     };
     let data = img.as_slice();
-    let (r0, r1) = (y0 * w, y1 * w);
+    let (r0, r1) = (y0 as usize * w, y1 as usize * w);
+    let (x0, x1) = (x0 as usize, x1 as usize);
     let top = data[r0 + x0] + a * (data[r0 + x1] - data[r0 + x0]);
     let bottom = data[r1 + x0] + a * (data[r1 + x1] - data[r1 + x0]);
     top + b * (bottom - top)
+}
+
+/// `s` brought into `[0, n)` (period `n`, `inv_n = 1 / n`); far-off values (beyond 2^53)
+/// end up anywhere in range, which only happens where the texture is minified to its mean.
+#[inline(always)]
+fn wrap(s: f64, n: f64, inv_n: f64) -> f64 {
+    let k = s * inv_n;
+    let mut i = k as i64;
+    if (i as f64) > k {
+        i -= 1;
+    }
+    let r = s - i as f64 * n;
+    if (0.0..n).contains(&r) {
+        r
+    } else {
+        0.0
+    }
 }
 
 #[cfg(test)]
