@@ -5,6 +5,7 @@ mod error;
 mod imageio;
 mod plot;
 mod scenario;
+mod scene_file;
 
 use clap::{CommandFactory, Parser, Subcommand};
 
@@ -32,6 +33,8 @@ enum Command {
     },
     /// Run the built-in benchmarks (rendering, pyramids, motion estimation, control loops).
     Bench(cmd::bench::BenchArgs),
+    /// Render the image a camera at a pose takes of a scene file (textured planes).
+    Render(cmd::render::RenderArgs),
     /// Print a shell completion script.
     Completions {
         /// The shell.
@@ -56,6 +59,7 @@ fn dispatch(cli: Cli) -> CliResult<()> {
             None => Err(CliError::Input(format!("no built-in scenario `{name}` (see `vservo list`)"))),
         },
         Command::Bench(args) => cmd::bench::run(&args),
+        Command::Render(args) => cmd::render::run(&args),
         Command::Completions { shell } => {
             clap_complete::generate(shell, &mut Cli::command(), "vservo", &mut std::io::stdout());
             Ok(())
