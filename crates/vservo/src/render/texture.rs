@@ -42,6 +42,8 @@ pub struct Texture {
     scales: Vec<(f64, f64)>,
     /// `(1 / W, 1 / H)`.
     inverse_size: (f64, f64),
+    /// `(W, H)` as floats (integer-to-float conversions are not free in the pixel loop).
+    size: (f64, f64),
 }
 
 impl Texture {
@@ -84,7 +86,12 @@ impl Texture {
             .iter()
             .map(|l| (FIXED_ONE * l.width() as f64 / w as f64, FIXED_ONE * l.height() as f64 / h as f64))
             .collect();
-        Ok(Self { levels, scales, inverse_size: (1.0 / w as f64, 1.0 / h as f64) })
+        Ok(Self {
+            levels,
+            scales,
+            inverse_size: (1.0 / w as f64, 1.0 / h as f64),
+            size: (w as f64, h as f64),
+        })
     }
 
     /// The built-in procedural texture: seeded band-limited noise, `size × size` texels.
@@ -187,7 +194,7 @@ impl Texture {
     #[inline(always)]
     fn shifted(&self, s: f64, t: f64, addressing: Addressing) -> (f64, f64) {
         let (s, t) = (s + 0.5, t + 0.5);
-        let (w, h) = (self.width() as f64, self.height() as f64);
+        let (w, h) = self.size;
         match addressing {
             Addressing::Clamp => (s.clamp(-0.5, w + 0.5), t.clamp(-0.5, h + 0.5)),
             Addressing::Repeat => (wrap(s, w, self.inverse_size.0), wrap(t, h, self.inverse_size.1)),
