@@ -6,6 +6,7 @@ mod imageio;
 mod plot;
 mod report;
 mod scenario;
+mod scene_file;
 
 use clap::{CommandFactory, Parser, Subcommand};
 
@@ -33,6 +34,8 @@ enum Command {
     },
     /// Run the built-in benchmarks (rendering, pyramids, motion estimation, control loops).
     Bench(cmd::bench::BenchArgs),
+    /// Render the image a camera at a pose takes of a scene file (textured planes).
+    Render(cmd::render::RenderArgs),
     /// Print a shell completion script.
     Completions {
         /// The shell.
@@ -57,6 +60,7 @@ fn dispatch(cli: Cli) -> CliResult<()> {
             None => Err(CliError::Input(format!("no built-in scenario `{name}` (see `vservo list`)"))),
         },
         Command::Bench(args) => cmd::bench::run(&args),
+        Command::Render(args) => cmd::render::run(&args),
         Command::Completions { shell } => {
             clap_complete::generate(shell, &mut Cli::command(), "vservo", &mut std::io::stdout());
             Ok(())

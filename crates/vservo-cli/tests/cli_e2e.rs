@@ -100,7 +100,14 @@ fn show_prints_the_file_that_run_runs() {
         // line just above it.
         let lines: Vec<&str> = text.lines().map(str::trim).collect();
         for (i, line) in lines.iter().enumerate() {
-            if line.contains('=') && !line.starts_with('#') && !line.starts_with('[') {
+            let key = line.split('=').next().unwrap_or("").trim();
+            // `kind` and `title` name the file; every other key is a parameter.
+            if line.contains('=')
+                && !line.starts_with('#')
+                && !line.starts_with('[')
+                && key != "kind"
+                && key != "title"
+            {
                 let above = if i > 0 { lines[i - 1] } else { "" };
                 assert!(
                     line.contains('#') || above.starts_with('#'),

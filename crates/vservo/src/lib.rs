@@ -12,7 +12,8 @@
 //! - [`image`]: gray-level images in memory;
 //! - [`servo`]: the image-based servo task (stacked features, interaction matrix choices, gains);
 //! - [`control`]: control laws (pan-tilt point tracking);
-//! - [`simulation`]: seeded simulated experiments (the paper's `triangle`).
+//! - [`simulation`]: seeded simulated experiments (the paper's `triangle`);
+//! - [`render`]: images of textured planes seen by the camera.
 //!
 //! Errors are values ([`Error`]): bad input returns an error, never a panic.
 
@@ -25,6 +26,7 @@ pub mod estimation;
 pub mod feature;
 pub mod image;
 pub mod pose;
+pub mod render;
 pub mod robot;
 pub mod servo;
 pub mod simulation;

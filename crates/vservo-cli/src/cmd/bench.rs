@@ -32,6 +32,7 @@ pub fn cases(filter: Option<&str>) -> Vec<BenchCase> {
     let groups: Vec<Group> = vec![
         ("loop/visp-four-points", crate::scenario::servo_points::bench_cases),
         ("loop/triangle", crate::scenario::triangle::bench_cases),
+        ("render", crate::cmd::render::bench_cases),
     ];
     let mut out = Vec::new();
     for (prefix, make) in groups {
