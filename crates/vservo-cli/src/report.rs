@@ -85,7 +85,9 @@ pub fn write_report(out_dir: &Path, outcomes: &[Outcome], command: &str) -> CliR
             );
         }
         let mut files: Vec<String> = o.files.clone();
-        files.push("summary.json".into());
+        if !files.iter().any(|f| f == "summary.json") {
+            files.push("summary.json".into());
+        }
         html.push_str("<p class=\"files\">Files: ");
         for file in files {
             let rel = format!("{}/{}", o.name, file);

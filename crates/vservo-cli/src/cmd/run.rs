@@ -159,6 +159,8 @@ pub fn format_number(x: f64) -> String {
         "0".into()
     } else if !x.is_finite() {
         format!("{x}")
+    } else if x.fract() == 0.0 && x.abs() < 1e9 {
+        format!("{x:.0}")
     } else if x.abs() >= 1e-3 && x.abs() < 1e6 {
         let digits = (3 - x.abs().log10().floor() as i32).max(0) as usize;
         format!("{x:.digits$}")

@@ -256,14 +256,15 @@ impl Runner for TriangleRunner {
         for c in &conditions {
             let m = median(&c.kept());
             let paper = c.paper.map(|p| format!("{p}"));
-            metrics.push(Metric::new(
-                format!("MSE {} (median of {runs})", c.name),
-                m,
-                paper.as_deref(),
-                "normalized²",
-            ));
+            let label = if runs > 1 {
+                format!("MSE {} (median of {runs})", c.name)
+            } else {
+                format!("MSE {}", c.name)
+            };
+            metrics.push(Metric::new(label, m, paper.as_deref(), "normalized²"));
         }
-        for c in &conditions {
+        // Spread over seeds: only meaningful for a batch.
+        for c in conditions.iter().filter(|_| runs > 1) {
             if let Some((_, p90, max)) = batch::quantiles(&c.kept()) {
                 metrics.push(Metric::new(
                     format!("MSE {} 90th percentile", c.name),
