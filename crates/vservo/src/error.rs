@@ -51,6 +51,9 @@ pub enum Error {
     /// An iterative estimator did not reach a usable answer.
     #[error("estimation failed: {0}")]
     Estimation(String),
+    /// The 2-D motion estimator failed in one of its typed ways.
+    #[error("motion estimation failed: {0}")]
+    Motion(crate::motion::MotionFailure),
 }
 
 /// Shorthand for `Result<T, vservo::Error>`.

@@ -9,7 +9,8 @@
 //! - [`feature`]: visual features and their interaction matrices;
 //! - [`robot`]: the robots carrying the camera (pan-tilt head, free camera);
 //! - [`estimation`]: Kalman filters and the papers' estimators;
-//! - [`image`]: gray-level images in memory.
+//! - [`image`]: gray-level images in memory;
+//! - [`motion`]: robust multiresolution estimation of 2-D parametric motion.
 //!
 //! Errors are values ([`Error`]): bad input returns an error, never a panic.
 
@@ -20,6 +21,7 @@ pub mod error;
 pub mod estimation;
 pub mod feature;
 pub mod image;
+pub mod motion;
 pub mod pose;
 pub mod robot;
 

@@ -1,0 +1,846 @@
+//! The robust multiresolution estimator: coarse-to-fine, incremental (Gauss-Newton on
+//! increments), iteratively re-weighted least squares with Tukey's biweight.
+
+use nalgebra::{SMatrix, SVector, SymmetricEigen};
+
+use crate::error::{Error, Result};
+use crate::image::{GrayImage, GrayImageF32};
+use crate::motion::model::{MotionModel, MotionModelKind};
+use crate::motion::pyramid::{Level, Pyramid, PyramidSource};
+use crate::motion::MotionFailure;
+
+/// Default number of pyramid levels: 5, so a translation of 48 px is 3 px at the coarsest
+/// level, well inside the capture range of a Gauss-Newton step (4 levels reach about 32 px).
+pub const DEFAULT_LEVELS: usize = 5;
+
+/// Tukey's constant for 95% efficiency under Gaussian noise, in units of the robust scale.
+const TUKEY_K: f64 = 4.685;
+/// Support pixels needed per estimated parameter.
+const PIXELS_PER_PARAMETER: usize = 5;
+/// Lanes of the f32 accumulators (two AVX or four SSE registers per accumulator).
+const LANES: usize = 8;
+/// Accumulators: 3 gradient pairs × 5 powers of x, 2 gradient-one pairs × 3, one-one,
+/// 2 gradient-residual pairs × 3, one-residual, valid count, count of weights over 0.2.
+const ACCUMULATORS: usize = 31;
+/// Moment channels: gx gx, gx gy, gy gy, gx 1, gy 1, 1 1, gx e, gy e, 1 e.
+const CHANNELS: usize = 9;
+/// Target size of the residual sample whose median gives the robust scale.
+const SCALE_SAMPLE: usize = 4096;
+
+/// Options of the estimator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionConfig {
+    /// The model to estimate.
+    pub model: MotionModelKind,
+    /// Estimate a global intensity offset `ζ` too (from the first stage on).
+    pub illumination: bool,
+    /// Pyramid levels (fewer are used when the images or the support are small).
+    pub levels: usize,
+    /// The model's origin in pixels; `None`: the support's centre of gravity.
+    pub origin: Option<[f64; 2]>,
+    /// Floor of Tukey's cut-off `c`, in gray levels (`c = max(floor, 4.685 · 1.4826 · MAD)`).
+    pub scale_floor: f64,
+    /// Gauss-Newton increments per level and stage, at most.
+    pub max_passes: usize,
+    /// Convergence at level 0: the increment moves no corner of the support's bounding box
+    /// by more than this, in pixels (0.02 level pixels at the coarser levels).
+    pub tolerance: f64,
+    /// Smallest mean squared gradient along the weakest direction, (gray levels / px)², over
+    /// the weighted support at level 0; below it the estimate fails as texture-less.
+    pub min_texture: f64,
+}
+
+impl Default for MotionConfig {
+    fn default() -> Self {
+        Self {
+            model: MotionModelKind::Affine,
+            illumination: false,
+            levels: DEFAULT_LEVELS,
+            origin: None,
+            scale_floor: 5.0,
+            max_passes: 10,
+            tolerance: 0.01,
+            min_texture: 0.5,
+        }
+    }
+}
+
+impl MotionConfig {
+    /// The default options for `model`.
+    pub fn new(model: MotionModelKind) -> Self {
+        Self { model, ..Self::default() }
+    }
+
+    fn validate(&self) -> Result<()> {
+        let bad = |name, value: f64, allowed| Err(Error::InvalidParameter { name, value, allowed });
+        if self.levels == 0 || self.levels > 16 {
+            return bad("levels", self.levels as f64, "1 to 16");
+        }
+        if self.max_passes == 0 {
+            return bad("max_passes", 0.0, "at least 1");
+        }
+        if !(self.scale_floor.is_finite() && self.scale_floor > 0.0) {
+            return bad("scale_floor", self.scale_floor, "a finite number > 0");
+        }
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return bad("tolerance", self.tolerance, "a finite number > 0");
+        }
+        if !(self.min_texture.is_finite() && self.min_texture >= 0.0) {
+            return bad("min_texture", self.min_texture, "a finite number >= 0");
+        }
+        if let Some(o) = self.origin {
+            for v in o {
+                crate::error::finite("origin", v)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The result of an estimate (the weight map stays in the estimator:
+/// [`MotionEstimator::weights`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionEstimate {
+    model: MotionModel,
+    illumination: f64,
+    support_share: f64,
+    conditioning: f64,
+    gradient_energy: f64,
+    scale: f64,
+    converged: bool,
+    passes: usize,
+    levels: usize,
+}
+
+impl MotionEstimate {
+    /// The motion at level 0 (full resolution), about its origin.
+    pub fn model(&self) -> &MotionModel {
+        &self.model
+    }
+    /// The intensity offset `ζ` (gray levels) with `I2(p + w(p)) + ζ ≈ I1(p)`; 0 when not
+    /// estimated.
+    pub fn illumination(&self) -> f64 {
+        self.illumination
+    }
+    /// Share of the support's pixels whose final weight is over 0.2.
+    pub fn support_share(&self) -> f64 {
+        self.support_share
+    }
+    /// Reciprocal condition number (0 singular … 1 ideal) of the final normal matrix,
+    /// Jacobi-scaled, in coordinates normalised by the support's half-size.
+    pub fn conditioning(&self) -> f64 {
+        self.conditioning
+    }
+    /// Mean squared gradient along the weakest direction over the weighted support,
+    /// (gray levels / px)²: the texture the translation rests on.
+    pub fn gradient_energy(&self) -> f64 {
+        self.gradient_energy
+    }
+    /// Final Tukey cut-off, gray levels.
+    pub fn scale(&self) -> f64 {
+        self.scale
+    }
+    /// Whether the last level met the tolerance within `max_passes` increments.
+    pub fn converged(&self) -> bool {
+        self.converged
+    }
+    /// Gauss-Newton increments done, all levels together.
+    pub fn passes(&self) -> usize {
+        self.passes
+    }
+    /// Pyramid levels used.
+    pub fn levels(&self) -> usize {
+        self.levels
+    }
+}
+
+/// Per-row scratch of the fused pass (L1-resident).
+#[derive(Debug, Clone, Default)]
+struct RowScratch {
+    residual: Vec<f32>,
+    gx: Vec<f32>,
+    gy: Vec<f32>,
+    valid: Vec<f32>,
+    weight: Vec<f32>,
+    x: Vec<f32>,
+}
+
+/// Sums of one pass: `moments[channel][x power][y power]` of the weighted products.
+#[derive(Debug, Clone, Copy)]
+struct PassSums {
+    moments: [[[f64; 5]; 5]; CHANNELS],
+    valid: f64,
+    high: f64,
+}
+
+/// Support of one level: mask (empty = every pixel), pixel count.
+#[derive(Debug, Clone, Default)]
+struct LevelSupport {
+    mask: Vec<u8>,
+    count: usize,
+}
+
+/// The estimator: options plus every buffer it needs (pyramids, masks, scratch, weight
+/// map), so repeated estimates allocate nothing once the sizes are known.
+///
+/// For a sequence, [`estimate_next`](Self::estimate_next) reuses the previous image 2's
+/// pyramid as the new image 1's.
+#[derive(Debug, Clone)]
+pub struct MotionEstimator {
+    config: MotionConfig,
+    pyramid1: Pyramid,
+    pyramid2: Pyramid,
+    has_previous: bool,
+    supports: Vec<LevelSupport>,
+    row: RowScratch,
+    sample: Vec<f32>,
+    weights: GrayImageF32,
+}
+
+/// What one level-0 coordinate system needs: origin and normalisation at a level.
+#[derive(Debug, Clone, Copy)]
+struct Frame {
+    origin: [f64; 2],
+    /// Half-size of the support's bounding box (coordinates are divided by it).
+    half_size: f64,
+    /// Bounding box corners relative to the origin, `[xmin, xmax, ymin, ymax]`.
+    bbox: [f64; 4],
+}
+
+impl Frame {
+    fn at_level(&self, level: usize) -> Frame {
+        let s = 0.5f64.powi(level as i32);
+        Frame {
+            origin: [self.origin[0] * s, self.origin[1] * s],
+            half_size: (self.half_size * s).max(1.0),
+            bbox: self.bbox.map(|b| b * s),
+        }
+    }
+}
+
+impl MotionEstimator {
+    /// An estimator with `config` (checked).
+    pub fn new(config: MotionConfig) -> Result<Self> {
+        config.validate()?;
+        Ok(Self {
+            config,
+            pyramid1: Pyramid::new(),
+            pyramid2: Pyramid::new(),
+            has_previous: false,
+            supports: Vec::new(),
+            row: RowScratch::default(),
+            sample: Vec::with_capacity(2 * SCALE_SAMPLE),
+            weights: GrayImageF32::new(0, 0),
+        })
+    }
+
+    /// The options.
+    pub fn config(&self) -> &MotionConfig {
+        &self.config
+    }
+
+    /// The final weights of the last successful estimate, one per pixel of image 1, in
+    /// `[0, 1]`: low where the pixel does not follow the estimated motion, 0 outside the
+    /// support or where the displaced point leaves image 2.
+    pub fn weights(&self) -> &GrayImageF32 {
+        &self.weights
+    }
+
+    /// Estimates the motion from `image1` to `image2` over `support` (pixels where the
+    /// mask is non-zero; `None`: the whole image), starting from `warm_start` (any origin
+    /// or kind; `None`: zero motion). Both pyramids are built.
+    ///
+    /// Errors: images of different sizes or smaller than 8x8, a mask of the wrong size,
+    /// and the typed failures of [`MotionFailure`] (in [`Error::Motion`]).
+    pub fn estimate<S: PyramidSource>(
+        &mut self,
+        image1: &S,
+        image2: &S,
+        support: Option<&GrayImage>,
+        warm_start: Option<&MotionModel>,
+    ) -> Result<MotionEstimate> {
+        let (w, h) = image1.dimensions();
+        let (w2, h2) = image2.dimensions();
+        if (w, h) != (w2, h2) {
+            return Err(Error::SizeMismatch {
+                what: "second image",
+                expected: format!("{w}x{h}"),
+                got: format!("{w2}x{h2}"),
+            });
+        }
+        self.has_previous = false;
+        self.pyramid1.build(image1, self.config.levels)?;
+        self.pyramid2.build(image2, self.config.levels)?;
+        self.has_previous = true;
+        self.run(support, warm_start)
+    }
+
+    /// Estimates the motion from the previous call's image 2 to `image2`, reusing its
+    /// pyramid (one pyramid built instead of two). Fails if there was no previous image
+    /// or the size changed.
+    pub fn estimate_next<S: PyramidSource>(
+        &mut self,
+        image2: &S,
+        support: Option<&GrayImage>,
+        warm_start: Option<&MotionModel>,
+    ) -> Result<MotionEstimate> {
+        if !self.has_previous {
+            return Err(Error::Estimation("estimate_next needs a previous image".into()));
+        }
+        let previous = self.pyramid2.level_dimensions(0);
+        if previous != Some(image2.dimensions()) {
+            let (w, h) = previous.unwrap_or((0, 0));
+            let (w2, h2) = image2.dimensions();
+            return Err(Error::SizeMismatch {
+                what: "next image",
+                expected: format!("{w}x{h}"),
+                got: format!("{w2}x{h2}"),
+            });
+        }
+        std::mem::swap(&mut self.pyramid1, &mut self.pyramid2);
+        self.has_previous = false;
+        self.pyramid2.build(image2, self.config.levels)?;
+        self.has_previous = true;
+        self.run(support, warm_start)
+    }
+
+    /// Builds the support of every level; returns the level-0 frame.
+    fn prepare_support(&mut self, support: Option<&GrayImage>, levels: usize) -> Result<Frame> {
+        let (w, h) = self.pyramid1.level_dimensions(0).unwrap_or((0, 0));
+        if self.supports.len() < levels {
+            self.supports.resize_with(levels, LevelSupport::default);
+        }
+        let (mut sum_u, mut sum_v, mut count) = (0.0, 0.0, 0usize);
+        let (mut umin, mut umax, mut vmin, mut vmax) = (usize::MAX, 0, usize::MAX, 0);
+        match support {
+            None => {
+                for (l, s) in self.supports.iter_mut().enumerate().take(levels) {
+                    let (lw, lh) = self.pyramid1.level_dimensions(l).unwrap_or((0, 0));
+                    s.mask.clear();
+                    s.count = lw * lh;
+                }
+                count = w * h;
+                sum_u = (w as f64 - 1.0) / 2.0 * count as f64;
+                sum_v = (h as f64 - 1.0) / 2.0 * count as f64;
+                (umin, umax, vmin, vmax) = (0, w - 1, 0, h - 1);
+            }
+            Some(mask) => {
+                mask.check_size("support mask", w, h)?;
+                let s0 = &mut self.supports[0];
+                s0.mask.clear();
+                s0.mask.extend(mask.as_slice().iter().map(|&m| u8::from(m != 0)));
+                for v in 0..h {
+                    for (u, &m) in s0.mask[v * w..(v + 1) * w].iter().enumerate() {
+                        if m != 0 {
+                            sum_u += u as f64;
+                            sum_v += v as f64;
+                            count += 1;
+                            umin = umin.min(u);
+                            umax = umax.max(u);
+                            vmin = vmin.min(v);
+                            vmax = vmax.max(v);
+                        }
+                    }
+                }
+                s0.count = count;
+                for l in 1..levels {
+                    let (pw, _) = self.pyramid1.level_dimensions(l - 1).unwrap_or((0, 0));
+                    let (lw, lh) = self.pyramid1.level_dimensions(l).unwrap_or((0, 0));
+                    let (lower, upper) = self.supports.split_at_mut(l);
+                    let (finer, s) = (&lower[l - 1], &mut upper[0]);
+                    s.mask.clear();
+                    s.mask.extend((0..lw * lh).map(|i| finer.mask[(i / lw) * 2 * pw + (i % lw) * 2]));
+                    s.count = s.mask.iter().map(|&m| m as usize).sum();
+                }
+            }
+        }
+        let needed = self.needed(self.config.model);
+        if count < needed {
+            return Err(Error::Motion(MotionFailure::TooLittleSupport { pixels: count, needed }));
+        }
+        let origin = self.config.origin.unwrap_or([sum_u / count as f64, sum_v / count as f64]);
+        let bbox = [umin as f64 - origin[0], umax as f64 - origin[0], vmin as f64 - origin[1], vmax as f64 - origin[1]];
+        let half_size = (0.5 * (umax - umin).max(vmax - vmin) as f64).max(1.0);
+        Ok(Frame { origin, half_size, bbox })
+    }
+
+    fn needed(&self, kind: MotionModelKind) -> usize {
+        PIXELS_PER_PARAMETER * (kind.parameter_count() + usize::from(self.config.illumination))
+    }
+
+    fn run(&mut self, support: Option<&GrayImage>, warm_start: Option<&MotionModel>) -> Result<MotionEstimate> {
+        if let Some(m) = warm_start {
+            if !m.is_finite() {
+                return Err(Error::InvalidParameter { name: "warm start", value: f64::NAN, allowed: "finite parameters" });
+            }
+        }
+        self.pyramid2.ensure_gradients();
+        let levels = self.pyramid1.level_count().min(self.pyramid2.level_count());
+        let frame0 = self.prepare_support(support, levels)?;
+        let kind = self.config.model;
+        let needed = self.needed(kind);
+        // Coarsest level with enough support for the model.
+        let coarsest = (0..levels).rev().find(|&l| self.supports[l].count >= needed).unwrap_or(0);
+        let (w0, h0) = self.pyramid1.level_dimensions(0).unwrap_or((0, 0));
+        if self.weights.dimensions() != (w0, h0) {
+            self.weights = GrayImageF32::new(w0, h0);
+        } else {
+            self.weights.as_mut_slice().fill(0.0);
+        }
+
+        // θ at the current level, about the level's origin.
+        let start = warm_start
+            .map(|m| m.with_origin(frame0.origin).with_kind(kind))
+            .unwrap_or_else(|| MotionModel::zero(kind, frame0.origin));
+        let mut theta = start.at_level(coarsest as i32).params();
+        let mut zeta = 0.0;
+        if self.config.illumination {
+            zeta = self.mean_difference(coarsest);
+        }
+        let mut cutoff = 1.0e6f64; // plain least squares until a first residual sample exists
+        let mut passes = 0;
+        let mut converged = false;
+        let mut last = None;
+        let mut high_count = 0.0;
+
+        for level in (0..=coarsest).rev() {
+            let frame = frame0.at_level(level);
+            let allowed = match level {
+                0 | 1 => MotionModelKind::Quadratic,
+                2 => MotionModelKind::Affine,
+                _ => MotionModelKind::Constant,
+            };
+            let active = lesser(kind, allowed);
+            let stages: &[MotionModelKind] = if level == coarsest && active != MotionModelKind::Constant {
+                &[MotionModelKind::Constant, active][..]
+            } else {
+                std::slice::from_ref(&active)
+            };
+            let stages: Vec<MotionModelKind> = stages.to_vec();
+            let tolerance = if level == 0 { self.config.tolerance } else { 0.02 };
+            for (si, &stage) in stages.iter().enumerate() {
+                let final_stage = level == 0 && si + 1 == stages.len();
+                converged = false;
+                for _ in 0..self.config.max_passes {
+                    let sums = self.pass(level, stage, &frame, &theta, zeta, cutoff, level == 0);
+                    passes += 1;
+                    let needed_now = self.needed(stage);
+                    if (sums.valid as usize) < needed_now {
+                        return Err(Error::Motion(MotionFailure::Divergence {
+                            level,
+                            detail: format!("only {} support pixels left inside image 2", sums.valid),
+                        }));
+                    }
+                    high_count = sums.high;
+                    // The next pass's cut-off from this pass's residuals (MAD by selection).
+                    if let Some(mad) = median_abs(&mut self.sample) {
+                        cutoff = (TUKEY_K * 1.4826 * mad).max(self.config.scale_floor);
+                    }
+                    let (h, g) = normal_equations(&sums, stage, self.config.illumination);
+                    let weight_sum = sums.moments[5][0][0];
+                    let energy = translation_energy(&h, weight_sum);
+                    if energy <= 1e-6 || (final_stage && energy < self.config.min_texture) {
+                        return Err(Error::Motion(MotionFailure::TooLittleTexture {
+                            gradient_energy: energy,
+                            threshold: if final_stage { self.config.min_texture } else { 1e-6 },
+                        }));
+                    }
+                    let delta = solve(&h, &g).ok_or_else(|| {
+                        Error::Motion(MotionFailure::TooLittleTexture { gradient_energy: energy, threshold: 1e-6 })
+                    })?;
+                    last = Some((h, energy));
+                    let s = frame.half_size;
+                    let scale = [1.0, 1.0, s, s, s, s, s * s, s * s];
+                    for k in 0..8 {
+                        theta[k] += delta[k] / scale[k];
+                    }
+                    if self.config.illumination {
+                        zeta += delta[8];
+                    }
+                    let change = corner_displacement(&delta, &frame);
+                    let (lw, lh) = self.pyramid1.level_dimensions(level).unwrap_or((1, 1));
+                    let limit = 0.75 * lw.max(lh) as f64;
+                    let reach = corner_displacement_params(&theta, &frame);
+                    if !(theta.iter().all(|t| t.is_finite()) && zeta.is_finite()) || reach > limit {
+                        return Err(Error::Motion(MotionFailure::Divergence {
+                            level,
+                            detail: format!("displacement of {reach:.1} px at a corner of the support"),
+                        }));
+                    }
+                    if change < tolerance {
+                        converged = true;
+                        break;
+                    }
+                }
+            }
+            if level > 0 {
+                let m = MotionModel::new(kind, frame.origin, theta).at_level(-1);
+                theta = m.params();
+                cutoff = (2.0 * cutoff).min(1.0e6);
+            }
+        }
+        let (h, energy) = last.ok_or_else(|| Error::Estimation("no pass was run".into()))?;
+        Ok(MotionEstimate {
+            model: MotionModel::new(kind, frame0.origin, theta),
+            illumination: zeta,
+            support_share: high_count / self.supports[0].count.max(1) as f64,
+            conditioning: reciprocal_condition(&h),
+            gradient_energy: energy,
+            scale: cutoff,
+            converged,
+            passes,
+            levels: coarsest + 1,
+        })
+    }
+
+    /// Mean of `I1 - I2` over the support at `level`: the starting `ζ`.
+    fn mean_difference(&self, level: usize) -> f64 {
+        let a = self.pyramid1.level(level);
+        let b = self.pyramid2.level(level);
+        let mask = &self.supports[level].mask;
+        let (mut sum, mut n) = (0.0f64, 0usize);
+        for (i, (&p, &q)) in a.image.iter().zip(&b.image).enumerate() {
+            if mask.is_empty() || mask[i] != 0 {
+                sum += f64::from(p - q);
+                n += 1;
+            }
+        }
+        if n > 0 {
+            sum / n as f64
+        } else {
+            0.0
+        }
+    }
+
+    /// One fused pass at `level`: warp image 2 by `theta`, residual, Tukey weight and
+    /// accumulation of the normal equations' moments, row by row.
+    #[allow(clippy::too_many_arguments)]
+    fn pass(
+        &mut self,
+        level: usize,
+        stage: MotionModelKind,
+        frame: &Frame,
+        theta: &[f64; 8],
+        zeta: f64,
+        cutoff: f64,
+        record: bool,
+    ) -> PassSums {
+        let l1 = self.pyramid1.level(level);
+        let l2 = self.pyramid2.level(level);
+        let mask = &self.supports[level].mask;
+        let weights = if record { Some(self.weights.as_mut_slice()) } else { None };
+        let input = PassInput {
+            image1: l1,
+            image2: l2,
+            mask,
+            theta: theta.map(|t| t as f32),
+            origin: [frame.origin[0] as f32, frame.origin[1] as f32],
+            inv_half_size: (1.0 / frame.half_size) as f32,
+            zeta: zeta as f32,
+            inv_cutoff2: (1.0 / (cutoff * cutoff)) as f32,
+        };
+        self.sample.clear();
+        match stage {
+            MotionModelKind::Constant => fused_pass::<0>(&input, &mut self.row, &mut self.sample, weights),
+            MotionModelKind::Affine => fused_pass::<2>(&input, &mut self.row, &mut self.sample, weights),
+            MotionModelKind::Quadratic => fused_pass::<4>(&input, &mut self.row, &mut self.sample, weights),
+        }
+    }
+}
+
+/// The simpler of two models.
+fn lesser(a: MotionModelKind, b: MotionModelKind) -> MotionModelKind {
+    if a.parameter_count() <= b.parameter_count() {
+        a
+    } else {
+        b
+    }
+}
+
+struct PassInput<'a> {
+    image1: &'a Level,
+    image2: &'a Level,
+    mask: &'a [u8],
+    theta: [f32; 8],
+    origin: [f32; 2],
+    inv_half_size: f32,
+    zeta: f32,
+    inv_cutoff2: f32,
+}
+
+/// The fused pass for a model whose normal equations need powers of `x` up to `P` (0
+/// constant, 2 affine, 4 quadratic). Per row: a scalar gather (bilinear samples of `I2`
+/// and its gradients at `p + w_θ(p)`, one 16-byte load per corner) into L1-resident row
+/// buffers, then a branch-free loop the compiler vectorises: residual
+/// `e = I2(p + w_θ(p)) + ζ - I1(p)`, Tukey weight `w = (1 - (e/c)²)²` for `|e| < c`, and
+/// the weighted products `w g_i g_j x^a` accumulated in `f32` lanes; each row's sums go to
+/// `f64` moments with the row's powers of `y`, so no precision is lost over the image.
+fn fused_pass<const P: usize>(
+    input: &PassInput<'_>,
+    row: &mut RowScratch,
+    sample: &mut Vec<f32>,
+    mut weights: Option<&mut [f32]>,
+) -> PassSums {
+    let (w, h) = (input.image1.width, input.image1.height);
+    let img1 = &input.image1.image;
+    let packed = &input.image2.packed;
+    for buf in [&mut row.residual, &mut row.gx, &mut row.gy, &mut row.valid, &mut row.weight, &mut row.x] {
+        buf.resize(w, 0.0);
+    }
+    let [ox, oy] = input.origin;
+    for (i, x) in row.x.iter_mut().enumerate() {
+        *x = (i as f32 - ox) * input.inv_half_size;
+    }
+    let [c1, c2, a1, a2, a3, a4, q1, q2] = input.theta;
+    let stride = ((w * h) as f64 / SCALE_SAMPLE as f64).sqrt().floor().max(1.0) as usize;
+    let mut sums = PassSums { moments: [[[0.0; 5]; 5]; CHANNELS], valid: 0.0, high: 0.0 };
+    let half = P / 2;
+    for v in 0..h {
+        let y = v as f32 - oy;
+        // dx = ax + x (bx + q1 x), dy = cy + x dyx along the row.
+        let ax = c1 + a2 * y;
+        let bx = a1 + q2 * y;
+        let cy = c2 + a4 * y + q2 * y * y;
+        let dyx = a3 + q1 * y;
+        let mask_row = if input.mask.is_empty() { &[][..] } else { &input.mask[v * w..(v + 1) * w] };
+        let img1_row = &img1[v * w..(v + 1) * w];
+        for i in 0..w {
+            let x = i as f32 - ox;
+            let dx = ax + x * (bx + q1 * x);
+            let dy = cy + x * dyx;
+            let fdx = dx.floor();
+            let fdy = dy.floor();
+            let iu = i as isize + fdx as isize;
+            let iv = v as isize + fdy as isize;
+            let in_mask = mask_row.is_empty() || mask_row[i] != 0;
+            if in_mask && iu >= 0 && iv >= 0 && (iu as usize) + 1 < w && (iv as usize) + 1 < h {
+                let fx = dx - fdx;
+                let fy = dy - fdy;
+                let idx = iv as usize * w + iu as usize;
+                let (p00, p01, p10, p11) = (packed[idx], packed[idx + 1], packed[idx + w], packed[idx + w + 1]);
+                let mut s = [0.0f32; 3];
+                for c in 0..3 {
+                    let top = p00[c] + fx * (p01[c] - p00[c]);
+                    let bottom = p10[c] + fx * (p11[c] - p10[c]);
+                    s[c] = top + fy * (bottom - top);
+                }
+                row.residual[i] = s[0] + input.zeta - img1_row[i];
+                row.gx[i] = s[1];
+                row.gy[i] = s[2];
+                row.valid[i] = 1.0;
+            } else {
+                row.residual[i] = 0.0;
+                row.gx[i] = 0.0;
+                row.gy[i] = 0.0;
+                row.valid[i] = 0.0;
+            }
+        }
+
+        let mut acc = [[0.0f32; LANES]; ACCUMULATORS];
+        let inv_c2 = input.inv_cutoff2;
+        let lane_step = |acc: &mut [[f32; LANES]; ACCUMULATORS], lane: usize, e: f32, m: f32, gx: f32, gy: f32, x: f32| -> f32 {
+            let t = e * e * inv_c2;
+            let r = 1.0 - t;
+            let wt = if t < 1.0 { r * r * m } else { 0.0 };
+            let wgx = wt * gx;
+            let wgy = wt * gy;
+            let pairs = [wgx * gx, wgx * gy, wgy * gy];
+            let ones = [wgx, wgy];
+            let res = [wgx * e, wgy * e];
+            let x2 = x * x;
+            let xp = [1.0, x, x2, x2 * x, x2 * x2];
+            for (k, &pk) in pairs.iter().enumerate() {
+                for a in 0..=P {
+                    acc[k * (P + 1) + a][lane] += pk * xp[a];
+                }
+            }
+            let base = 3 * (P + 1);
+            for k in 0..2 {
+                for a in 0..=half {
+                    acc[base + k * (half + 1) + a][lane] += ones[k] * xp[a];
+                    acc[base + 2 * (half + 1) + 1 + k * (half + 1) + a][lane] += res[k] * xp[a];
+                }
+            }
+            let base2 = base + 4 * (half + 1) + 1;
+            acc[base + 2 * (half + 1)][lane] += wt;
+            acc[base2][lane] += wt * e;
+            acc[base2 + 1][lane] += m;
+            acc[base2 + 2][lane] += if wt > 0.2 { 1.0 } else { 0.0 };
+            wt
+        };
+        let chunks = w / LANES;
+        for c in 0..chunks {
+            let r = c * LANES..(c + 1) * LANES;
+            let (e, m, gx, gy, xs) = (&row.residual[r.clone()], &row.valid[r.clone()], &row.gx[r.clone()], &row.gy[r.clone()], &row.x[r.clone()]);
+            let wout = &mut row.weight[r];
+            for lane in 0..LANES {
+                wout[lane] = lane_step(&mut acc, lane, e[lane], m[lane], gx[lane], gy[lane], xs[lane]);
+            }
+        }
+        for i in chunks * LANES..w {
+            row.weight[i] = lane_step(&mut acc, 0, row.residual[i], row.valid[i], row.gx[i], row.gy[i], row.x[i]);
+        }
+        if let Some(wm) = weights.as_deref_mut() {
+            wm[v * w..(v + 1) * w].copy_from_slice(&row.weight);
+        }
+        if v % stride == 0 {
+            let offset = (v / stride) % stride;
+            for i in (offset..w).step_by(stride) {
+                if row.valid[i] > 0.0 {
+                    sample.push(row.residual[i].abs());
+                }
+            }
+        }
+
+        // Row sums to f64 moments with the row's powers of y.
+        let yn = (y * input.inv_half_size) as f64;
+        let yp = [1.0, yn, yn * yn, yn * yn * yn, yn * yn * yn * yn];
+        let total = |a: &[f32; LANES]| a.iter().map(|&v| f64::from(v)).sum::<f64>();
+        let mut add = |channel: usize, xpow: usize, value: f64| {
+            for (m, &y) in sums.moments[channel][xpow].iter_mut().zip(&yp) {
+                *m += value * y;
+            }
+        };
+        for k in 0..3 {
+            for a in 0..=P {
+                add(k, a, total(&acc[k * (P + 1) + a]));
+            }
+        }
+        let base = 3 * (P + 1);
+        for k in 0..2 {
+            for a in 0..=half {
+                add(3 + k, a, total(&acc[base + k * (half + 1) + a]));
+                add(6 + k, a, total(&acc[base + 2 * (half + 1) + 1 + k * (half + 1) + a]));
+            }
+        }
+        let base2 = base + 4 * (half + 1) + 1;
+        add(5, 0, total(&acc[base + 2 * (half + 1)]));
+        add(8, 0, total(&acc[base2]));
+        sums.valid += total(&acc[base2 + 1]);
+        sums.high += total(&acc[base2 + 2]);
+    }
+    sums
+}
+
+/// Basis of each parameter in normalised coordinates: terms `(channel, x power, y power)`
+/// with channel 0 = `∂I/∂u`, 1 = `∂I/∂v`, 2 = 1 (the offset `ζ`). Parameter order
+/// `c1, c2, a1, a2, a3, a4, q1, q2, ζ`.
+const BASIS: [&[(usize, usize, usize)]; 9] = [
+    &[(0, 0, 0)],
+    &[(1, 0, 0)],
+    &[(0, 1, 0)],
+    &[(0, 0, 1)],
+    &[(1, 1, 0)],
+    &[(1, 0, 1)],
+    &[(0, 2, 0), (1, 1, 1)],
+    &[(0, 1, 1), (1, 0, 2)],
+    &[(2, 0, 0)],
+];
+
+/// Moment channel of the product of two basis channels.
+fn pair_channel(a: usize, b: usize) -> usize {
+    match (a.min(b), a.max(b)) {
+        (0, 0) => 0,
+        (0, 1) => 1,
+        (1, 1) => 2,
+        (0, 2) => 3,
+        (1, 2) => 4,
+        _ => 5,
+    }
+}
+
+type Normal = (SMatrix<f64, 9, 9>, SVector<f64, 9>);
+
+/// The normal equations `H Δ = -g` of the linearised weighted residual
+/// `r = ∇I2 · w_Δθ(p) + Δζ + e(p)` from the moments: `H_jk = Σ w φ_j φ_k`,
+/// `g_j = Σ w φ_j e`. Parameters the stage does not estimate get identity rows.
+fn normal_equations(sums: &PassSums, stage: MotionModelKind, illumination: bool) -> Normal {
+    let n = stage.parameter_count();
+    let active = |j: usize| j < n || (j == 8 && illumination);
+    let mut h = SMatrix::<f64, 9, 9>::identity();
+    let mut g = SVector::<f64, 9>::zeros();
+    let m = &sums.moments;
+    for j in (0..9).filter(|&j| active(j)) {
+        for k in (j..9).filter(|&k| active(k)) {
+            let mut s = 0.0;
+            for &(cj, aj, bj) in BASIS[j] {
+                for &(ck, ak, bk) in BASIS[k] {
+                    s += m[pair_channel(cj, ck)][aj + ak][bj + bk];
+                }
+            }
+            h[(j, k)] = s;
+            h[(k, j)] = s;
+        }
+        g[j] = BASIS[j].iter().map(|&(c, a, b)| m[6 + c][a][b]).sum();
+    }
+    (h, g)
+}
+
+/// Solves `H Δ = -g` by Cholesky with a tiny ridge (relative to the diagonal) that keeps
+/// `H` regular.
+fn solve(h: &SMatrix<f64, 9, 9>, g: &SVector<f64, 9>) -> Option<SVector<f64, 9>> {
+    let mut hr = *h;
+    let trace = (0..9).map(|i| h[(i, i)]).sum::<f64>();
+    for i in 0..9 {
+        hr[(i, i)] += 1e-9 * h[(i, i)] + 1e-12 * trace;
+    }
+    let delta = hr.cholesky()?.solve(&(-g));
+    delta.iter().all(|d| d.is_finite()).then_some(delta)
+}
+
+/// Smallest eigenvalue of the translation block of `H`, per unit weight.
+fn translation_energy(h: &SMatrix<f64, 9, 9>, weight_sum: f64) -> f64 {
+    if weight_sum <= 0.0 {
+        return 0.0;
+    }
+    let (a, b, c) = (h[(0, 0)], h[(0, 1)], h[(1, 1)]);
+    let tr = a + c;
+    let det = a * c - b * b;
+    let disc = (tr * tr - 4.0 * det).max(0.0).sqrt();
+    (0.5 * (tr - disc)).max(0.0) / weight_sum
+}
+
+/// `λ_min / λ_max` of the Jacobi-scaled `H` (identity rows of unused parameters do not
+/// change it: a unit-diagonal matrix has `λ_min ≤ 1 ≤ λ_max`).
+fn reciprocal_condition(h: &SMatrix<f64, 9, 9>) -> f64 {
+    let d = SVector::<f64, 9>::from_fn(|i, _| 1.0 / h[(i, i)].max(1e-300).sqrt());
+    let scaled = SMatrix::<f64, 9, 9>::from_fn(|i, j| h[(i, j)] * d[i] * d[j]);
+    let eig = SymmetricEigen::new(scaled).eigenvalues;
+    let max = eig.max();
+    if max > 0.0 {
+        (eig.min() / max).max(0.0)
+    } else {
+        0.0
+    }
+}
+
+/// Largest displacement, in level pixels, of the bounding box corners under the increment
+/// `delta` (normalised parameters).
+fn corner_displacement(delta: &SVector<f64, 9>, frame: &Frame) -> f64 {
+    let s = frame.half_size;
+    let p = [delta[0], delta[1], delta[2] / s, delta[3] / s, delta[4] / s, delta[5] / s, delta[6] / (s * s), delta[7] / (s * s)];
+    corner_displacement_params(&p, frame)
+}
+
+/// Largest displacement, in level pixels, of the bounding box corners under `params`.
+fn corner_displacement_params(p: &[f64; 8], frame: &Frame) -> f64 {
+    let m = MotionModel::new(MotionModelKind::Quadratic, [0.0, 0.0], *p);
+    let [x0, x1, y0, y1] = frame.bbox;
+    [(x0, y0), (x0, y1), (x1, y0), (x1, y1)]
+        .iter()
+        .map(|&(x, y)| {
+            let (dx, dy) = m.displacement(x, y);
+            dx.hypot(dy)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Median of the values by selection (not sorting); `None` for an empty sample.
+fn median_abs(sample: &mut [f32]) -> Option<f64> {
+    if sample.is_empty() {
+        return None;
+    }
+    let mid = sample.len() / 2;
+    let (_, m, _) = sample.select_nth_unstable_by(mid, f32::total_cmp);
+    Some(f64::from(*m))
+}

@@ -1,0 +1,103 @@
+//! Procedural band-limited textures for tests and benchmarks: a sum of random sinusoids is
+//! a smooth function known everywhere, so an image warped by any motion can be sampled
+//! exactly and the true motion of every pixel is known.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::image::GrayImageF32;
+use crate::motion::model::MotionModel;
+
+/// `T(u, v) = 128 + Σ_k A_k cos(2π (f_k · (u, v)) + φ_k)`, with random frequencies of
+/// norm in `[0.02, max_frequency]` cycles per pixel, random phases and equal amplitudes.
+#[derive(Debug, Clone)]
+pub struct SineTexture {
+    components: Vec<[f64; 4]>,
+}
+
+impl SineTexture {
+    /// A texture of `count` components (seeded), frequencies up to `max_frequency` cycles
+    /// per pixel, standard deviation `contrast` gray levels around 128.
+    pub fn new(seed: u64, count: usize, max_frequency: f64, contrast: f64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let amplitude = contrast * (2.0 / count.max(1) as f64).sqrt();
+        let components = (0..count)
+            .map(|_| {
+                let f = rng.gen_range(0.02..max_frequency.max(0.021));
+                let angle = rng.gen_range(0.0..std::f64::consts::PI);
+                let phase = rng.gen_range(0.0..std::f64::consts::TAU);
+                let tau = std::f64::consts::TAU;
+                [tau * f * angle.cos(), tau * f * angle.sin(), phase, amplitude]
+            })
+            .collect();
+        Self { components }
+    }
+
+    /// The texture's value at the (real) position `(u, v)`.
+    pub fn value(&self, u: f64, v: f64) -> f64 {
+        128.0 + self.components.iter().map(|c| c[3] * (c[0] * u + c[1] * v + c[2]).cos()).sum::<f64>()
+    }
+
+    /// A `width × height` image: with `motion = None` the texture itself (image 1); with a
+    /// motion, image 2 of a pair in which the point at `p` of image 1 moves to
+    /// `p + w(p)`, that is `I2(q) = T(p)` with `p + w(p) = q` solved by fixed-point iteration.
+    pub fn render(&self, width: usize, height: usize, motion: Option<&MotionModel>) -> GrayImageF32 {
+        match motion {
+            None => self.render_with(width, height, |u, v| (u, v)),
+            Some(m) => self.render_with(width, height, |u, v| invert(m, u, v)),
+        }
+    }
+
+    /// A `width × height` image whose pixel `(u, v)` is `T(source(u, v))`.
+    pub fn render_with(&self, width: usize, height: usize, source: impl Fn(f64, f64) -> (f64, f64)) -> GrayImageF32 {
+        GrayImageF32::from_fn(width, height, |u, v| {
+            let (su, sv) = source(u as f64, v as f64);
+            self.value(su, sv) as f32
+        })
+    }
+}
+
+/// The point `p` with `p + w(p) = q`.
+pub fn invert(motion: &MotionModel, u: f64, v: f64) -> (f64, f64) {
+    let (mut pu, mut pv) = (u, v);
+    for _ in 0..30 {
+        let (dx, dy) = motion.displacement(pu, pv);
+        let (nu, nv) = (u - dx, v - dy);
+        let done = (nu - pu).abs() + (nv - pv).abs() < 1e-12;
+        (pu, pv) = (nu, nv);
+        if done {
+            break;
+        }
+    }
+    (pu, pv)
+}
+
+/// Adds seeded Gaussian noise of standard deviation `sigma` gray levels.
+pub fn add_noise(image: &mut GrayImageF32, sigma: f64, seed: u64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let normal = Normal::new(0.0, sigma.max(0.0)).unwrap_or_else(|_| Normal::new(0.0, 0.0).unwrap());
+    for p in image.as_mut_slice() {
+        *p += normal.sample(&mut rng) as f32;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::motion::model::MotionModelKind;
+
+    #[test]
+    fn warped_image_follows_the_motion() {
+        let t = SineTexture::new(3, 20, 0.2, 30.0);
+        let m = MotionModel::new(MotionModelKind::Affine, [20.0, 20.0], [1.5, -1.0, 0.01, -0.01, 0.01, 0.01, 0.0, 0.0]);
+        let i2 = t.render(40, 40, Some(&m));
+        let (dx, dy) = m.displacement(10.0, 12.0);
+        // I2(p + w(p)) = T(p): check at a pixel of image 2 through the inverse.
+        let (pu, pv) = invert(&m, 17.0, 25.0);
+        let (ddx, ddy) = m.displacement(pu, pv);
+        assert!((pu + ddx - 17.0).abs() < 1e-9 && (pv + ddy - 25.0).abs() < 1e-9);
+        assert!((i2.at(17, 25) as f64 - t.value(pu, pv)).abs() < 1e-3);
+        assert!(dx.is_finite() && dy.is_finite());
+    }
+}
