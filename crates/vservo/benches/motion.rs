@@ -32,7 +32,9 @@ fn benches(c: &mut Criterion) {
         }
         let (i1, i2) = pair(w, h);
         let mut p = Pyramid::new();
-        c.bench_function(&format!("pyramid/{w}x{h}"), |b| b.iter(|| p.build(black_box(&i1), DEFAULT_LEVELS).unwrap()));
+        c.bench_function(&format!("pyramid/{w}x{h}"), |b| {
+            b.iter(|| p.build(black_box(&i1), DEFAULT_LEVELS).unwrap())
+        });
         for kind in [MotionModelKind::Constant, MotionModelKind::Affine, MotionModelKind::Quadratic] {
             let mut est = MotionEstimator::new(MotionConfig::new(kind)).unwrap();
             c.bench_function(&format!("motion/{}/{w}x{h}", kind.name()), |b| {

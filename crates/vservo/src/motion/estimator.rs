@@ -15,6 +15,8 @@ pub const DEFAULT_LEVELS: usize = 5;
 
 /// Tukey's constant for 95% efficiency under Gaussian noise, in units of the robust scale.
 const TUKEY_K: f64 = 4.685;
+/// Convergence tolerance at the coarser levels, level pixels.
+const COARSE_TOLERANCE: f64 = 0.05;
 /// Support pixels needed per estimated parameter.
 const PIXELS_PER_PARAMETER: usize = 5;
 /// Lanes of the f32 accumulators (two AVX or four SSE registers per accumulator).
@@ -24,6 +26,9 @@ const LANES: usize = 8;
 const ACCUMULATORS: usize = 31;
 /// Moment channels: gx gx, gx gy, gy gy, gx 1, gy 1, 1 1, gx e, gy e, 1 e.
 const CHANNELS: usize = 9;
+/// Added before truncating a displacement to an integer, so truncation is a floor (for
+/// displacements above -4096 px).
+const FLOOR_OFFSET: f32 = 4096.0;
 /// Target size of the residual sample whose median gives the robust scale.
 const SCALE_SAMPLE: usize = 4096;
 
@@ -43,7 +48,8 @@ pub struct MotionConfig {
     /// Gauss-Newton increments per level and stage, at most.
     pub max_passes: usize,
     /// Convergence at level 0: the increment moves no corner of the support's bounding box
-    /// by more than this, in pixels (0.02 level pixels at the coarser levels).
+    /// by more than this, in pixels (0.05 level pixels at the coarser levels). The
+    /// increment is applied even so: the error left is far smaller than the last increment.
     pub tolerance: f64,
     /// Smallest mean squared gradient along the weakest direction, (gray levels / px)², over
     /// the weighted support at level 0; below it the estimate fails as texture-less.
@@ -59,7 +65,7 @@ impl Default for MotionConfig {
             origin: None,
             scale_floor: 5.0,
             max_passes: 10,
-            tolerance: 0.01,
+            tolerance: 0.05,
             min_texture: 0.5,
         }
     }
@@ -163,6 +169,7 @@ struct RowScratch {
     valid: Vec<f32>,
     weight: Vec<f32>,
     x: Vec<f32>,
+    ones: Vec<u8>,
 }
 
 /// Sums of one pass: `moments[channel][x power][y power]` of the weighted products.
@@ -359,7 +366,12 @@ impl MotionEstimator {
             return Err(Error::Motion(MotionFailure::TooLittleSupport { pixels: count, needed }));
         }
         let origin = self.config.origin.unwrap_or([sum_u / count as f64, sum_v / count as f64]);
-        let bbox = [umin as f64 - origin[0], umax as f64 - origin[0], vmin as f64 - origin[1], vmax as f64 - origin[1]];
+        let bbox = [
+            umin as f64 - origin[0],
+            umax as f64 - origin[0],
+            vmin as f64 - origin[1],
+            vmax as f64 - origin[1],
+        ];
         let half_size = (0.5 * (umax - umin).max(vmax - vmin) as f64).max(1.0);
         Ok(Frame { origin, half_size, bbox })
     }
@@ -368,10 +380,18 @@ impl MotionEstimator {
         PIXELS_PER_PARAMETER * (kind.parameter_count() + usize::from(self.config.illumination))
     }
 
-    fn run(&mut self, support: Option<&GrayImage>, warm_start: Option<&MotionModel>) -> Result<MotionEstimate> {
+    fn run(
+        &mut self,
+        support: Option<&GrayImage>,
+        warm_start: Option<&MotionModel>,
+    ) -> Result<MotionEstimate> {
         if let Some(m) = warm_start {
             if !m.is_finite() {
-                return Err(Error::InvalidParameter { name: "warm start", value: f64::NAN, allowed: "finite parameters" });
+                return Err(Error::InvalidParameter {
+                    name: "warm start",
+                    value: f64::NAN,
+                    allowed: "finite parameters",
+                });
             }
         }
         self.pyramid2.ensure_gradients();
@@ -417,7 +437,7 @@ impl MotionEstimator {
                 std::slice::from_ref(&active)
             };
             let stages: Vec<MotionModelKind> = stages.to_vec();
-            let tolerance = if level == 0 { self.config.tolerance } else { 0.02 };
+            let tolerance = if level == 0 { self.config.tolerance } else { COARSE_TOLERANCE };
             for (si, &stage) in stages.iter().enumerate() {
                 let final_stage = level == 0 && si + 1 == stages.len();
                 converged = false;
@@ -446,7 +466,10 @@ impl MotionEstimator {
                         }));
                     }
                     let delta = solve(&h, &g).ok_or_else(|| {
-                        Error::Motion(MotionFailure::TooLittleTexture { gradient_energy: energy, threshold: 1e-6 })
+                        Error::Motion(MotionFailure::TooLittleTexture {
+                            gradient_energy: energy,
+                            threshold: 1e-6,
+                        })
                     })?;
                     last = Some((h, energy));
                     let s = frame.half_size;
@@ -466,6 +489,9 @@ impl MotionEstimator {
                             level,
                             detail: format!("displacement of {reach:.1} px at a corner of the support"),
                         }));
+                    }
+                    if std::env::var_os("RMR_DEBUG").is_some() {
+                        eprintln!("level {level} stage {stage:?} change {change:.5} cutoff {cutoff:.2} valid {} zeta {zeta:.3}", sums.valid);
                     }
                     if change < tolerance {
                         converged = true;
@@ -587,6 +613,7 @@ fn fused_pass<const P: usize>(
     for buf in [&mut row.residual, &mut row.gx, &mut row.gy, &mut row.valid, &mut row.weight, &mut row.x] {
         buf.resize(w, 0.0);
     }
+    row.ones.resize(w, 1);
     let [ox, oy] = input.origin;
     for (i, x) in row.x.iter_mut().enumerate() {
         *x = (i as f32 - ox) * input.inv_half_size;
@@ -602,83 +629,75 @@ fn fused_pass<const P: usize>(
         let bx = a1 + q2 * y;
         let cy = c2 + a4 * y + q2 * y * y;
         let dyx = a3 + q1 * y;
-        let mask_row = if input.mask.is_empty() { &[][..] } else { &input.mask[v * w..(v + 1) * w] };
+        let mask_row = if input.mask.is_empty() { &row.ones[..] } else { &input.mask[v * w..(v + 1) * w] };
         let img1_row = &img1[v * w..(v + 1) * w];
-        for i in 0..w {
+        let outputs = row.residual.iter_mut().zip(&mut row.gx).zip(&mut row.gy).zip(&mut row.valid);
+        for (i, ((((res, gxo), gyo), valid), (&i1, &mk))) in
+            outputs.zip(img1_row.iter().zip(mask_row)).enumerate()
+        {
             let x = i as f32 - ox;
             let dx = ax + x * (bx + q1 * x);
             let dy = cy + x * dyx;
-            let fdx = dx.floor();
-            let fdy = dy.floor();
-            let iu = i as isize + fdx as isize;
-            let iv = v as isize + fdy as isize;
-            let in_mask = mask_row.is_empty() || mask_row[i] != 0;
-            if in_mask && iu >= 0 && iv >= 0 && (iu as usize) + 1 < w && (iv as usize) + 1 < h {
-                let fx = dx - fdx;
-                let fy = dy - fdy;
+            // floor by truncation of a positive number (no libm call on baseline x86-64).
+            let tu = (dx + FLOOR_OFFSET) as i32 - FLOOR_OFFSET as i32;
+            let tv = (dy + FLOOR_OFFSET) as i32 - FLOOR_OFFSET as i32;
+            let iu = i as isize + tu as isize;
+            let iv = v as isize + tv as isize;
+            if mk != 0 && iu >= 0 && iv >= 0 && (iu as usize) + 1 < w && (iv as usize) + 1 < h {
+                let fx = dx - tu as f32;
+                let fy = dy - tv as f32;
                 let idx = iv as usize * w + iu as usize;
-                let (p00, p01, p10, p11) = (packed[idx], packed[idx + 1], packed[idx + w], packed[idx + w + 1]);
-                let mut s = [0.0f32; 3];
-                for c in 0..3 {
-                    let top = p00[c] + fx * (p01[c] - p00[c]);
-                    let bottom = p10[c] + fx * (p11[c] - p10[c]);
-                    s[c] = top + fy * (bottom - top);
+                let top = &packed[idx..idx + 2];
+                let bottom = &packed[idx + w..idx + w + 2];
+                // Four lanes (I, gx, gy, pad) at once: one 16-byte load per corner.
+                let mut s = [0.0f32; 4];
+                for c in 0..4 {
+                    let t = top[0][c] + fx * (top[1][c] - top[0][c]);
+                    let b = bottom[0][c] + fx * (bottom[1][c] - bottom[0][c]);
+                    s[c] = t + fy * (b - t);
                 }
-                row.residual[i] = s[0] + input.zeta - img1_row[i];
-                row.gx[i] = s[1];
-                row.gy[i] = s[2];
-                row.valid[i] = 1.0;
+                *res = s[0] + input.zeta - i1;
+                *gxo = s[1];
+                *gyo = s[2];
+                *valid = 1.0;
             } else {
-                row.residual[i] = 0.0;
-                row.gx[i] = 0.0;
-                row.gy[i] = 0.0;
-                row.valid[i] = 0.0;
+                *res = 0.0;
+                *gxo = 0.0;
+                *gyo = 0.0;
+                *valid = 0.0;
             }
         }
 
         let mut acc = [[0.0f32; LANES]; ACCUMULATORS];
         let inv_c2 = input.inv_cutoff2;
-        let lane_step = |acc: &mut [[f32; LANES]; ACCUMULATORS], lane: usize, e: f32, m: f32, gx: f32, gy: f32, x: f32| -> f32 {
-            let t = e * e * inv_c2;
-            let r = 1.0 - t;
-            let wt = if t < 1.0 { r * r * m } else { 0.0 };
-            let wgx = wt * gx;
-            let wgy = wt * gy;
-            let pairs = [wgx * gx, wgx * gy, wgy * gy];
-            let ones = [wgx, wgy];
-            let res = [wgx * e, wgy * e];
-            let x2 = x * x;
-            let xp = [1.0, x, x2, x2 * x, x2 * x2];
-            for (k, &pk) in pairs.iter().enumerate() {
-                for a in 0..=P {
-                    acc[k * (P + 1) + a][lane] += pk * xp[a];
-                }
-            }
-            let base = 3 * (P + 1);
-            for k in 0..2 {
-                for a in 0..=half {
-                    acc[base + k * (half + 1) + a][lane] += ones[k] * xp[a];
-                    acc[base + 2 * (half + 1) + 1 + k * (half + 1) + a][lane] += res[k] * xp[a];
-                }
-            }
-            let base2 = base + 4 * (half + 1) + 1;
-            acc[base + 2 * (half + 1)][lane] += wt;
-            acc[base2][lane] += wt * e;
-            acc[base2 + 1][lane] += m;
-            acc[base2 + 2][lane] += if wt > 0.2 { 1.0 } else { 0.0 };
-            wt
-        };
         let chunks = w / LANES;
         for c in 0..chunks {
             let r = c * LANES..(c + 1) * LANES;
-            let (e, m, gx, gy, xs) = (&row.residual[r.clone()], &row.valid[r.clone()], &row.gx[r.clone()], &row.gy[r.clone()], &row.x[r.clone()]);
-            let wout = &mut row.weight[r];
-            for lane in 0..LANES {
-                wout[lane] = lane_step(&mut acc, lane, e[lane], m[lane], gx[lane], gy[lane], xs[lane]);
-            }
+            let e: &[f32; LANES] = row.residual[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
+            let m: &[f32; LANES] = row.valid[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
+            let gx: &[f32; LANES] = row.gx[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
+            let gy: &[f32; LANES] = row.gy[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
+            let xs: &[f32; LANES] = row.x[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
+            let wt = accumulate_lanes::<P>(&mut acc, e, m, gx, gy, xs, inv_c2);
+            row.weight[r].copy_from_slice(&wt);
         }
+        // The tail, one pixel at a time in lane 0 of the same accumulators.
         for i in chunks * LANES..w {
-            row.weight[i] = lane_step(&mut acc, 0, row.residual[i], row.valid[i], row.gx[i], row.gy[i], row.x[i]);
+            let one = |a: &[f32]| {
+                let mut l = [0.0; LANES];
+                l[0] = a[i];
+                l
+            };
+            let wt = accumulate_lanes::<P>(
+                &mut acc,
+                &one(&row.residual),
+                &one(&row.valid),
+                &one(&row.gx),
+                &one(&row.gy),
+                &one(&row.x),
+                inv_c2,
+            );
+            row.weight[i] = wt[0];
         }
         if let Some(wm) = weights.as_deref_mut() {
             wm[v * w..(v + 1) * w].copy_from_slice(&row.weight);
@@ -720,6 +739,79 @@ fn fused_pass<const P: usize>(
         sums.high += total(&acc[base2 + 2]);
     }
     sums
+}
+
+/// One chunk of `LANES` pixels: Tukey weights and the weighted products accumulated per
+/// lane. Every statement is an elementwise loop over the lanes, which the compiler turns
+/// into vector instructions (`f32` lanes; the row sums go to `f64`). Returns the weights.
+#[inline(always)]
+fn accumulate_lanes<const P: usize>(
+    acc: &mut [[f32; LANES]; ACCUMULATORS],
+    e: &[f32; LANES],
+    m: &[f32; LANES],
+    gx: &[f32; LANES],
+    gy: &[f32; LANES],
+    x: &[f32; LANES],
+    inv_c2: f32,
+) -> [f32; LANES] {
+    let half = P / 2;
+    let mut wt = [0.0f32; LANES];
+    for l in 0..LANES {
+        let t = e[l] * e[l] * inv_c2;
+        let r = 1.0 - t;
+        wt[l] = if t < 1.0 { r * r * m[l] } else { 0.0 };
+    }
+    let mut wgx = [0.0f32; LANES];
+    let mut wgy = [0.0f32; LANES];
+    for l in 0..LANES {
+        wgx[l] = wt[l] * gx[l];
+        wgy[l] = wt[l] * gy[l];
+    }
+    // Powers of x, only those the model needs.
+    let mut xp = [[1.0f32; LANES]; 5];
+    for a in 1..=P {
+        for l in 0..LANES {
+            xp[a][l] = xp[a - 1][l] * x[l];
+        }
+    }
+    let mut pairs = [[0.0f32; LANES]; 3];
+    for l in 0..LANES {
+        pairs[0][l] = wgx[l] * gx[l];
+        pairs[1][l] = wgx[l] * gy[l];
+        pairs[2][l] = wgy[l] * gy[l];
+    }
+    for (k, pk) in pairs.iter().enumerate() {
+        for a in 0..=P {
+            let slot = &mut acc[k * (P + 1) + a];
+            for l in 0..LANES {
+                slot[l] += pk[l] * xp[a][l];
+            }
+        }
+    }
+    let base = 3 * (P + 1);
+    let mut res = [[0.0f32; LANES]; 2];
+    for l in 0..LANES {
+        res[0][l] = wgx[l] * e[l];
+        res[1][l] = wgy[l] * e[l];
+    }
+    for (k, (ones, rk)) in [wgx, wgy].iter().zip(&res).enumerate() {
+        for a in 0..=half {
+            let s1 = base + k * (half + 1) + a;
+            let s2 = base + 2 * (half + 1) + 1 + k * (half + 1) + a;
+            for l in 0..LANES {
+                acc[s1][l] += ones[l] * xp[a][l];
+                acc[s2][l] += rk[l] * xp[a][l];
+            }
+        }
+    }
+    let base2 = base + 4 * (half + 1) + 1;
+    for l in 0..LANES {
+        acc[base + 2 * (half + 1)][l] += wt[l];
+        acc[base2][l] += wt[l] * e[l];
+        acc[base2 + 1][l] += m[l];
+        acc[base2 + 2][l] += if wt[l] > 0.2 { 1.0 } else { 0.0 };
+    }
+    wt
 }
 
 /// Basis of each parameter in normalised coordinates: terms `(channel, x power, y power)`
@@ -818,7 +910,16 @@ fn reciprocal_condition(h: &SMatrix<f64, 9, 9>) -> f64 {
 /// `delta` (normalised parameters).
 fn corner_displacement(delta: &SVector<f64, 9>, frame: &Frame) -> f64 {
     let s = frame.half_size;
-    let p = [delta[0], delta[1], delta[2] / s, delta[3] / s, delta[4] / s, delta[5] / s, delta[6] / (s * s), delta[7] / (s * s)];
+    let p = [
+        delta[0],
+        delta[1],
+        delta[2] / s,
+        delta[3] / s,
+        delta[4] / s,
+        delta[5] / s,
+        delta[6] / (s * s),
+        delta[7] / (s * s),
+    ];
     corner_displacement_params(&p, frame)
 }
 

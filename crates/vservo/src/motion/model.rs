@@ -157,10 +157,7 @@ impl MotionModel {
         let (px, py) = (intrinsics.px(), intrinsics.py());
         let m = self.with_origin([intrinsics.u0(), intrinsics.v0()]);
         let [c1, c2, a1, a2, a3, a4, q1, q2] = m.params;
-        NormalizedMotion {
-            a: [c1 / px, a1, a2 * py / px, c2 / py, a3 * px / py, a4],
-            b: [q1 * px, q2 * py],
-        }
+        NormalizedMotion { a: [c1 / px, a1, a2 * py / px, c2 / py, a3 * px / py, a4], b: [q1 * px, q2 * py] }
     }
 
     /// The pixel model about `origin` of a normalized-coordinate motion (inverse of

@@ -198,7 +198,14 @@ fn filter_row<const K: usize>(src: &[f32], out: &mut [f32], k: &[f32; K]) {
 }
 
 /// Row `v` of the vertical filtering of `src` (`w × h`) into `out`: a weighted sum of rows.
-fn filter_column_into<const K: usize>(src: &[f32], w: usize, h: usize, v: usize, k: &[f32; K], out: &mut [f32]) {
+fn filter_column_into<const K: usize>(
+    src: &[f32],
+    w: usize,
+    h: usize,
+    v: usize,
+    k: &[f32; K],
+    out: &mut [f32],
+) {
     let r = K / 2;
     out.fill(0.0);
     for (j, &kj) in k.iter().enumerate() {
@@ -264,8 +271,8 @@ mod tests {
         p.build(&img, 3).unwrap();
         p.ensure_gradients();
         assert_eq!(p.level_count(), 2); // 40x24, 20x12 (10x6 too small)
-        // Level 1 pixel (u, v) is level 0 pixel (2u, 2v): a ramp stays the same ramp away
-        // from the borders (symmetric filters), with gradients doubled.
+                                        // Level 1 pixel (u, v) is level 0 pixel (2u, 2v): a ramp stays the same ramp away
+                                        // from the borders (symmetric filters), with gradients doubled.
         let l1 = p.level(1);
         let at = |u: usize, v: usize| l1.image[v * l1.width + u];
         let expected = 3.0 * 2.0 * 8.0 + 2.0 * 2.0 * 5.0 + 10.0;

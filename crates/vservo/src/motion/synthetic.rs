@@ -50,7 +50,12 @@ impl SineTexture {
     }
 
     /// A `width × height` image whose pixel `(u, v)` is `T(source(u, v))`.
-    pub fn render_with(&self, width: usize, height: usize, source: impl Fn(f64, f64) -> (f64, f64)) -> GrayImageF32 {
+    pub fn render_with(
+        &self,
+        width: usize,
+        height: usize,
+        source: impl Fn(f64, f64) -> (f64, f64),
+    ) -> GrayImageF32 {
         GrayImageF32::from_fn(width, height, |u, v| {
             let (su, sv) = source(u as f64, v as f64);
             self.value(su, sv) as f32
@@ -90,7 +95,11 @@ mod tests {
     #[test]
     fn warped_image_follows_the_motion() {
         let t = SineTexture::new(3, 20, 0.2, 30.0);
-        let m = MotionModel::new(MotionModelKind::Affine, [20.0, 20.0], [1.5, -1.0, 0.01, -0.01, 0.01, 0.01, 0.0, 0.0]);
+        let m = MotionModel::new(
+            MotionModelKind::Affine,
+            [20.0, 20.0],
+            [1.5, -1.0, 0.01, -0.01, 0.01, 0.01, 0.0, 0.0],
+        );
         let i2 = t.render(40, 40, Some(&m));
         let (dx, dy) = m.displacement(10.0, 12.0);
         // I2(p + w(p)) = T(p): check at a pixel of image 2 through the inverse.

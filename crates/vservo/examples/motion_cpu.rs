@@ -1,0 +1,57 @@
+//! CPU time (not wall time: the machine may be shared) of motion estimates on a procedural
+//! pair: `cargo run --release -p vservo --example motion_cpu -- [WxH] [model] [iterations]`.
+
+use vservo::image::GrayImage;
+use vservo::motion::synthetic::{add_noise, SineTexture};
+use vservo::motion::{MotionConfig, MotionEstimator, MotionModel, MotionModelKind, Pyramid, DEFAULT_LEVELS};
+
+/// User + system CPU time of this process in seconds (from /proc; 10 ms ticks).
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let ticks: f64 = f.get(11).and_then(|s| s.parse().ok()).unwrap_or(0.0)
+        + f.get(12).and_then(|s| s.parse().ok()).unwrap_or(0.0);
+    ticks / 100.0
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let size = args.get(1).map(String::as_str).unwrap_or("256x256");
+    let (w, h) =
+        size.split_once('x').map(|(a, b)| (a.parse().unwrap(), b.parse().unwrap())).unwrap_or((256, 256));
+    let kind = args.get(2).and_then(|s| MotionModelKind::from_name(s)).unwrap_or(MotionModelKind::Affine);
+    let n: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(200);
+    let (s, th) = (1.01f64, 0.01f64);
+    let o = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
+    let truth = MotionModel::new(
+        MotionModelKind::Affine,
+        o,
+        [1.5, -1.0, s * th.cos() - 1.0, -s * th.sin(), s * th.sin(), s * th.cos() - 1.0, 0.0, 0.0],
+    );
+    let t = SineTexture::new(11, 24, 0.2, 35.0);
+    let mut a = t.render(w, h, None);
+    add_noise(&mut a, 2.0, 1);
+    let mut b = t.render(w, h, Some(&truth));
+    add_noise(&mut b, 2.0, 2);
+    let (i1, i2): (GrayImage, GrayImage) = (a.to_u8(), b.to_u8());
+    let mut p = Pyramid::new();
+    let c0 = cpu_seconds();
+    for _ in 0..n {
+        p.build(&i1, DEFAULT_LEVELS).unwrap();
+    }
+    let c1 = cpu_seconds();
+    let mut est = MotionEstimator::new(MotionConfig::new(kind)).unwrap();
+    let mut passes = 0;
+    for _ in 0..n {
+        passes = est.estimate(&i1, &i2, None, None).unwrap().passes();
+    }
+    let c2 = cpu_seconds();
+    println!(
+        "{w}x{h} {}: pyramid {:.3} ms, estimate {:.3} ms CPU ({} passes, {n} runs)",
+        kind.name(),
+        (c1 - c0) * 1e3 / n as f64,
+        (c2 - c1) * 1e3 / n as f64,
+        passes
+    );
+}
