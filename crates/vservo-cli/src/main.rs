@@ -32,6 +32,8 @@ enum Command {
     },
     /// Run the built-in benchmarks (rendering, pyramids, motion estimation, control loops).
     Bench(cmd::bench::BenchArgs),
+    /// Estimate the dominant 2-D parametric motion between two images (robust, multiresolution).
+    Motion(cmd::motion::MotionArgs),
     /// Print a shell completion script.
     Completions {
         /// The shell.
@@ -56,6 +58,7 @@ fn dispatch(cli: Cli) -> CliResult<()> {
             None => Err(CliError::Input(format!("no built-in scenario `{name}` (see `vservo list`)"))),
         },
         Command::Bench(args) => cmd::bench::run(&args),
+        Command::Motion(args) => cmd::motion::run(&args),
         Command::Completions { shell } => {
             clap_complete::generate(shell, &mut Cli::command(), "vservo", &mut std::io::stdout());
             Ok(())

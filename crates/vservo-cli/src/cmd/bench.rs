@@ -26,7 +26,10 @@ impl BenchCase {
 /// Every built-in benchmark whose name contains `filter` (all with `None`). Cases are built
 /// lazily per group so a filter skips the set-up of the others.
 pub fn cases(filter: Option<&str>) -> Vec<BenchCase> {
-    let groups: Vec<(&str, fn() -> Vec<BenchCase>)> = vec![];
+    let groups: Vec<(&str, fn() -> Vec<BenchCase>)> = vec![
+        ("motion", crate::cmd::motion::motion_bench_cases),
+        ("pyramid", crate::cmd::motion::pyramid_bench_cases),
+    ];
     let mut out = Vec::new();
     for (prefix, make) in groups {
         // A group is built when the filter could match one of its names.

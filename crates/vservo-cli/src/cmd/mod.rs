@@ -1,4 +1,5 @@
 //! One module a subcommand.
 
 pub mod bench;
+pub mod motion;
 pub mod run;

@@ -15,6 +15,8 @@ pub const DEFAULT_LEVELS: usize = 5;
 
 /// Tukey's constant for 95% efficiency under Gaussian noise, in units of the robust scale.
 const TUKEY_K: f64 = 4.685;
+/// Half-width of the integer-shift search at the coarsest level, level pixels.
+const SEARCH_RADIUS: isize = 4;
 /// Convergence tolerance at the coarser levels, level pixels.
 const COARSE_TOLERANCE: f64 = 0.05;
 /// Support pixels needed per estimated parameter.
@@ -65,7 +67,7 @@ impl Default for MotionConfig {
             origin: None,
             scale_floor: 5.0,
             max_passes: 10,
-            tolerance: 0.05,
+            tolerance: 0.02,
             min_texture: 0.5,
         }
     }
@@ -417,6 +419,13 @@ impl MotionEstimator {
         if self.config.illumination {
             zeta = self.mean_difference(coarsest);
         }
+        // Widen the capture range: the best integer shift within ±SEARCH_RADIUS pixels of
+        // the start at the coarsest level (±64 px at level 0 with 5 levels).
+        if coarsest > 0 {
+            let (tu, tv) = self.coarse_search(coarsest, &frame0.at_level(coarsest), &theta, zeta);
+            theta[0] += tu;
+            theta[1] += tv;
+        }
         let mut cutoff = 1.0e6f64; // plain least squares until a first residual sample exists
         let mut passes = 0;
         let mut converged = false;
@@ -465,12 +474,10 @@ impl MotionEstimator {
                             threshold: if final_stage { self.config.min_texture } else { 1e-6 },
                         }));
                     }
-                    let delta = solve(&h, &g).ok_or_else(|| {
-                        Error::Motion(MotionFailure::TooLittleTexture {
-                            gradient_energy: energy,
-                            threshold: 1e-6,
-                        })
-                    })?;
+                    let delta = solve(&h, &g).ok_or(Error::Motion(MotionFailure::TooLittleTexture {
+                        gradient_energy: energy,
+                        threshold: 1e-6,
+                    }))?;
                     last = Some((h, energy));
                     let s = frame.half_size;
                     let scale = [1.0, 1.0, s, s, s, s, s * s, s * s];
@@ -489,9 +496,6 @@ impl MotionEstimator {
                             level,
                             detail: format!("displacement of {reach:.1} px at a corner of the support"),
                         }));
-                    }
-                    if std::env::var_os("RMR_DEBUG").is_some() {
-                        eprintln!("level {level} stage {stage:?} change {change:.5} cutoff {cutoff:.2} valid {} zeta {zeta:.3}", sums.valid);
                     }
                     if change < tolerance {
                         converged = true;
@@ -517,6 +521,50 @@ impl MotionEstimator {
             passes,
             levels: coarsest + 1,
         })
+    }
+
+    /// The integer shift `(tu, tv)` in `[-R, R]²` added to the start's translation that
+    /// minimises the mean truncated absolute difference `min(|I2(p + w(p) + t) + ζ - I1(p)|,
+    /// 32)` over the support at `level` (nearest-pixel samples; shifts that keep less than
+    /// half the support inside image 2 are skipped). Cheap: the coarsest level is tiny.
+    fn coarse_search(&self, level: usize, frame: &Frame, theta: &[f64; 8], zeta: f64) -> (f64, f64) {
+        let a = self.pyramid1.level(level);
+        let b = self.pyramid2.level(level);
+        let (w, h) = (a.width as isize, a.height as isize);
+        let mask = &self.supports[level].mask;
+        let model = MotionModel::new(MotionModelKind::Quadratic, frame.origin, *theta);
+        let r = SEARCH_RADIUS;
+        let mut best = (f64::INFINITY, 0, 0);
+        for tv in -r..=r {
+            for tu in -r..=r {
+                let (mut sum, mut n, mut total) = (0.0f64, 0usize, 0usize);
+                for v in 0..h {
+                    for u in 0..w {
+                        let i = (v * w + u) as usize;
+                        if !mask.is_empty() && mask[i] == 0 {
+                            continue;
+                        }
+                        total += 1;
+                        let (dx, dy) = model.displacement(u as f64, v as f64);
+                        let qu = (u as f64 + dx).round() as isize + tu;
+                        let qv = (v as f64 + dy).round() as isize + tv;
+                        if qu >= 0 && qv >= 0 && qu < w && qv < h {
+                            let d = f64::from(b.image[(qv * w + qu) as usize] - a.image[i]) + zeta;
+                            sum += d.abs().min(32.0);
+                            n += 1;
+                        }
+                    }
+                }
+                if 2 * n >= total && n > 0 {
+                    // Prefer smaller shifts on ties (flat or periodic texture).
+                    let cost = sum / n as f64 + 1e-3 * (tu.abs() + tv.abs()) as f64;
+                    if cost < best.0 {
+                        best = (cost, tu, tv);
+                    }
+                }
+            }
+        }
+        (best.1 as f64, best.2 as f64)
     }
 
     /// Mean of `I1 - I2` over the support at `level`: the starting `ζ`.
@@ -601,6 +649,7 @@ struct PassInput<'a> {
 /// `e = I2(p + w_θ(p)) + ζ - I1(p)`, Tukey weight `w = (1 - (e/c)²)²` for `|e| < c`, and
 /// the weighted products `w g_i g_j x^a` accumulated in `f32` lanes; each row's sums go to
 /// `f64` moments with the row's powers of `y`, so no precision is lost over the image.
+#[allow(clippy::needless_range_loop)]
 fn fused_pass<const P: usize>(
     input: &PassInput<'_>,
     row: &mut RowScratch,
@@ -745,6 +794,7 @@ fn fused_pass<const P: usize>(
 /// lane. Every statement is an elementwise loop over the lanes, which the compiler turns
 /// into vector instructions (`f32` lanes; the row sums go to `f64`). Returns the weights.
 #[inline(always)]
+#[allow(clippy::needless_range_loop)] // lane-indexed loops are what vectorises
 fn accumulate_lanes<const P: usize>(
     acc: &mut [[f32; LANES]; ACCUMULATORS],
     e: &[f32; LANES],

@@ -237,26 +237,49 @@ fn reduce(lower: &Level, upper: &mut Level, scratch: &mut Vec<f32>, row: &mut Ve
     }
 }
 
-/// `(I, ∂I/∂u, ∂I/∂v, 0)` per pixel: central differences, one-sided at the borders.
+/// `(I, ∂I/∂u, ∂I/∂v, 0)` per pixel. Derivatives by the 5-tap central difference
+/// `(-I[+2] + 8 I[+1] - 8 I[-1] + I[-2]) / 12` (exact to 4th order, so the Gauss-Newton
+/// steps neither over- nor under-shoot on fine texture as the 3-tap one does, whose
+/// response falls to 76% at 0.2 cycle/px), 3-tap and then one-sided nearer the borders.
 fn pack_gradients(level: &mut Level) {
     let (w, h) = (level.width, level.height);
     level.packed.resize(w * h, [0.0; 4]);
     let img = &level.image;
+    let row = |v: usize| &img[v * w..(v + 1) * w];
     for v in 0..h {
-        let (up, down, scale_v) = match v {
-            0 => (0, 1, 1.0),
-            _ if v == h - 1 => (h - 2, h - 1, 1.0),
-            _ => (v - 1, v + 1, 0.5),
-        };
-        let row = &img[v * w..(v + 1) * w];
-        let ru = &img[up * w..(up + 1) * w];
-        let rd = &img[down * w..(down + 1) * w];
+        let r = row(v);
         let out = &mut level.packed[v * w..(v + 1) * w];
-        for u in 1..w - 1 {
-            out[u] = [row[u], 0.5 * (row[u + 1] - row[u - 1]), scale_v * (rd[u] - ru[u]), 0.0];
+        // Vertical derivative, row-wise.
+        if v >= 2 && v + 2 < h {
+            let (m2, m1, p1, p2) = (row(v - 2), row(v - 1), row(v + 1), row(v + 2));
+            for u in 0..w {
+                out[u][2] = (8.0 * (p1[u] - m1[u]) - (p2[u] - m2[u])) * (1.0 / 12.0);
+            }
+        } else {
+            let (a, b, k) = match v {
+                0 => (0, 1, 1.0),
+                _ if v == h - 1 => (h - 2, h - 1, 1.0),
+                _ => (v - 1, v + 1, 0.5),
+            };
+            let (ra, rb) = (row(a), row(b));
+            for u in 0..w {
+                out[u][2] = k * (rb[u] - ra[u]);
+            }
         }
-        out[0] = [row[0], row[1] - row[0], scale_v * (rd[0] - ru[0]), 0.0];
-        out[w - 1] = [row[w - 1], row[w - 1] - row[w - 2], scale_v * (rd[w - 1] - ru[w - 1]), 0.0];
+        for u in 2..w - 2 {
+            out[u][0] = r[u];
+            out[u][1] = (8.0 * (r[u + 1] - r[u - 1]) - (r[u + 2] - r[u - 2])) * (1.0 / 12.0);
+            out[u][3] = 0.0;
+        }
+        for u in [0, 1, w - 2, w - 1] {
+            out[u][0] = r[u];
+            out[u][1] = match u {
+                0 => r[1] - r[0],
+                _ if u == w - 1 => r[w - 1] - r[w - 2],
+                _ => 0.5 * (r[u + 1] - r[u - 1]),
+            };
+            out[u][3] = 0.0;
+        }
     }
 }
 

@@ -9,8 +9,10 @@ use rand_distr::{Distribution, Normal};
 use crate::image::GrayImageF32;
 use crate::motion::model::MotionModel;
 
-/// `T(u, v) = 128 + Σ_k A_k cos(2π (f_k · (u, v)) + φ_k)`, with random frequencies of
-/// norm in `[0.02, max_frequency]` cycles per pixel, random phases and equal amplitudes.
+/// `T(u, v) = 128 + Σ_k A_k cos(2π (f_k · (u, v)) + φ_k)`, with random frequencies whose
+/// norms are log-uniform in `[0.005, max_frequency]` cycles per pixel (equal power per
+/// octave, like natural images, so coarse pyramid levels keep texture), random directions
+/// and phases, equal amplitudes.
 #[derive(Debug, Clone)]
 pub struct SineTexture {
     components: Vec<[f64; 4]>,
@@ -24,7 +26,7 @@ impl SineTexture {
         let amplitude = contrast * (2.0 / count.max(1) as f64).sqrt();
         let components = (0..count)
             .map(|_| {
-                let f = rng.gen_range(0.02..max_frequency.max(0.021));
+                let f = (rng.gen_range(0.005f64.ln()..max_frequency.max(0.006).ln())).exp();
                 let angle = rng.gen_range(0.0..std::f64::consts::PI);
                 let phase = rng.gen_range(0.0..std::f64::consts::TAU);
                 let tau = std::f64::consts::TAU;

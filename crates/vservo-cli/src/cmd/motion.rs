@@ -1,0 +1,249 @@
+//! `vservo motion IMAGE1 IMAGE2`: the dominant 2-D parametric motion between two image
+//! files (robust multiresolution estimator, SPEC section 7), and the benchmark cases of
+//! the estimator for `vservo bench`.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::{Args, ValueEnum};
+use vservo::image::GrayImage;
+use vservo::motion::synthetic::{add_noise, SineTexture};
+use vservo::motion::{
+    MotionConfig, MotionEstimate, MotionEstimator, MotionModel, MotionModelKind, Pyramid, DEFAULT_LEVELS,
+};
+
+use crate::cmd::bench::BenchCase;
+use crate::error::{CliError, CliResult};
+use crate::imageio::{read_gray, write_gray};
+
+/// The model to estimate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModelArg {
+    /// Translation (2 parameters).
+    Constant,
+    /// Affine (6 parameters).
+    Affine,
+    /// Quadratic, the motion of a plane (8 parameters).
+    Quadratic,
+}
+
+impl From<ModelArg> for MotionModelKind {
+    fn from(m: ModelArg) -> Self {
+        match m {
+            ModelArg::Constant => MotionModelKind::Constant,
+            ModelArg::Affine => MotionModelKind::Affine,
+            ModelArg::Quadratic => MotionModelKind::Quadratic,
+        }
+    }
+}
+
+/// Arguments of `vservo motion`.
+#[derive(Debug, Args)]
+pub struct MotionArgs {
+    /// First image (PNG, JPEG, PGM/PPM; colour is converted to gray).
+    pub image1: PathBuf,
+    /// Second image, same size.
+    pub image2: PathBuf,
+    /// Parametric model.
+    #[arg(long, value_enum, default_value_t = ModelArg::Affine)]
+    pub model: ModelArg,
+    /// Estimate a global intensity offset between the images too.
+    #[arg(long)]
+    pub illumination: bool,
+    /// Support mask (same size; non-zero pixels are used).
+    #[arg(long, value_name = "MASK.png")]
+    pub mask: Option<PathBuf>,
+    /// Pyramid levels (default 5: translations up to about 48 px converge).
+    #[arg(long, default_value_t = DEFAULT_LEVELS as u32, value_parser = clap::value_parser!(u32).range(1..=16))]
+    pub levels: u32,
+    /// Origin of the model's coordinates, pixels (default: the support's centre of gravity).
+    #[arg(long, value_name = "X,Y", value_parser = parse_origin)]
+    pub origin: Option<[f64; 2]>,
+    /// Write the final weight map (0-255 for weights 0-1) to this PNG.
+    #[arg(long, value_name = "OUT.png")]
+    pub weights: Option<PathBuf>,
+    /// Run the estimate N times and report its timing (both pyramids included, decoding not).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub repeat: u64,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_origin(s: &str) -> Result<[f64; 2], String> {
+    let (x, y) = s.split_once(',').ok_or_else(|| format!("`{s}`: expected X,Y"))?;
+    let parse = |t: &str| {
+        t.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("`{t}` is not a finite number"))
+    };
+    Ok([parse(x)?, parse(y)?])
+}
+
+/// Runs `vservo motion`.
+pub fn run(args: &MotionArgs) -> CliResult<()> {
+    let i1 = read_gray(&args.image1)?;
+    let i2 = read_gray(&args.image2)?;
+    if i1.dimensions() != i2.dimensions() {
+        return Err(CliError::input(
+            &args.image2,
+            format!(
+                "size {}x{} differs from the first image's {}x{}",
+                i2.width(),
+                i2.height(),
+                i1.width(),
+                i1.height()
+            ),
+        ));
+    }
+    if i1.width() < 8 || i1.height() < 8 {
+        return Err(CliError::input(&args.image1, "images must be at least 8x8 pixels"));
+    }
+    let mask = match &args.mask {
+        Some(path) => {
+            let m = read_gray(path)?;
+            if m.dimensions() != i1.dimensions() {
+                return Err(CliError::input(
+                    path,
+                    format!(
+                        "mask size {}x{} differs from the images' {}x{}",
+                        m.width(),
+                        m.height(),
+                        i1.width(),
+                        i1.height()
+                    ),
+                ));
+            }
+            Some(m)
+        }
+        None => None,
+    };
+    let config = MotionConfig {
+        model: args.model.into(),
+        illumination: args.illumination,
+        levels: args.levels as usize,
+        origin: args.origin,
+        ..MotionConfig::default()
+    };
+    let mut estimator = MotionEstimator::new(config).map_err(|e| CliError::Input(e.to_string()))?;
+    let mut times = Vec::with_capacity(args.repeat as usize);
+    let mut result: Option<MotionEstimate> = None;
+    for _ in 0..args.repeat {
+        let t = Instant::now();
+        let r = estimator.estimate(&i1, &i2, mask.as_ref(), None)?;
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+        result = Some(r);
+    }
+    let r = result.ok_or_else(|| CliError::Run("no estimate was run".into()))?;
+    times.sort_by(f64::total_cmp);
+    let median = if times.len() % 2 == 1 {
+        times[times.len() / 2]
+    } else {
+        0.5 * (times[times.len() / 2 - 1] + times[times.len() / 2])
+    };
+    if let Some(path) = &args.weights {
+        let w = estimator.weights();
+        let img = GrayImage::from_fn(w.width(), w.height(), |u, v| {
+            (w.at(u, v) * 255.0).round().clamp(0.0, 255.0) as u8
+        });
+        write_gray(path, &img)?;
+    }
+    let m = r.model();
+    let p = m.params();
+    if args.json {
+        let names = ["c1", "c2", "a1", "a2", "a3", "a4", "q1", "q2"];
+        let params: serde_json::Map<String, serde_json::Value> =
+            names.iter().zip(p).map(|(n, v)| (n.to_string(), serde_json::json!(v))).collect();
+        let out = serde_json::json!({
+            "model": m.kind().name(),
+            "origin": m.origin(),
+            "params": params,
+            "illumination": r.illumination(),
+            "support_share": r.support_share(),
+            "converged": r.converged(),
+            "conditioning": r.conditioning(),
+            "time_ms": { "median": median, "min": times[0] },
+        });
+        println!("{}", serde_json::to_string_pretty(&out).map_err(|e| CliError::Run(e.to_string()))?);
+    } else {
+        let o = m.origin();
+        println!("model          {} about ({:.2}, {:.2})", m.kind().name(), o[0], o[1]);
+        println!("translation    c1 = {:+.5}  c2 = {:+.5} px", p[0], p[1]);
+        if m.kind() != MotionModelKind::Constant {
+            println!(
+                "affine         a1 = {:+.6}  a2 = {:+.6}  a3 = {:+.6}  a4 = {:+.6}",
+                p[2], p[3], p[4], p[5]
+            );
+        }
+        if m.kind() == MotionModelKind::Quadratic {
+            println!("quadratic      q1 = {:+.4e}  q2 = {:+.4e}", p[6], p[7]);
+        }
+        if args.illumination {
+            println!("illumination   ζ = {:+.3} gray levels", r.illumination());
+        }
+        println!(
+            "support share  {:.3}   conditioning {:.3}   converged {}   ({} passes, {} levels)",
+            r.support_share(),
+            r.conditioning(),
+            r.converged(),
+            r.passes(),
+            r.levels()
+        );
+        println!("time           median {median:.3} ms, min {:.3} ms ({} runs)", times[0], times.len());
+    }
+    Ok(())
+}
+
+const SIZES: [(usize, usize); 3] = [(256, 256), (640, 480), (1920, 1080)];
+
+/// A procedural pair moved by the small similarity (t = (1.5, -1) px, 0.01 rad,
+/// scale 1.01) with noise σ = 2.
+fn bench_pair(w: usize, h: usize) -> (GrayImage, GrayImage) {
+    let (s, th) = (1.01f64, 0.01f64);
+    let o = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
+    let truth = MotionModel::new(
+        MotionModelKind::Affine,
+        o,
+        [1.5, -1.0, s * th.cos() - 1.0, -s * th.sin(), s * th.sin(), s * th.cos() - 1.0, 0.0, 0.0],
+    );
+    let t = SineTexture::new(11, 24, 0.2, 35.0);
+    let mut a = t.render(w, h, None);
+    add_noise(&mut a, 2.0, 1);
+    let mut b = t.render(w, h, Some(&truth));
+    add_noise(&mut b, 2.0, 2);
+    (a.to_u8(), b.to_u8())
+}
+
+/// Bench cases: `pyramid/{size}` (one pyramid, default levels) and
+/// `motion/{constant,affine,quadratic}/{size}` (one estimate, both pyramids included).
+pub fn bench_cases() -> Vec<BenchCase> {
+    let mut cases = Vec::new();
+    for &(w, h) in &SIZES {
+        let (i1, i2) = bench_pair(w, h);
+        let image = i1.clone();
+        let mut pyramid = Pyramid::new();
+        cases.push(BenchCase::new(format!("pyramid/{w}x{h}"), move || {
+            pyramid.build(&image, DEFAULT_LEVELS).expect("pyramid of a generated image");
+        }));
+        for kind in [MotionModelKind::Constant, MotionModelKind::Affine, MotionModelKind::Quadratic] {
+            let (a, b) = (i1.clone(), i2.clone());
+            let mut est = MotionEstimator::new(MotionConfig::new(kind)).expect("default configuration");
+            cases.push(BenchCase::new(format!("motion/{}/{w}x{h}", kind.name()), move || {
+                let _ = std::hint::black_box(est.estimate(&a, &b, None, None));
+            }));
+        }
+    }
+    cases
+}
+
+/// The pyramid cases alone (the `pyramid` group of `vservo bench`).
+pub fn pyramid_bench_cases() -> Vec<BenchCase> {
+    bench_cases().into_iter().filter(|c| c.name.starts_with("pyramid/")).collect()
+}
+
+/// The estimation cases alone (the `motion` group of `vservo bench`).
+pub fn motion_bench_cases() -> Vec<BenchCase> {
+    bench_cases().into_iter().filter(|c| c.name.starts_with("motion/")).collect()
+}
