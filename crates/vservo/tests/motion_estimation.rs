@@ -50,14 +50,15 @@ impl Scene {
                     let (x, y) = (ou + s * pu, ov + s * pv);
                     let (cx, cy) = (x.round() as i64, y.round() as i64);
                     let (mut acc, mut norm) = (0.0, 0.0);
+                    let g = |d: f64| (-d * d / (2.0 * sigma * sigma)).exp();
+                    let wx: Vec<f64> = (cx - r..=cx + r).map(|i| g(i as f64 - x)).collect();
                     for j in cy - r..=cy + r {
-                        let wy = (-(j as f64 - y).powi(2) / (2.0 * sigma * sigma)).exp();
+                        let wy = g(j as f64 - y);
                         let jj = j.clamp(0, *height as i64 - 1) as usize;
-                        for i in cx - r..=cx + r {
-                            let wx = (-(i as f64 - x).powi(2) / (2.0 * sigma * sigma)).exp();
+                        for (i, &wxi) in (cx - r..=cx + r).zip(&wx) {
                             let ii = i.clamp(0, *width as i64 - 1) as usize;
-                            acc += wx * wy * f64::from(data[jj * width + ii]);
-                            norm += wx * wy;
+                            acc += wxi * wy * f64::from(data[jj * width + ii]);
+                            norm += wxi * wy;
                         }
                     }
                     (acc / norm) as f32
@@ -309,9 +310,12 @@ fn check_independent_patch(scene: &Scene, w: usize, h: usize) {
     }
     let (win, wout) = (win / nin as f64, wout / nout as f64);
     println!(
-        "patch {:<22} {w}x{h}: EPE {err:.5} px (bound 0.03), mean weight on the patch's revealing pixels {win:.3}, outside {wout:.3}, support share {:.3}",
+        "patch {:<22} {w}x{h}: EPE {err:.5} px (bound 0.03), mean weight on the patch's revealing pixels {win:.3}, outside {wout:.3}, support share {:.3}, cut-off {:.1}, {} passes, converged {}",
         scene.name(),
-        r.support_share()
+        r.support_share(),
+        r.scale(),
+        r.passes(),
+        r.converged()
     );
     assert!(err <= 0.03, "{}: EPE {err}", scene.name());
     assert!(win < 0.2 && wout > 0.8, "{}: weights in {win}, out {wout}", scene.name());

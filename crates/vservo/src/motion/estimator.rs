@@ -203,6 +203,7 @@ pub struct MotionEstimator {
     supports: Vec<LevelSupport>,
     row: RowScratch,
     sample: Vec<f32>,
+    search: Vec<(i32, i32, f32)>,
     weights: GrayImageF32,
 }
 
@@ -239,6 +240,7 @@ impl MotionEstimator {
             supports: Vec::new(),
             row: RowScratch::default(),
             sample: Vec::with_capacity(2 * SCALE_SAMPLE),
+            search: Vec::new(),
             weights: GrayImageF32::new(0, 0),
         })
     }
@@ -396,7 +398,6 @@ impl MotionEstimator {
                 });
             }
         }
-        self.pyramid2.ensure_gradients();
         let levels = self.pyramid1.level_count().min(self.pyramid2.level_count());
         let frame0 = self.prepare_support(support, levels)?;
         let kind = self.config.model;
@@ -506,7 +507,7 @@ impl MotionEstimator {
             if level > 0 {
                 let m = MotionModel::new(kind, frame.origin, theta).at_level(-1);
                 theta = m.params();
-                cutoff = (2.0 * cutoff).min(1.0e6);
+                cutoff = (1.25 * cutoff).min(1.0e6);
             }
         }
         let (h, energy) = last.ok_or_else(|| Error::Estimation("no pass was run".into()))?;
@@ -527,44 +528,48 @@ impl MotionEstimator {
     /// minimises the mean truncated absolute difference `min(|I2(p + w(p) + t) + ζ - I1(p)|,
     /// 32)` over the support at `level` (nearest-pixel samples; shifts that keep less than
     /// half the support inside image 2 are skipped). Cheap: the coarsest level is tiny.
-    fn coarse_search(&self, level: usize, frame: &Frame, theta: &[f64; 8], zeta: f64) -> (f64, f64) {
+    fn coarse_search(&mut self, level: usize, frame: &Frame, theta: &[f64; 8], zeta: f64) -> (f64, f64) {
         let a = self.pyramid1.level(level);
         let b = self.pyramid2.level(level);
-        let (w, h) = (a.width as isize, a.height as isize);
+        let (w, h) = (a.width as i32, a.height as i32);
         let mask = &self.supports[level].mask;
         let model = MotionModel::new(MotionModelKind::Quadratic, frame.origin, *theta);
-        let r = SEARCH_RADIUS;
-        let mut best = (f64::INFINITY, 0, 0);
+        // Nearest displaced pixel of every support pixel, once; then each shift is a scan.
+        self.search.clear();
+        for v in 0..h {
+            for u in 0..w {
+                let i = (v * w + u) as usize;
+                if mask.is_empty() || mask[i] != 0 {
+                    let (dx, dy) = model.displacement(f64::from(u), f64::from(v));
+                    let (qu, qv) = ((f64::from(u) + dx + 0.5).floor(), (f64::from(v) + dy + 0.5).floor());
+                    let (qu, qv) = (qu.clamp(-1e6, 1e6) as i32, qv.clamp(-1e6, 1e6) as i32);
+                    self.search.push((qu, qv, a.image[i] - zeta as f32));
+                }
+            }
+        }
+        let total = self.search.len();
+        let r = SEARCH_RADIUS as i32;
+        let mut best = (f32::INFINITY, 0, 0);
         for tv in -r..=r {
             for tu in -r..=r {
-                let (mut sum, mut n, mut total) = (0.0f64, 0usize, 0usize);
-                for v in 0..h {
-                    for u in 0..w {
-                        let i = (v * w + u) as usize;
-                        if !mask.is_empty() && mask[i] == 0 {
-                            continue;
-                        }
-                        total += 1;
-                        let (dx, dy) = model.displacement(u as f64, v as f64);
-                        let qu = (u as f64 + dx).round() as isize + tu;
-                        let qv = (v as f64 + dy).round() as isize + tv;
-                        if qu >= 0 && qv >= 0 && qu < w && qv < h {
-                            let d = f64::from(b.image[(qv * w + qu) as usize] - a.image[i]) + zeta;
-                            sum += d.abs().min(32.0);
-                            n += 1;
-                        }
+                let (mut sum, mut n) = (0.0f32, 0usize);
+                for &(qu, qv, i1) in &self.search {
+                    let (qu, qv) = (qu + tu, qv + tv);
+                    if qu >= 0 && qv >= 0 && qu < w && qv < h {
+                        sum += (b.image[(qv * w + qu) as usize] - i1).abs().min(32.0);
+                        n += 1;
                     }
                 }
                 if 2 * n >= total && n > 0 {
                     // Prefer smaller shifts on ties (flat or periodic texture).
-                    let cost = sum / n as f64 + 1e-3 * (tu.abs() + tv.abs()) as f64;
+                    let cost = sum / n as f32 + 1e-3 * (tu.abs() + tv.abs()) as f32;
                     if cost < best.0 {
                         best = (cost, tu, tv);
                     }
                 }
             }
         }
-        (best.1 as f64, best.2 as f64)
+        (f64::from(best.1), f64::from(best.2))
     }
 
     /// Mean of `I1 - I2` over the support at `level`: the starting `ζ`.
@@ -643,13 +648,16 @@ struct PassInput<'a> {
 }
 
 /// The fused pass for a model whose normal equations need powers of `x` up to `P` (0
-/// constant, 2 affine, 4 quadratic). Per row: a scalar gather (bilinear samples of `I2`
-/// and its gradients at `p + w_θ(p)`, one 16-byte load per corner) into L1-resident row
-/// buffers, then a branch-free loop the compiler vectorises: residual
-/// `e = I2(p + w_θ(p)) + ζ - I1(p)`, Tukey weight `w = (1 - (e/c)²)²` for `|e| < c`, and
-/// the weighted products `w g_i g_j x^a` accumulated in `f32` lanes; each row's sums go to
-/// `f64` moments with the row's powers of `y`, so no precision is lost over the image.
+/// constant, 2 affine, 4 quadratic). Per row: a scalar gather (bilinear sample of `I2` at
+/// `p + w_θ(p)`) giving the residual `e = I2(p + w_θ(p)) + ζ - I1(p)` into L1-resident row
+/// buffers; the gradient, computed on the fly from `I1`'s rows (vectorised; `∇I1(p)` stands
+/// for `∇I2(p + w_θ(p))`, equal at the solution by brightness constancy, so the fixed point
+/// is the same and no gradient image is stored or gathered); then a branch-free loop the
+/// compiler vectorises: Tukey weight `w = (1 - (e/c)²)²` for `|e| < c`, and the weighted
+/// products `w g_i g_j x^a` accumulated in `f32` lanes; each row's sums go to `f64` moments
+/// with the row's powers of `y`, so no precision is lost over the image.
 #[allow(clippy::needless_range_loop)]
+#[inline(always)]
 fn fused_pass<const P: usize>(
     input: &PassInput<'_>,
     row: &mut RowScratch,
@@ -658,7 +666,7 @@ fn fused_pass<const P: usize>(
 ) -> PassSums {
     let (w, h) = (input.image1.width, input.image1.height);
     let img1 = &input.image1.image;
-    let packed = &input.image2.packed;
+    let img2 = &input.image2.image;
     for buf in [&mut row.residual, &mut row.gx, &mut row.gy, &mut row.valid, &mut row.weight, &mut row.x] {
         buf.resize(w, 0.0);
     }
@@ -680,10 +688,8 @@ fn fused_pass<const P: usize>(
         let dyx = a3 + q1 * y;
         let mask_row = if input.mask.is_empty() { &row.ones[..] } else { &input.mask[v * w..(v + 1) * w] };
         let img1_row = &img1[v * w..(v + 1) * w];
-        let outputs = row.residual.iter_mut().zip(&mut row.gx).zip(&mut row.gy).zip(&mut row.valid);
-        for (i, ((((res, gxo), gyo), valid), (&i1, &mk))) in
-            outputs.zip(img1_row.iter().zip(mask_row)).enumerate()
-        {
+        let outputs = row.residual.iter_mut().zip(&mut row.valid);
+        for (i, ((res, valid), (&i1, &mk))) in outputs.zip(img1_row.iter().zip(mask_row)).enumerate() {
             let x = i as f32 - ox;
             let dx = ax + x * (bx + q1 * x);
             let dy = cy + x * dyx;
@@ -696,26 +702,18 @@ fn fused_pass<const P: usize>(
                 let fx = dx - tu as f32;
                 let fy = dy - tv as f32;
                 let idx = iv as usize * w + iu as usize;
-                let top = &packed[idx..idx + 2];
-                let bottom = &packed[idx + w..idx + w + 2];
-                // Four lanes (I, gx, gy, pad) at once: one 16-byte load per corner.
-                let mut s = [0.0f32; 4];
-                for c in 0..4 {
-                    let t = top[0][c] + fx * (top[1][c] - top[0][c]);
-                    let b = bottom[0][c] + fx * (bottom[1][c] - bottom[0][c]);
-                    s[c] = t + fy * (b - t);
-                }
-                *res = s[0] + input.zeta - i1;
-                *gxo = s[1];
-                *gyo = s[2];
+                let top = &img2[idx..idx + 2];
+                let bottom = &img2[idx + w..idx + w + 2];
+                let t = top[0] + fx * (top[1] - top[0]);
+                let b = bottom[0] + fx * (bottom[1] - bottom[0]);
+                *res = t + fy * (b - t) + input.zeta - i1;
                 *valid = 1.0;
             } else {
                 *res = 0.0;
-                *gxo = 0.0;
-                *gyo = 0.0;
                 *valid = 0.0;
             }
         }
+        gradient_row(img1, w, h, v, &mut row.gx, &mut row.gy);
 
         let mut acc = [[0.0f32; LANES]; ACCUMULATORS];
         let inv_c2 = input.inv_cutoff2;
@@ -788,6 +786,38 @@ fn fused_pass<const P: usize>(
         sums.high += total(&acc[base2 + 2]);
     }
     sums
+}
+
+/// Row `v` of the gradient of `img` (`w × h`, both at least 8): the 5-tap central
+/// difference `(8 (I[+1] - I[-1]) - (I[+2] - I[-2])) / 12` (4th-order exact, so Gauss-Newton
+/// steps do not overshoot on fine texture as with the 3-tap one, whose response falls to
+/// 76% at 0.2 cycle/px), 3-tap and then one-sided nearer the borders.
+fn gradient_row(img: &[f32], w: usize, h: usize, v: usize, gx: &mut [f32], gy: &mut [f32]) {
+    let row = |k: usize| &img[k * w..(k + 1) * w];
+    let r = row(v);
+    let inner = r.iter().zip(&r[1..]).zip(&r[3..]).zip(&r[4..]);
+    for (o, (((&a, &b), &c), &d)) in gx[2..w - 2].iter_mut().zip(inner) {
+        *o = (8.0 * (c - b) - (d - a)) * (1.0 / 12.0);
+    }
+    gx[0] = r[1] - r[0];
+    gx[1] = 0.5 * (r[2] - r[0]);
+    gx[w - 2] = 0.5 * (r[w - 1] - r[w - 3]);
+    gx[w - 1] = r[w - 1] - r[w - 2];
+    if v >= 2 && v + 2 < h {
+        let (m2, m1, p1, p2) = (row(v - 2), row(v - 1), row(v + 1), row(v + 2));
+        for (o, (((&a, &b), &c), &d)) in gy.iter_mut().zip(m2.iter().zip(m1).zip(p1).zip(p2)) {
+            *o = (8.0 * (c - b) - (d - a)) * (1.0 / 12.0);
+        }
+    } else {
+        let (lo, hi, k) = match v {
+            0 => (0, 1, 1.0),
+            _ if v == h - 1 => (h - 2, h - 1, 1.0),
+            _ => (v - 1, v + 1, 0.5),
+        };
+        for (o, (&a, &b)) in gy.iter_mut().zip(row(lo).iter().zip(row(hi))) {
+            *o = k * (b - a);
+        }
+    }
 }
 
 /// One chunk of `LANES` pixels: Tukey weights and the weighted products accumulated per
@@ -994,4 +1024,27 @@ fn median_abs(sample: &mut [f32]) -> Option<f64> {
     let mid = sample.len() / 2;
     let (_, m, _) = sample.select_nth_unstable_by(mid, f32::total_cmp);
     Some(f64::from(*m))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gradient_of_a_ramp_is_exact() {
+        let (w, h) = (12, 9);
+        let img: Vec<f32> = (0..w * h).map(|i| 3.0 * (i % w) as f32 - 2.0 * (i / w) as f32).collect();
+        let (mut gx, mut gy) = (vec![0.0; w], vec![0.0; w]);
+        for v in 0..h {
+            gradient_row(&img, w, h, v, &mut gx, &mut gy);
+            assert!(gx.iter().all(|&g| (g - 3.0).abs() < 1e-5), "{gx:?}");
+            assert!(gy.iter().all(|&g| (g + 2.0).abs() < 1e-5), "{gy:?}");
+        }
+    }
+
+    #[test]
+    fn median_by_selection() {
+        assert_eq!(median_abs(&mut []), None);
+        assert_eq!(median_abs(&mut [5.0, 1.0, 3.0, 9.0, 2.0]), Some(3.0));
+    }
 }

@@ -46,21 +46,19 @@ impl PyramidSource for GrayImageF32 {
     }
 }
 
-/// One level: the smoothed image and, once asked for, its interleaved
-/// `(I, ∂I/∂u, ∂I/∂v, 0)` samples (one 16-byte load per bilinear corner in the estimator).
+/// One level: the smoothed image.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Level {
     pub(crate) width: usize,
     pub(crate) height: usize,
     pub(crate) image: Vec<f32>,
-    pub(crate) packed: Vec<[f32; 4]>,
 }
 
 /// A Gaussian pyramid: level 0 is the image smoothed by a Gaussian of variance 1, level
 /// `l + 1` is level `l` filtered by `[0.05, 0.25, 0.4, 0.25, 0.05]` in both directions and
 /// subsampled at the even pixels, so pixel `(u, v)` of level `l + 1` is pixel `(2u, 2v)` of
-/// level `l`. Borders replicate the edge pixel. Gradients are central differences
-/// (one-sided at the borders), computed only for the pyramids that play image 2.
+/// level `l`. Borders replicate the edge pixel. (Gradients are computed on the fly by the
+/// estimator, which costs less than storing and reading them.)
 ///
 /// ```
 /// use vservo::image::GrayImage;
@@ -74,7 +72,6 @@ pub(crate) struct Level {
 pub struct Pyramid {
     levels: Vec<Level>,
     count: usize,
-    gradients: bool,
     row_in: Vec<f32>,
     scratch: Vec<f32>,
 }
@@ -114,7 +111,6 @@ impl Pyramid {
             self.levels.resize_with(count, Level::default);
         }
         self.count = count;
-        self.gradients = false;
         self.build_level0(image);
         for l in 1..count {
             let (lower, upper) = self.levels.split_at_mut(l);
@@ -162,42 +158,39 @@ impl Pyramid {
     pub(crate) fn level(&self, level: usize) -> &Level {
         &self.levels[level]
     }
-
-    /// Computes the interleaved samples and gradients of every level (once per build).
-    pub(crate) fn ensure_gradients(&mut self) {
-        if self.gradients {
-            return;
-        }
-        for level in &mut self.levels[..self.count] {
-            pack_gradients(level);
-        }
-        self.gradients = true;
-    }
 }
 
-/// `out[u] = Σ_j k[j] src[clamp(u + j - r)]`, vectorisable in the interior.
+/// `out[u] = Σ_j k[j] src[clamp(u + j - r)]` for a symmetric kernel: one vectorisable
+/// pass over the interior (`k[r] s[u] + Σ_d k[r+d] (s[u-d] + s[u+d])`), clamped borders.
 fn filter_row<const K: usize>(src: &[f32], out: &mut [f32], k: &[f32; K]) {
     let n = src.len();
     let r = K / 2;
+    let border = |u: usize| (0..K).map(|j| k[j] * src[(u + j).saturating_sub(r).min(n - 1)]).sum::<f32>();
     if n <= 2 * r {
         for (u, o) in out.iter_mut().enumerate() {
-            *o = (0..K).map(|j| k[j] * src[(u + j).saturating_sub(r).min(n - 1)]).sum();
+            *o = border(u);
         }
         return;
     }
+    let m = n - 2 * r;
+    let c = &src[r..r + m];
     let interior = &mut out[r..n - r];
-    interior.fill(0.0);
-    for (j, &kj) in k.iter().enumerate() {
-        for (o, &s) in interior.iter_mut().zip(&src[j..]) {
-            *o += kj * s;
+    for (u, o) in interior.iter_mut().enumerate() {
+        *o = k[r] * c[u];
+    }
+    for d in 1..=r {
+        let (lo, hi) = (&src[r - d..r - d + m], &src[r + d..r + d + m]);
+        for ((o, &a), &b) in interior.iter_mut().zip(lo).zip(hi) {
+            *o += k[r + d] * (a + b);
         }
     }
     for u in (0..r).chain(n - r..n) {
-        out[u] = (0..K).map(|j| k[j] * src[(u + j).saturating_sub(r).min(n - 1)]).sum();
+        out[u] = border(u);
     }
 }
 
-/// Row `v` of the vertical filtering of `src` (`w × h`) into `out`: a weighted sum of rows.
+/// Row `v` of the vertical filtering of `src` (`w × h`) into `out`: a weighted sum of rows
+/// (symmetric kernel, clamped rows), one streaming pass per tap pair.
 fn filter_column_into<const K: usize>(
     src: &[f32],
     w: usize,
@@ -207,78 +200,44 @@ fn filter_column_into<const K: usize>(
     out: &mut [f32],
 ) {
     let r = K / 2;
-    out.fill(0.0);
-    for (j, &kj) in k.iter().enumerate() {
-        let row = (v + j).saturating_sub(r).min(h - 1);
-        for (o, &s) in out.iter_mut().zip(&src[row * w..(row + 1) * w]) {
-            *o += kj * s;
+    let row = |j: isize| {
+        let j = (v as isize + j).clamp(0, h as isize - 1) as usize;
+        &src[j * w..(j + 1) * w]
+    };
+    for (o, &c) in out.iter_mut().zip(row(0)) {
+        *o = k[r] * c;
+    }
+    for d in 1..=r {
+        let (lo, hi) = (row(-(d as isize)), row(d as isize));
+        for ((o, &a), &b) in out.iter_mut().zip(lo).zip(hi) {
+            *o += k[r + d] * (a + b);
         }
     }
 }
 
-/// Level `l + 1` from level `l`: 5-tap filter and even-pixel subsampling, rows first.
-fn reduce(lower: &Level, upper: &mut Level, scratch: &mut Vec<f32>, row: &mut Vec<f32>) {
+/// Level `l + 1` from level `l`: 5-tap filter and even-pixel subsampling. Vertical first,
+/// on the even rows only (streaming rows), then horizontal at the even columns only.
+fn reduce(lower: &Level, upper: &mut Level, _scratch: &mut Vec<f32>, row: &mut Vec<f32>) {
     let (w, h) = (lower.width, lower.height);
     let (w2, h2) = (w.div_ceil(2), h.div_ceil(2));
     upper.width = w2;
     upper.height = h2;
     upper.image.resize(w2 * h2, 0.0);
-    scratch.resize(w2 * h, 0.0);
-    row.resize(w, 0.0);
-    for v in 0..h {
-        filter_row(&lower.image[v * w..(v + 1) * w], row, &REDUCE);
-        for (o, &s) in scratch[v * w2..(v + 1) * w2].iter_mut().zip(row.iter().step_by(2)) {
-            *o = s;
-        }
-    }
+    row.resize(w + 4, 0.0);
+    let k = REDUCE;
     for v2 in 0..h2 {
+        // Vertical pass into the padded row buffer (2 replicated pixels on each side).
+        filter_column_into(&lower.image, w, h, 2 * v2, &REDUCE, &mut row[2..w + 2]);
+        let (first, last) = (row[2], row[w + 1]);
+        row[0] = first;
+        row[1] = first;
+        row[w + 2] = last;
+        row[w + 3] = last;
         let out = &mut upper.image[v2 * w2..(v2 + 1) * w2];
-        filter_column_into(scratch, w2, h, 2 * v2, &REDUCE, out);
-    }
-}
-
-/// `(I, ∂I/∂u, ∂I/∂v, 0)` per pixel. Derivatives by the 5-tap central difference
-/// `(-I[+2] + 8 I[+1] - 8 I[-1] + I[-2]) / 12` (exact to 4th order, so the Gauss-Newton
-/// steps neither over- nor under-shoot on fine texture as the 3-tap one does, whose
-/// response falls to 76% at 0.2 cycle/px), 3-tap and then one-sided nearer the borders.
-fn pack_gradients(level: &mut Level) {
-    let (w, h) = (level.width, level.height);
-    level.packed.resize(w * h, [0.0; 4]);
-    let img = &level.image;
-    let row = |v: usize| &img[v * w..(v + 1) * w];
-    for v in 0..h {
-        let r = row(v);
-        let out = &mut level.packed[v * w..(v + 1) * w];
-        // Vertical derivative, row-wise.
-        if v >= 2 && v + 2 < h {
-            let (m2, m1, p1, p2) = (row(v - 2), row(v - 1), row(v + 1), row(v + 2));
-            for u in 0..w {
-                out[u][2] = (8.0 * (p1[u] - m1[u]) - (p2[u] - m2[u])) * (1.0 / 12.0);
-            }
-        } else {
-            let (a, b, k) = match v {
-                0 => (0, 1, 1.0),
-                _ if v == h - 1 => (h - 2, h - 1, 1.0),
-                _ => (v - 1, v + 1, 0.5),
-            };
-            let (ra, rb) = (row(a), row(b));
-            for u in 0..w {
-                out[u][2] = k * (rb[u] - ra[u]);
-            }
-        }
-        for u in 2..w - 2 {
-            out[u][0] = r[u];
-            out[u][1] = (8.0 * (r[u + 1] - r[u - 1]) - (r[u + 2] - r[u - 2])) * (1.0 / 12.0);
-            out[u][3] = 0.0;
-        }
-        for u in [0, 1, w - 2, w - 1] {
-            out[u][0] = r[u];
-            out[u][1] = match u {
-                0 => r[1] - r[0],
-                _ if u == w - 1 => r[w - 1] - r[w - 2],
-                _ => 0.5 * (r[u + 1] - r[u - 1]),
-            };
-            out[u][3] = 0.0;
+        // Output u reads padded positions 2u .. 2u + 4.
+        for (u, o) in out.iter_mut().enumerate() {
+            let s = &row[2 * u..2 * u + 5];
+            *o = k[2] * s[2] + k[1] * (s[1] + s[3]) + k[0] * (s[0] + s[4]);
         }
     }
 }
@@ -292,16 +251,13 @@ mod tests {
         let img = GrayImageF32::from_fn(40, 24, |u, v| 3.0 * u as f32 + 2.0 * v as f32 + 10.0);
         let mut p = Pyramid::new();
         p.build(&img, 3).unwrap();
-        p.ensure_gradients();
         assert_eq!(p.level_count(), 2); // 40x24, 20x12 (10x6 too small)
                                         // Level 1 pixel (u, v) is level 0 pixel (2u, 2v): a ramp stays the same ramp away
-                                        // from the borders (symmetric filters), with gradients doubled.
+                                        // from the borders (symmetric filters).
         let l1 = p.level(1);
         let at = |u: usize, v: usize| l1.image[v * l1.width + u];
         let expected = 3.0 * 2.0 * 8.0 + 2.0 * 2.0 * 5.0 + 10.0;
         assert!((at(8, 5) - expected).abs() < 1e-3, "{} vs {expected}", at(8, 5));
-        let g = l1.packed[5 * l1.width + 8];
-        assert!((g[1] - 6.0).abs() < 1e-3 && (g[2] - 4.0).abs() < 1e-3, "{g:?}");
         let c = GrayImage::filled(30, 30, 77);
         p.build(&c, 5).unwrap();
         for l in 0..p.level_count() {
