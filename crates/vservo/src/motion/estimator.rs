@@ -171,6 +171,9 @@ struct RowScratch {
     valid: Vec<f32>,
     weight: Vec<f32>,
     x: Vec<f32>,
+    fx: Vec<f32>,
+    fy: Vec<f32>,
+    index: Vec<u32>,
     ones: Vec<u8>,
 }
 
@@ -671,6 +674,9 @@ fn fused_pass<const P: usize>(
         buf.resize(w, 0.0);
     }
     row.ones.resize(w, 1);
+    row.fx.resize(w, 0.0);
+    row.fy.resize(w, 0.0);
+    row.index.resize(w, 0);
     let [ox, oy] = input.origin;
     for (i, x) in row.x.iter_mut().enumerate() {
         *x = (i as f32 - ox) * input.inv_half_size;
@@ -688,30 +694,34 @@ fn fused_pass<const P: usize>(
         let dyx = a3 + q1 * y;
         let mask_row = if input.mask.is_empty() { &row.ones[..] } else { &input.mask[v * w..(v + 1) * w] };
         let img1_row = &img1[v * w..(v + 1) * w];
-        let outputs = row.residual.iter_mut().zip(&mut row.valid);
-        for (i, ((res, valid), (&i1, &mk))) in outputs.zip(img1_row.iter().zip(mask_row)).enumerate() {
+        // (a) Displaced positions, vectorised: integer corner, fractions, validity.
+        let (wi, hi, vi) = (w as i32, h as i32, v as i32);
+        let positions = row.index.iter_mut().zip(&mut row.fx).zip(&mut row.fy).zip(&mut row.valid);
+        for (i, ((((index, fxo), fyo), valid), &mk)) in positions.zip(mask_row).enumerate() {
             let x = i as f32 - ox;
             let dx = ax + x * (bx + q1 * x);
             let dy = cy + x * dyx;
             // floor by truncation of a positive number (no libm call on baseline x86-64).
             let tu = (dx + FLOOR_OFFSET) as i32 - FLOOR_OFFSET as i32;
             let tv = (dy + FLOOR_OFFSET) as i32 - FLOOR_OFFSET as i32;
-            let iu = i as isize + tu as isize;
-            let iv = v as isize + tv as isize;
-            if mk != 0 && iu >= 0 && iv >= 0 && (iu as usize) + 1 < w && (iv as usize) + 1 < h {
-                let fx = dx - tu as f32;
-                let fy = dy - tv as f32;
-                let idx = iv as usize * w + iu as usize;
-                let top = &img2[idx..idx + 2];
-                let bottom = &img2[idx + w..idx + w + 2];
-                let t = top[0] + fx * (top[1] - top[0]);
-                let b = bottom[0] + fx * (bottom[1] - bottom[0]);
-                *res = t + fy * (b - t) + input.zeta - i1;
-                *valid = 1.0;
-            } else {
-                *res = 0.0;
-                *valid = 0.0;
-            }
+            let iu = i as i32 + tu;
+            let iv = vi + tv;
+            let ok = (mk != 0) & (iu >= 0) & (iv >= 0) & (iu + 1 < wi) & (iv + 1 < hi);
+            *fxo = dx - tu as f32;
+            *fyo = dy - tv as f32;
+            *index = if ok { (iv * wi + iu) as u32 } else { 0 };
+            *valid = if ok { 1.0 } else { 0.0 };
+        }
+        // (b) The gather: bilinear sample of I2 and the residual (invalid pixels read pixel
+        // 0 and are zeroed).
+        let samples = row.residual.iter_mut().zip(&row.index).zip(&row.fx).zip(&row.fy);
+        for ((((res, &k), &fx), &fy), (&m, &i1)) in samples.zip(row.valid.iter().zip(img1_row)) {
+            let k = k as usize;
+            let top = &img2[k..k + 2];
+            let bottom = &img2[k + w..k + w + 2];
+            let t = top[0] + fx * (top[1] - top[0]);
+            let b = bottom[0] + fx * (bottom[1] - bottom[0]);
+            *res = m * (t + fy * (b - t) + input.zeta - i1);
         }
         gradient_row(img1, w, h, v, &mut row.gx, &mut row.gy);
 
