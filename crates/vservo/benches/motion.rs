@@ -1,5 +1,6 @@
 //! Criterion benches of the motion estimator: pyramids, and constant/affine/quadratic
-//! estimates (both pyramids included) on a procedural texture moved by a small similarity.
+//! estimates (both pyramids included) on a procedural texture moved by a small similarity
+//! (t = (1.5, -1) px, 0.01 rad, scale 1.01; the constant model on the translation alone).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use vservo::image::GrayImage;
@@ -8,8 +9,8 @@ use vservo::motion::{MotionConfig, MotionEstimator, MotionModel, MotionModelKind
 
 const SIZES: [(usize, usize); 3] = [(256, 256), (640, 480), (1920, 1080)];
 
-fn pair(w: usize, h: usize) -> (GrayImage, GrayImage) {
-    let (s, th) = (1.01f64, 0.01f64);
+fn pair(w: usize, h: usize, rotate_and_scale: bool) -> (GrayImage, GrayImage) {
+    let (s, th) = if rotate_and_scale { (1.01f64, 0.01f64) } else { (1.0, 0.0) };
     let o = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
     let truth = MotionModel::new(
         MotionModelKind::Affine,
@@ -30,15 +31,18 @@ fn benches(c: &mut Criterion) {
         if filter.as_deref().is_some_and(|f| f != format!("{w}x{h}")) {
             continue;
         }
-        let (i1, i2) = pair(w, h);
+        let (i1, i2) = pair(w, h, true);
+        let (t1, t2) = pair(w, h, false);
         let mut p = Pyramid::new();
         c.bench_function(&format!("pyramid/{w}x{h}"), |b| {
             b.iter(|| p.build(black_box(&i1), DEFAULT_LEVELS).unwrap())
         });
         for kind in [MotionModelKind::Constant, MotionModelKind::Affine, MotionModelKind::Quadratic] {
             let mut est = MotionEstimator::new(MotionConfig::new(kind)).unwrap();
-            c.bench_function(&format!("motion/{}/{w}x{h}", kind.name()), |b| {
-                b.iter(|| est.estimate(black_box(&i1), black_box(&i2), None, None).unwrap())
+            // The constant model on a pure translation, the others on the similarity.
+            let (a, b) = if kind == MotionModelKind::Constant { (&t1, &t2) } else { (&i1, &i2) };
+            c.bench_function(&format!("motion/{}/{w}x{h}", kind.name()), |bench| {
+                bench.iter(|| est.estimate(black_box(a), black_box(b), None, None).unwrap())
             });
         }
     }

@@ -199,9 +199,9 @@ pub fn run(args: &MotionArgs) -> CliResult<()> {
 const SIZES: [(usize, usize); 3] = [(256, 256), (640, 480), (1920, 1080)];
 
 /// A procedural pair moved by the small similarity (t = (1.5, -1) px, 0.01 rad,
-/// scale 1.01) with noise σ = 2.
-fn bench_pair(w: usize, h: usize) -> (GrayImage, GrayImage) {
-    let (s, th) = (1.01f64, 0.01f64);
+/// scale 1.01), or by its translation alone, with noise σ = 2.
+fn bench_pair(w: usize, h: usize, rotate_and_scale: bool) -> (GrayImage, GrayImage) {
+    let (s, th) = if rotate_and_scale { (1.01f64, 0.01f64) } else { (1.0, 0.0) };
     let o = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
     let truth = MotionModel::new(
         MotionModelKind::Affine,
@@ -221,14 +221,20 @@ fn bench_pair(w: usize, h: usize) -> (GrayImage, GrayImage) {
 pub fn bench_cases() -> Vec<BenchCase> {
     let mut cases = Vec::new();
     for &(w, h) in &SIZES {
-        let (i1, i2) = bench_pair(w, h);
+        let (i1, i2) = bench_pair(w, h, true);
+        let (t1, t2) = bench_pair(w, h, false);
         let image = i1.clone();
         let mut pyramid = Pyramid::new();
         cases.push(BenchCase::new(format!("pyramid/{w}x{h}"), move || {
             pyramid.build(&image, DEFAULT_LEVELS).expect("pyramid of a generated image");
         }));
         for kind in [MotionModelKind::Constant, MotionModelKind::Affine, MotionModelKind::Quadratic] {
-            let (a, b) = (i1.clone(), i2.clone());
+            // The constant model on a pure translation, the others on the similarity.
+            let (a, b) = if kind == MotionModelKind::Constant {
+                (t1.clone(), t2.clone())
+            } else {
+                (i1.clone(), i2.clone())
+            };
             let mut est = MotionEstimator::new(MotionConfig::new(kind)).expect("default configuration");
             cases.push(BenchCase::new(format!("motion/{}/{w}x{h}", kind.name()), move || {
                 let _ = std::hint::black_box(est.estimate(&a, &b, None, None));
