@@ -1,5 +1,6 @@
 //! CPU time (not wall time: the machine may be shared) of motion estimates on a procedural
-//! pair: `cargo run --release -p vservo --example motion_cpu -- [WxH] [model] [iterations]`.
+//! pair: `cargo run --release -p vservo --example motion_cpu -- [WxH] [model] [iterations]`
+//! (the constant model on a translation of (1.5, -1) px, the others on a small similarity).
 
 use vservo::image::GrayImage;
 use vservo::motion::synthetic::{add_noise, SineTexture};
@@ -22,7 +23,8 @@ fn main() {
         size.split_once('x').map(|(a, b)| (a.parse().unwrap(), b.parse().unwrap())).unwrap_or((256, 256));
     let kind = args.get(2).and_then(|s| MotionModelKind::from_name(s)).unwrap_or(MotionModelKind::Affine);
     let n: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(200);
-    let (s, th) = (1.01f64, 0.01f64);
+    // The constant model runs on the translation alone, the others on the similarity.
+    let (s, th) = if kind == MotionModelKind::Constant { (1.0, 0.0) } else { (1.01f64, 0.01f64) };
     let o = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
     let truth = MotionModel::new(
         MotionModelKind::Affine,

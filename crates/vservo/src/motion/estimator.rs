@@ -21,7 +21,7 @@ const SEARCH_RADIUS: isize = 4;
 const COARSE_TOLERANCE: f64 = 0.05;
 /// Support pixels needed per estimated parameter.
 const PIXELS_PER_PARAMETER: usize = 5;
-/// Lanes of the f32 accumulators (two AVX or four SSE registers per accumulator).
+/// Lanes of the f32 accumulators (two SSE registers per accumulator on baseline x86-64).
 const LANES: usize = 8;
 /// Accumulators: 3 gradient pairs × 5 powers of x, 2 gradient-one pairs × 3, one-one,
 /// 2 gradient-residual pairs × 3, one-residual, valid count, count of weights over 0.2.

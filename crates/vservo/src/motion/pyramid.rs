@@ -114,7 +114,7 @@ impl Pyramid {
         self.build_level0(image);
         for l in 1..count {
             let (lower, upper) = self.levels.split_at_mut(l);
-            reduce(&lower[l - 1], &mut upper[0], &mut self.scratch, &mut self.row_in);
+            reduce(&lower[l - 1], &mut upper[0], &mut self.row_in);
         }
         Ok(())
     }
@@ -217,7 +217,7 @@ fn filter_column_into<const K: usize>(
 
 /// Level `l + 1` from level `l`: 5-tap filter and even-pixel subsampling. Vertical first,
 /// on the even rows only (streaming rows), then horizontal at the even columns only.
-fn reduce(lower: &Level, upper: &mut Level, _scratch: &mut Vec<f32>, row: &mut Vec<f32>) {
+fn reduce(lower: &Level, upper: &mut Level, row: &mut Vec<f32>) {
     let (w, h) = (lower.width, lower.height);
     let (w2, h2) = (w.div_ceil(2), h.div_ceil(2));
     upper.width = w2;
