@@ -13,7 +13,8 @@
 //! - [`servo`]: the image-based servo task (stacked features, interaction matrix choices, gains);
 //! - [`control`]: control laws (pan-tilt point tracking);
 //! - [`simulation`]: seeded simulated experiments (the paper's `triangle`);
-//! - [`render`]: images of textured planes seen by the camera.
+//! - [`render`]: images of textured planes seen by the camera;
+//! - [`motion`]: robust multiresolution estimation of 2-D parametric motion.
 //!
 //! Errors are values ([`Error`]): bad input returns an error, never a panic.
 
@@ -25,6 +26,7 @@ pub mod error;
 pub mod estimation;
 pub mod feature;
 pub mod image;
+pub mod motion;
 pub mod pose;
 pub mod render;
 pub mod robot;

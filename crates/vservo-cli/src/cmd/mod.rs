@@ -1,5 +1,6 @@
 //! One module a subcommand.
 
 pub mod bench;
+pub mod motion;
 pub mod render;
 pub mod run;
