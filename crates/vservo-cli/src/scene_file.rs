@@ -155,8 +155,11 @@ pub fn build_scene(spec: &SceneSpec, source: &str, base_dir: &Path) -> CliResult
     check_range(source, "camera.height", f64::from(c.height), 1.0, 16384.0)?;
     let px = check_range(source, "camera.px", c.px, 1e-6, 1e7)?;
     let py = check_range(source, "camera.py", c.py.unwrap_or(px), 1e-6, 1e7)?;
-    let u0 = check_range(source, "camera.u0", c.u0.unwrap_or((f64::from(c.width) - 1.0) / 2.0), -1e6, 1e6)?;
-    let v0 = check_range(source, "camera.v0", c.v0.unwrap_or((f64::from(c.height) - 1.0) / 2.0), -1e6, 1e6)?;
+    // The principal point must fall inside the image: one outside it means the image size
+    // and the intrinsics describe different cameras.
+    let (w, h) = (f64::from(c.width), f64::from(c.height));
+    let u0 = check_range(source, "camera.u0", c.u0.unwrap_or((w - 1.0) / 2.0), -0.5, w - 0.5)?;
+    let v0 = check_range(source, "camera.v0", c.v0.unwrap_or((h - 1.0) / 2.0), -0.5, h - 0.5)?;
     let intrinsics = CameraIntrinsics::new(px, py, u0, v0, c.width, c.height).map_err(bad)?;
 
     let mut scene = Scene::new();

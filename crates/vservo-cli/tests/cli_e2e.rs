@@ -217,3 +217,61 @@ fn an_unknown_scenario_is_refused() {
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("no-such-scenario"));
 }
+
+/// `vservo render` on a scene file that is wrong: exit code 2, the file and key named, no
+/// image written.
+fn assert_render_refused(name: &str, scene: &str, needles: &[&str]) {
+    let dir = temp_dir(name);
+    let file = dir.join(format!("{name}.toml"));
+    std::fs::write(&file, scene).unwrap();
+    let image = dir.join("view.png");
+    let out = vservo(&["render", file.to_str().unwrap(), "--out", image.to_str().unwrap()]);
+    let msg = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{name}: {msg}");
+    assert!(msg.contains(&format!("{name}.toml")), "{name}: the message names the file: {msg}");
+    for n in needles {
+        assert!(msg.contains(n), "{name}: the message mentions {n:?}: {msg}");
+    }
+    assert!(!image.exists(), "{name}: no image written");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+const SCENE: &str = "background = 128 # gray level\n[camera]\nwidth = 64\nheight = 48\npx = 80.0\n\
+[[patch]]\nkind = \"plane\"\nwidth = 1.0\nheight = 1.0\nposition = [0.0, 0.0, 2.0]\ntheta_u = [0.0, 0.0, 0.0]\n\
+texture = { seed = 1 }\n";
+
+#[test]
+fn the_example_scene_is_valid_so_the_refusals_below_are_meaningful() {
+    let dir = temp_dir("scene-ok");
+    let file = dir.join("ok.toml");
+    std::fs::write(&file, SCENE).unwrap();
+    let image = dir.join("view.png");
+    let out = vservo(&["render", file.to_str().unwrap(), "--out", image.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(image.is_file());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_zero_focal_length_is_refused() {
+    assert_render_refused("zero-focal", &SCENE.replace("px = 80.0", "px = 0.0"), &["camera.px", "allowed"]);
+}
+
+#[test]
+fn an_image_size_that_does_not_match_the_intrinsics_is_refused() {
+    // A principal point at column 300 belongs to a wider image than 64 pixels.
+    let scene = SCENE.replace("px = 80.0", "px = 80.0\nu0 = 300.0");
+    assert_render_refused("size-mismatch", &scene, &["camera.u0", "allowed"]);
+}
+
+#[test]
+fn a_missing_texture_file_is_refused_with_its_name() {
+    let scene = SCENE.replace("texture = { seed = 1 }", "texture = { file = \"no-such-texture.png\" }");
+    assert_render_refused("missing-texture", &scene, &["no-such-texture.png"]);
+}
+
+#[test]
+fn a_nan_in_a_scene_is_refused() {
+    let scene = SCENE.replace("position = [0.0, 0.0, 2.0]", "position = [0.0, nan, 2.0]");
+    assert_render_refused("nan-scene", &scene, &["position"]);
+}
