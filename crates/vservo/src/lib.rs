@@ -34,3 +34,8 @@ pub mod servo;
 pub mod simulation;
 
 pub use error::{Error, Result};
+
+/// The README's Rust examples, compiled and run as doc tests so the README stays true.
+#[doc = include_str!("../../../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;
