@@ -2,9 +2,8 @@
 //! pair: `cargo run --release -p vservo --example motion_cpu -- [WxH] [model] [iterations]`
 //! (the constant model on a translation of (1.5, -1) px, the others on a small similarity).
 
-use vservo::image::GrayImage;
-use vservo::motion::synthetic::{add_noise, SineTexture};
-use vservo::motion::{MotionConfig, MotionEstimator, MotionModel, MotionModelKind, Pyramid, DEFAULT_LEVELS};
+use vservo::motion::synthetic::similarity_pair;
+use vservo::motion::{MotionConfig, MotionEstimator, MotionModelKind, Pyramid, DEFAULT_LEVELS};
 
 /// User + system CPU time of this process in seconds (from /proc; 10 ms ticks).
 fn cpu_seconds() -> f64 {
@@ -24,19 +23,7 @@ fn main() {
     let kind = args.get(2).and_then(|s| MotionModelKind::from_name(s)).unwrap_or(MotionModelKind::Affine);
     let n: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(200);
     // The constant model runs on the translation alone, the others on the similarity.
-    let (s, th) = if kind == MotionModelKind::Constant { (1.0, 0.0) } else { (1.01f64, 0.01f64) };
-    let o = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
-    let truth = MotionModel::new(
-        MotionModelKind::Affine,
-        o,
-        [1.5, -1.0, s * th.cos() - 1.0, -s * th.sin(), s * th.sin(), s * th.cos() - 1.0, 0.0, 0.0],
-    );
-    let t = SineTexture::new(11, 24, 0.2, 35.0);
-    let mut a = t.render(w, h, None);
-    add_noise(&mut a, 2.0, 1);
-    let mut b = t.render(w, h, Some(&truth));
-    add_noise(&mut b, 2.0, 2);
-    let (i1, i2): (GrayImage, GrayImage) = (a.to_u8(), b.to_u8());
+    let (i1, i2) = similarity_pair(w, h, kind != MotionModelKind::Constant);
     let mut p = Pyramid::new();
     let c0 = cpu_seconds();
     for _ in 0..n {

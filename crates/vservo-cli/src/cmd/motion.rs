@@ -7,9 +7,8 @@ use std::time::Instant;
 
 use clap::{Args, ValueEnum};
 use vservo::image::GrayImage;
-use vservo::motion::synthetic::{add_noise, SineTexture};
 use vservo::motion::{
-    MotionConfig, MotionEstimate, MotionEstimator, MotionModel, MotionModelKind, Pyramid, DEFAULT_LEVELS,
+    MotionConfig, MotionEstimate, MotionEstimator, MotionModelKind, Pyramid, DEFAULT_LEVELS,
 };
 
 use crate::cmd::bench::BenchCase;
@@ -198,31 +197,13 @@ pub fn run(args: &MotionArgs) -> CliResult<()> {
 
 const SIZES: [(usize, usize); 3] = [(256, 256), (640, 480), (1920, 1080)];
 
-/// A procedural pair moved by the small similarity (t = (1.5, -1) px, 0.01 rad,
-/// scale 1.01), or by its translation alone, with noise σ = 2.
-fn bench_pair(w: usize, h: usize, rotate_and_scale: bool) -> (GrayImage, GrayImage) {
-    let (s, th) = if rotate_and_scale { (1.01f64, 0.01f64) } else { (1.0, 0.0) };
-    let o = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
-    let truth = MotionModel::new(
-        MotionModelKind::Affine,
-        o,
-        [1.5, -1.0, s * th.cos() - 1.0, -s * th.sin(), s * th.sin(), s * th.cos() - 1.0, 0.0, 0.0],
-    );
-    let t = SineTexture::new(11, 24, 0.2, 35.0);
-    let mut a = t.render(w, h, None);
-    add_noise(&mut a, 2.0, 1);
-    let mut b = t.render(w, h, Some(&truth));
-    add_noise(&mut b, 2.0, 2);
-    (a.to_u8(), b.to_u8())
-}
-
 /// Bench cases: `pyramid/{size}` (one pyramid, default levels) and
 /// `motion/{constant,affine,quadratic}/{size}` (one estimate, both pyramids included).
 pub fn bench_cases() -> Vec<BenchCase> {
     let mut cases = Vec::new();
     for &(w, h) in &SIZES {
-        let (i1, i2) = bench_pair(w, h, true);
-        let (t1, t2) = bench_pair(w, h, false);
+        let (i1, i2) = vservo::motion::synthetic::similarity_pair(w, h, true);
+        let (t1, t2) = vservo::motion::synthetic::similarity_pair(w, h, false);
         let image = i1.clone();
         let mut pyramid = Pyramid::new();
         cases.push(BenchCase::new(format!("pyramid/{w}x{h}"), move || {

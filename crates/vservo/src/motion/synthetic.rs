@@ -89,6 +89,32 @@ pub fn add_noise(image: &mut GrayImageF32, sigma: f64, seed: u64) {
     }
 }
 
+/// The benchmark pair: a procedural texture moved by issue 6's small similarity
+/// (t = (1.5, -1) px, 0.01 rad, scale 1.01 about the image centre), or by its translation
+/// alone when `rotate_and_scale` is false, each image with Gaussian noise σ = 2, rounded to
+/// 8 bits. Shared by the criterion benches, `vservo bench` and the CPU-time example, so they
+/// all time the same work.
+pub fn similarity_pair(
+    width: usize,
+    height: usize,
+    rotate_and_scale: bool,
+) -> (crate::image::GrayImage, crate::image::GrayImage) {
+    use crate::motion::MotionModelKind;
+    let (s, th) = if rotate_and_scale { (1.01f64, 0.01f64) } else { (1.0, 0.0) };
+    let o = [(width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0];
+    let truth = MotionModel::new(
+        MotionModelKind::Affine,
+        o,
+        [1.5, -1.0, s * th.cos() - 1.0, -s * th.sin(), s * th.sin(), s * th.cos() - 1.0, 0.0, 0.0],
+    );
+    let t = SineTexture::new(11, 24, 0.2, 35.0);
+    let mut a = t.render(width, height, None);
+    add_noise(&mut a, 2.0, 1);
+    let mut b = t.render(width, height, Some(&truth));
+    add_noise(&mut b, 2.0, 2);
+    (a.to_u8(), b.to_u8())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
