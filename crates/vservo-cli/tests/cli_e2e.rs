@@ -275,3 +275,28 @@ fn a_nan_in_a_scene_is_refused() {
     let scene = SCENE.replace("position = [0.0, 0.0, 2.0]", "position = [0.0, nan, 2.0]");
     assert_render_refused("nan-scene", &scene, &["position"]);
 }
+
+#[test]
+fn bench_names_are_stable_and_json_has_its_shape() {
+    let out = vservo(&["bench", "--list"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let names = String::from_utf8(out.stdout).unwrap();
+    let mut expected = vec!["render/256x256".to_string(), "render/640x480".into(), "loop/triangle".into()];
+    for model in ["constant", "affine", "quadratic"] {
+        for size in ["256x256", "640x480", "1920x1080"] {
+            expected.push(format!("motion/{model}/{size}"));
+        }
+    }
+    for name in &expected {
+        assert!(names.lines().any(|l| l.starts_with(name.as_str())), "bench {name} is listed:\n{names}");
+    }
+    let out = vservo(&["bench", "--filter", "loop/visp-four-points", "--json", "--seconds", "0.05"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let b = &v["benchmarks"][0];
+    assert_eq!(b["name"], "loop/visp-four-points");
+    assert!(b["median_ms"].as_f64().unwrap() > 0.0 && b["min_ms"].as_f64().unwrap() > 0.0);
+    assert!(b["samples"].as_u64().unwrap() >= 5);
+    let out = vservo(&["bench", "--filter", "no-such-bench"]);
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -93,6 +93,9 @@ pub struct BenchArgs {
     /// Print `{"benchmarks": [...]}` on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// List the benchmarks' names without running them.
+    #[arg(long)]
+    pub list: bool,
     /// Time budget of each benchmark, in seconds.
     #[arg(long, default_value_t = 1.0)]
     pub seconds: f64,
@@ -112,6 +115,12 @@ pub fn run(args: &BenchArgs) -> CliResult<()> {
             "no benchmark matches `{}`",
             args.filter.as_deref().unwrap_or("")
         )));
+    }
+    if args.list {
+        for case in &cases {
+            println!("{}", case.name);
+        }
+        return Ok(());
     }
     let mut results = Vec::new();
     for case in &mut cases {
