@@ -9,13 +9,17 @@
 //! - [`feature`]: visual features and their interaction matrices;
 //! - [`robot`]: the robots carrying the camera (pan-tilt head, free camera);
 //! - [`estimation`]: Kalman filters and the papers' estimators;
-//! - [`image`]: gray-level images in memory.
+//! - [`image`]: gray-level images in memory;
+//! - [`detection`]: moving-object detection by image differencing;
+//! - [`control`]: control laws (from image motion: tracking, alignment with fixation).
 //!
 //! Errors are values ([`Error`]): bad input returns an error, never a panic.
 
 #![warn(missing_docs)]
 
 pub mod camera;
+pub mod control;
+pub mod detection;
 pub mod error;
 pub mod estimation;
 pub mod feature;
