@@ -407,6 +407,25 @@ fn bounding_box(mask: &[bool], w: usize, h: usize) -> Option<[usize; 4]> {
     bb
 }
 
+/// Erodes a mask by a `(2r+1)`-wide square (window clipped to the image): a support that keeps
+/// away from the region's boundary, where the detected union of footprints overlaps the
+/// background.
+pub fn erode_mask(mask: &SupportMask, radius: usize) -> SupportMask {
+    let (w, h) = mask.dimensions();
+    if radius == 0 || w == 0 || h == 0 {
+        return mask.clone();
+    }
+    let packed = PackedRows::pack(mask.as_slice(), w, h);
+    let eroded = morph(&packed, w, h, radius, false).unpack(w, h);
+    Image::from_fn(w, h, |u, v| eroded[v * w + u])
+}
+
+/// The mask as an 8-bit image, 255 inside and 0 outside (the motion estimator's support).
+pub fn mask_to_gray(mask: &SupportMask) -> GrayImage {
+    let (w, h) = mask.dimensions();
+    Image::from_fn(w, h, |u, v| if mask.at(u, v) { 255 } else { 0 })
+}
+
 /// Moves a support mask with an estimated image motion: pixel `p` of the new mask is set when
 /// `p - d(p)` (rounded) is set in the old one, with `d(p)` the displacement in pixels from
 /// the first image to the second.
@@ -633,5 +652,10 @@ mod tests {
         let moved = transport_mask(&mask, |_, _| (3.2, -1.9));
         let expected = SupportMask::from_fn(40, 40, |u, v| (13..23).contains(&u) && (3..13).contains(&v));
         assert_eq!(moved, expected);
+        let eroded = erode_mask(&mask, 2);
+        let inner = SupportMask::from_fn(40, 40, |u, v| (12..18).contains(&u) && (7..13).contains(&v));
+        assert_eq!(eroded, inner);
+        let gray = mask_to_gray(&mask);
+        assert_eq!((gray.at(10, 5), gray.at(9, 5)), (255, 0));
     }
 }
