@@ -9,6 +9,7 @@
 //! - [`feature`]: visual features and their interaction matrices;
 //! - [`robot`]: the robots carrying the camera (pan-tilt head, free camera);
 //! - [`estimation`]: Kalman filters and the papers' estimators;
+//! - [`servo`]: the image-based servo task (stacked features, interaction matrix choices, gains);
 //! - [`image`]: gray-level images in memory;
 //! - [`detection`]: moving-object detection by image differencing;
 //! - [`control`]: control laws (from image motion: tracking, alignment with fixation).
@@ -26,5 +27,6 @@ pub mod feature;
 pub mod image;
 pub mod pose;
 pub mod robot;
+pub mod servo;
 
 pub use error::{Error, Result};
