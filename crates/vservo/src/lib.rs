@@ -9,10 +9,12 @@
 //! - [`feature`]: visual features and their interaction matrices;
 //! - [`robot`]: the robots carrying the camera (pan-tilt head, free camera);
 //! - [`estimation`]: Kalman filters and the papers' estimators;
-//! - [`servo`]: the image-based servo task (stacked features, interaction matrix choices, gains);
 //! - [`image`]: gray-level images in memory;
+//! - [`servo`]: the image-based servo task (stacked features, interaction matrix choices, gains);
+//! - [`control`]: control laws (pan-tilt point tracking; tracking and alignment from image motion);
 //! - [`detection`]: moving-object detection by image differencing;
-//! - [`control`]: control laws (from image motion: tracking, alignment with fixation).
+//! - [`simulation`]: seeded simulated experiments (the paper's `triangle`);
+//! - [`render`]: images of textured planes seen by the camera.
 //!
 //! Errors are values ([`Error`]): bad input returns an error, never a panic.
 
@@ -26,7 +28,9 @@ pub mod estimation;
 pub mod feature;
 pub mod image;
 pub mod pose;
+pub mod render;
 pub mod robot;
 pub mod servo;
+pub mod simulation;
 
 pub use error::{Error, Result};

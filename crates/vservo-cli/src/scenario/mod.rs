@@ -7,6 +7,7 @@
 
 pub mod batch;
 pub mod servo_points;
+pub mod triangle;
 
 use std::path::{Path, PathBuf};
 
@@ -100,6 +101,12 @@ pub struct Builtin {
 /// Every built-in scenario, in the order `vservo run` runs them.
 pub const BUILTINS: &[Builtin] = &[
     Builtin {
+        name: "triangle",
+        description:
+            "pan-tilt tracking with distance and motion estimation (Firouzi & Najjaran 2010, Table 1)",
+        toml: include_str!("../../scenarios/triangle.toml"),
+    },
+    Builtin {
         name: "visp-point",
         description: "one point, desired interaction matrix: ViSP's run, iteration by iteration",
         toml: include_str!("../../scenarios/visp-point.toml"),
@@ -113,7 +120,7 @@ pub const BUILTINS: &[Builtin] = &[
 
 /// Every runner.
 pub fn runners() -> Vec<&'static dyn Runner> {
-    vec![&servo_points::PointServoRunner]
+    vec![&triangle::TriangleRunner, &servo_points::PointServoRunner]
 }
 
 /// The built-in scenario called `name`.
