@@ -36,6 +36,8 @@ enum Command {
     Bench(cmd::bench::BenchArgs),
     /// Render the image a camera at a pose takes of a scene file (textured planes).
     Render(cmd::render::RenderArgs),
+    /// Estimate the dominant 2-D parametric motion between two images (robust, multiresolution).
+    Motion(cmd::motion::MotionArgs),
     /// Print a shell completion script.
     Completions {
         /// The shell.
@@ -61,6 +63,7 @@ fn dispatch(cli: Cli) -> CliResult<()> {
         },
         Command::Bench(args) => cmd::bench::run(&args),
         Command::Render(args) => cmd::render::run(&args),
+        Command::Motion(args) => cmd::motion::run(&args),
         Command::Completions { shell } => {
             clap_complete::generate(shell, &mut Cli::command(), "vservo", &mut std::io::stdout());
             Ok(())

@@ -14,7 +14,8 @@
 //! - [`control`]: control laws (pan-tilt point tracking; tracking and alignment from image motion);
 //! - [`detection`]: moving-object detection by image differencing;
 //! - [`simulation`]: seeded simulated experiments (the paper's `triangle`);
-//! - [`render`]: images of textured planes seen by the camera.
+//! - [`render`]: images of textured planes seen by the camera;
+//! - [`motion`]: robust multiresolution estimation of 2-D parametric motion.
 //!
 //! Errors are values ([`Error`]): bad input returns an error, never a panic.
 
@@ -27,6 +28,7 @@ pub mod error;
 pub mod estimation;
 pub mod feature;
 pub mod image;
+pub mod motion;
 pub mod pose;
 pub mod render;
 pub mod robot;

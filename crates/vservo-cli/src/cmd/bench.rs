@@ -33,6 +33,8 @@ pub fn cases(filter: Option<&str>) -> Vec<BenchCase> {
         ("loop/visp-four-points", crate::scenario::servo_points::bench_cases),
         ("loop/triangle", crate::scenario::triangle::bench_cases),
         ("render", crate::cmd::render::bench_cases),
+        ("motion", crate::cmd::motion::motion_bench_cases),
+        ("pyramid", crate::cmd::motion::pyramid_bench_cases),
     ];
     let mut out = Vec::new();
     for (prefix, make) in groups {
