@@ -35,6 +35,8 @@ pub fn cases(filter: Option<&str>) -> Vec<BenchCase> {
         ("render", crate::cmd::render::bench_cases),
         ("motion", crate::cmd::motion::motion_bench_cases),
         ("pyramid", crate::cmd::motion::pyramid_bench_cases),
+        ("loop/rail", crate::scenario::rail::bench_cases),
+        ("loop/align", crate::scenario::align::bench_cases),
     ];
     let mut out = Vec::new();
     for (prefix, make) in groups {

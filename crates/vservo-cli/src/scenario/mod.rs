@@ -5,7 +5,9 @@
 //! prints exactly what `vservo run NAME` runs. A new scenario joins `vservo run` (and the
 //! report) by adding its file to [`BUILTINS`] and its runner to [`runners`].
 
+pub mod align;
 pub mod batch;
+pub mod rail;
 pub mod servo_points;
 pub mod triangle;
 
@@ -116,11 +118,26 @@ pub const BUILTINS: &[Builtin] = &[
         description: "four points, mean interaction matrix, twist clamping: ViSP's run",
         toml: include_str!("../../scenarios/visp-four-points.toml"),
     },
+    Builtin {
+        name: "rail",
+        description: "paper 001: tracking a textured square on a rail from rendered images (velocity law)",
+        toml: include_str!("../../scenarios/rail.toml"),
+    },
+    Builtin {
+        name: "rail-acceleration",
+        description: "paper 001: the same square kept still by regulating (a1, a4) (acceleration law)",
+        toml: include_str!("../../scenarios/rail-acceleration.toml"),
+    },
+    Builtin {
+        name: "align",
+        description: "paper 001: aligning the image plane with a plane, open- and closed-loop fixation",
+        toml: include_str!("../../scenarios/align.toml"),
+    },
 ];
 
 /// Every runner.
 pub fn runners() -> Vec<&'static dyn Runner> {
-    vec![&triangle::TriangleRunner, &servo_points::PointServoRunner]
+    vec![&triangle::TriangleRunner, &servo_points::PointServoRunner, &rail::RailRunner, &align::AlignRunner]
 }
 
 /// The built-in scenario called `name`.

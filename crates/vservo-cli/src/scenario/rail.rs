@@ -1,0 +1,1173 @@
+//! Scenario `rail` (paper 001 Sec. 3.3 and 3.5, SPEC section 5): a textured square translating
+//! on a rail parallel to the image plane, tracked by a rotating camera from rendered images
+//! only: detection by differencing, robust multiresolution motion estimation over the
+//! object's support, integration of the position, Kalman-filtered compensation, and the
+//! velocity law (or the acceleration law, for comparison).
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Point3, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+use vservo::camera::{project, CameraIntrinsics, PixelPoint};
+use vservo::control::image_motion::{
+    AccelerationTrackingLaw, ImageMotionModel, IntegratedPosition, VelocityTrackingLaw,
+};
+use vservo::detection::{
+    detect_moving_object, erode_mask, mask_to_gray, DetectionParameters, MovingObject, SupportMask,
+};
+use vservo::estimation::ColoredNoiseAccelerationFilter;
+use vservo::image::{GrayImage, Image};
+use vservo::motion::{MotionConfig, MotionEstimator, MotionModel, MotionModelKind};
+use vservo::pose::{exponential_map, Twist};
+use vservo::render::{Patch, RenderSettings, Renderer, Scene, Texture};
+
+use crate::error::{CliError, CliResult};
+use crate::plot::{line_chart, save_rgb_png, Chart, Series};
+use crate::scenario::{check_range, parse_located, Figure, Metric, Outcome, RunOptions, Runner};
+
+/// The runner of `kind = "rail"`.
+pub struct RailRunner;
+
+/// A rail scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RailConfig {
+    /// Always `"rail"`.
+    pub kind: String,
+    /// Report title.
+    pub title: String,
+    /// The camera.
+    pub camera: CameraConfig,
+    /// The moving square.
+    pub object: ObjectConfig,
+    /// The background plane.
+    pub background: BackgroundConfig,
+    /// The rail motion.
+    pub rail: RailMotion,
+    /// Detection.
+    pub detection: DetectionConfig,
+    /// Motion estimation.
+    pub motion: MotionSettings,
+    /// The control law.
+    pub control: ControlConfig,
+    /// The Kalman filter of the object's own image motion.
+    pub kalman: KalmanConfig,
+    /// Iterations kept with `--quick`.
+    pub quick_iterations: usize,
+}
+
+/// Camera and images.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Image width and height (pixels).
+    pub image_size: u32,
+    /// Focal length (pixels).
+    pub focal_px: f64,
+    /// Images per second.
+    pub frame_rate: f64,
+    /// Sensor noise standard deviation (gray levels).
+    pub noise_sigma: f64,
+}
+
+/// The textured square.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectConfig {
+    /// Side of the square (m).
+    pub side: f64,
+    /// Distance from the camera (m).
+    pub depth: f64,
+    /// Initial position of its centre in the image, relative to the image centre (pixels).
+    pub initial_offset_px: [f64; 2],
+    /// Texture: seed, size (texels), correlation length (texels), contrast (gray levels).
+    pub texture: TextureConfig,
+}
+
+/// A procedural texture.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TextureConfig {
+    /// Seed of the noise.
+    pub seed: u64,
+    /// Texels per side.
+    pub size: usize,
+    /// Correlation length (texels).
+    pub correlation: f64,
+    /// Standard deviation of the gray levels.
+    pub contrast: f64,
+}
+
+/// The background.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BackgroundConfig {
+    /// Distance of the background plane (m).
+    pub depth: f64,
+    /// Size of one texture tile on the plane (m).
+    pub tile: f64,
+    /// Texture.
+    pub texture: TextureConfig,
+}
+
+/// The rail's motion schedule.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RailMotion {
+    /// Accelerations and decelerations (m/s²).
+    pub acceleration: f64,
+    /// `[iteration, speed]` pairs: from that iteration on, the target speed along the image
+    /// x axis (m/s, positive to the right).
+    pub schedule: Vec<(usize, f64)>,
+    /// Total iterations.
+    pub iterations: usize,
+}
+
+/// Detection parameters.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DetectionConfig {
+    /// Threshold of the 3×3-averaged difference (gray levels).
+    pub threshold: f32,
+    /// Closing radius (pixels).
+    pub closing_radius: usize,
+    /// Smallest detected area (pixels).
+    pub min_area: usize,
+    /// Erosion of the detected mask before it is the estimation support (pixels).
+    pub support_erosion: usize,
+    /// Move the detected centre of gravity by half the displacement estimated over the
+    /// detected region (from the midpoint of the two footprints to the current position).
+    pub half_displacement_correction: bool,
+}
+
+/// Motion estimation parameters.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionSettings {
+    /// `constant`, `affine` or `quadratic`.
+    pub model: String,
+    /// Pyramid levels.
+    pub levels: usize,
+}
+
+/// Control law.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlConfig {
+    /// `velocity` (law (a), integrating the position) or `acceleration` (law (b)).
+    pub law: String,
+    /// Gain λ (1/s).
+    pub lambda: f64,
+    /// Compensate the object's motion with the Kalman estimate (law (a) only).
+    pub compensation: bool,
+}
+
+/// The constant-acceleration coloured-noise filter's parameters (per component).
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct KalmanConfig {
+    /// Correlation ρ of the coloured noise.
+    pub rho: f64,
+    /// Measurement variance σR² ((1/s)²).
+    pub sigma_r2: f64,
+    /// Coloured-noise variance σQ1² ((1/s)²).
+    pub sigma_q1_2: f64,
+    /// Rate variance σQ2² ((1/s²)²).
+    pub sigma_q2_2: f64,
+}
+
+impl KalmanConfig {
+    /// The filter for period `dt`.
+    pub fn filter(&self, dt: f64) -> CliResult<ColoredNoiseAccelerationFilter> {
+        Ok(ColoredNoiseAccelerationFilter::new(
+            self.rho,
+            dt,
+            self.sigma_r2,
+            self.sigma_q1_2,
+            self.sigma_q2_2,
+        )?)
+    }
+}
+
+/// A procedural texture from its settings.
+pub fn texture(t: &TextureConfig, source: &str, key: &str) -> CliResult<Arc<Texture>> {
+    if t.size < 8 || t.size > 4096 {
+        return Err(CliError::input(
+            source,
+            format!("`{key}.size` = {} is out of range (8 to 4096)", t.size),
+        ));
+    }
+    check_range(source, &format!("{key}.correlation"), t.correlation, 0.1, 100.0)?;
+    check_range(source, &format!("{key}.contrast"), t.contrast, 1.0, 127.0)?;
+    Ok(Arc::new(Texture::noise(t.seed, t.size, t.correlation, t.contrast)?))
+}
+
+/// The motion model kind from its name.
+pub fn model_kind(name: &str, source: &str) -> CliResult<MotionModelKind> {
+    MotionModelKind::from_name(name).ok_or_else(|| {
+        CliError::input(source, format!("`motion.model` = {name:?}: one of constant, affine, quadratic"))
+    })
+}
+
+impl RailConfig {
+    fn parse(text: &str, source: &str) -> CliResult<Self> {
+        let c: RailConfig = parse_located(text, source)?;
+        if c.kind != "rail" {
+            return Err(CliError::input(source, format!("kind {:?} is not rail", c.kind)));
+        }
+        check_range(source, "camera.image_size", f64::from(c.camera.image_size), 32.0, 2048.0)?;
+        check_range(source, "camera.focal_px", c.camera.focal_px, 10.0, 1e5)?;
+        check_range(source, "camera.frame_rate", c.camera.frame_rate, 0.1, 1000.0)?;
+        check_range(source, "camera.noise_sigma", c.camera.noise_sigma, 0.0, 50.0)?;
+        check_range(source, "object.side", c.object.side, 1e-3, 10.0)?;
+        check_range(source, "object.depth", c.object.depth, 0.05, 100.0)?;
+        let half = f64::from(c.camera.image_size) / 2.0;
+        for (i, o) in c.object.initial_offset_px.iter().enumerate() {
+            check_range(source, &format!("object.initial_offset_px[{i}]"), *o, -half, half)?;
+        }
+        check_range(source, "background.depth", c.background.depth, c.object.depth * 1.01, 1000.0)?;
+        check_range(source, "background.tile", c.background.tile, 1e-3, 100.0)?;
+        check_range(source, "rail.acceleration", c.rail.acceleration, 1e-3, 100.0)?;
+        check_range(source, "rail.iterations", c.rail.iterations as f64, 2.0, 1e6)?;
+        check_range(source, "quick_iterations", c.quick_iterations as f64, 2.0, 1e6)?;
+        let mut last = 0;
+        for (i, &(k, v)) in c.rail.schedule.iter().enumerate() {
+            if i > 0 && k <= last {
+                return Err(CliError::input(
+                    source,
+                    format!("`rail.schedule[{i}]`: iterations must increase"),
+                ));
+            }
+            last = k;
+            check_range(source, &format!("rail.schedule[{i}] speed"), v, -10.0, 10.0)?;
+        }
+        check_range(source, "detection.threshold", f64::from(c.detection.threshold), 0.0, 255.0)?;
+        check_range(source, "detection.closing_radius", c.detection.closing_radius as f64, 0.0, 32.0)?;
+        check_range(source, "detection.support_erosion", c.detection.support_erosion as f64, 0.0, 32.0)?;
+        model_kind(&c.motion.model, source)?;
+        check_range(source, "motion.levels", c.motion.levels as f64, 1.0, 8.0)?;
+        if c.control.law != "velocity" && c.control.law != "acceleration" {
+            return Err(CliError::input(
+                source,
+                format!("`control.law` = {:?}: one of velocity, acceleration", c.control.law),
+            ));
+        }
+        check_range(source, "control.lambda", c.control.lambda, 1e-6, 100.0)?;
+        check_range(source, "kalman.rho", c.kalman.rho, 0.0, 0.999)?;
+        check_range(source, "kalman.sigma_r2", c.kalman.sigma_r2, 0.0, 1e6)?;
+        check_range(source, "kalman.sigma_q1_2", c.kalman.sigma_q1_2, 0.0, 1e6)?;
+        check_range(source, "kalman.sigma_q2_2", c.kalman.sigma_q2_2, 0.0, 1e6)?;
+        Ok(c)
+    }
+}
+
+/// One iteration of the run.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct RailRecord {
+    /// Iteration (image index).
+    pub iteration: usize,
+    /// Time (s).
+    pub time: f64,
+    /// Rail speed (m/s).
+    pub rail_speed: f64,
+    /// Whether the object has been detected (tracking on).
+    pub tracking: bool,
+    /// True centre of the square, relative to the image centre (px).
+    pub true_x_px: f64,
+    /// True centre y (px).
+    pub true_y_px: f64,
+    /// Estimated (integrated) centre x (px), NaN before detection.
+    pub est_x_px: f64,
+    /// Estimated centre y (px).
+    pub est_y_px: f64,
+    /// Commanded ωx (deg/s).
+    pub omega_x_deg: f64,
+    /// Commanded ωy (deg/s).
+    pub omega_y_deg: f64,
+    /// Commanded ω̇x (deg/s², acceleration law).
+    pub omega_dot_x_deg: f64,
+    /// Commanded ω̇y (deg/s²).
+    pub omega_dot_y_deg: f64,
+    /// Measured image velocity of the object at its estimated position, x (px/s): `(a1, a4)`
+    /// of the constant model.
+    pub a1_px_s: f64,
+    /// Same, y (px/s).
+    pub a4_px_s: f64,
+    /// Filtered object motion ∂ŝ/∂t, x (px/s).
+    pub object_motion_x_px_s: f64,
+    /// Filtered object motion, y (px/s).
+    pub object_motion_y_px_s: f64,
+    /// Share of the support following the estimated motion.
+    pub support_share: f64,
+    /// Time of the iteration (render + estimation + control), ms.
+    pub iteration_ms: f64,
+}
+
+/// A whole run.
+pub struct RailRun {
+    /// Per-iteration records.
+    pub records: Vec<RailRecord>,
+    /// Iteration of the detection.
+    pub detected_at: Option<usize>,
+    /// A few images with the support and the estimate drawn, RGB, `(iteration, w, h, rgb)`.
+    pub frames: Vec<(usize, u32, u32, Vec<u8>)>,
+}
+
+/// Rail speed by iteration: the schedule's target speed reached with the acceleration limit.
+fn rail_speed_profile(rail: &RailMotion, iterations: usize, dt: f64) -> Vec<(f64, f64)> {
+    // (speed, position) at each iteration, position integrated by the trapezoid rule
+    // (exact for the piecewise-constant acceleration).
+    let mut out = Vec::with_capacity(iterations);
+    let (mut v, mut x) = (0.0f64, 0.0f64);
+    for k in 0..iterations {
+        out.push((v, x));
+        let target = rail.schedule.iter().rev().find(|(start, _)| *start <= k + 1).map_or(0.0, |s| s.1);
+        let step = (target - v).clamp(-rail.acceleration * dt, rail.acceleration * dt);
+        let v_next = v + step;
+        x += 0.5 * (v + v_next) * dt;
+        v = v_next;
+    }
+    out
+}
+
+/// The state of one rail simulation: scene, renderer, camera, estimator, laws.
+pub struct RailSimulation {
+    config: RailConfig,
+    camera: CameraIntrinsics,
+    dt: f64,
+    scene: Scene,
+    object_index: usize,
+    object_start: Vector3<f64>,
+    renderer: Renderer,
+    profile: Vec<(f64, f64)>,
+    w_m_c: Isometry3<f64>,
+    previous_image: GrayImage,
+    estimator: MotionEstimator,
+    estimator_primed: bool,
+    warm: Option<MotionModel>,
+    detected_at: Option<usize>,
+    candidate: Option<MovingObject>,
+    initial_mask: Option<SupportMask>,
+    s0_px: PixelPoint,
+    position: Option<IntegratedPosition>,
+    velocity_law: Option<VelocityTrackingLaw>,
+    acceleration_law: Option<AccelerationTrackingLaw>,
+    rotation: Vector2<f64>,
+    iteration: usize,
+}
+
+impl RailSimulation {
+    /// A simulation at iteration 0 (image 0 rendered, camera still).
+    pub fn new(config: RailConfig, source: &str, seed: u64) -> CliResult<Self> {
+        let size = config.camera.image_size;
+        let c = (f64::from(size) - 1.0) / 2.0;
+        let camera = CameraIntrinsics::new(config.camera.focal_px, config.camera.focal_px, c, c, size, size)?;
+        let dt = 1.0 / config.camera.frame_rate;
+        let mut scene = Scene::new();
+        let bg = texture(&config.background.texture, source, "background.texture")?;
+        scene.push(Patch::infinite_plane(
+            bg,
+            config.background.tile,
+            config.background.tile,
+            Isometry3::translation(0.0, 0.0, config.background.depth),
+        )?);
+        let tex = texture(&config.object.texture, source, "object.texture")?;
+        let z = config.object.depth;
+        let [ou, ov] = config.object.initial_offset_px;
+        let object_start = Vector3::new(ou / config.camera.focal_px * z, ov / config.camera.focal_px * z, z);
+        let object_index = scene.push(Patch::rectangle(
+            tex,
+            config.object.side,
+            config.object.side,
+            Isometry3::translation(object_start.x, object_start.y, object_start.z),
+        )?);
+        let settings = RenderSettings {
+            background: 128.0,
+            noise_sigma: config.camera.noise_sigma,
+            noise_seed: seed,
+            ..RenderSettings::default()
+        };
+        let mut renderer = Renderer::new(camera, settings)?;
+        let profile = rail_speed_profile(&config.rail, config.rail.iterations, dt);
+        let w_m_c = Isometry3::identity();
+        renderer.render(&scene, &w_m_c, 0.0)?;
+        let previous_image = renderer.image().clone();
+        let mut motion = MotionConfig::new(model_kind(&config.motion.model, source)?);
+        motion.levels = config.motion.levels;
+        let estimator = MotionEstimator::new(motion)?;
+        Ok(Self {
+            camera,
+            dt,
+            scene,
+            object_index,
+            object_start,
+            renderer,
+            profile,
+            w_m_c,
+            previous_image,
+            estimator,
+            estimator_primed: false,
+            warm: None,
+            detected_at: None,
+            candidate: None,
+            initial_mask: None,
+            s0_px: PixelPoint::new(0.0, 0.0),
+            position: None,
+            velocity_law: None,
+            acceleration_law: None,
+            rotation: Vector2::zeros(),
+            iteration: 0,
+            config,
+        })
+    }
+
+    /// The true centre of the square in the current image (pixels).
+    fn true_centre(&self) -> CliResult<PixelPoint> {
+        let w_m_o = self.scene.pose_at(self.object_index, 0.0)?;
+        let c_m_o = self.w_m_c.inverse() * w_m_o;
+        let (p, _) = project(&c_m_o, &Point3::origin())?;
+        Ok(self.camera.to_pixel(p))
+    }
+
+    /// The support mask in the current image, if tracking.
+    fn support(&self) -> Option<SupportMask> {
+        let (mask, pos) = (self.initial_mask.as_ref()?, self.position.as_ref()?);
+        // The mask moves with the integrated motion of the object (its shift from s0).
+        let p = self.camera.to_pixel(pos.position());
+        let (du, dv) = ((p.u - self.s0_px.u).round() as i64, (p.v - self.s0_px.v).round() as i64);
+        let (w, h) = mask.dimensions();
+        Some(Image::from_fn(w, h, |u, v| {
+            let (su, sv) = (u as i64 - du, v as i64 - dv);
+            su >= 0 && sv >= 0 && (su as usize) < w && (sv as usize) < h && mask.at(su as usize, sv as usize)
+        }))
+    }
+
+    /// One iteration: move the rail and the camera over `dt`, render, detect or track,
+    /// command.
+    pub fn step(&mut self) -> CliResult<RailRecord> {
+        let started = Instant::now();
+        let k = self.iteration + 1;
+        let dt = self.dt;
+        let (speed, x) = self.profile[k.min(self.profile.len() - 1)];
+        let start = self.object_start;
+        self.scene.set_pose(self.object_index, Isometry3::translation(start.x + x, start.y, start.z))?;
+        let applied = self.rotation;
+        let twist = Twist::new(Vector3::zeros(), Vector3::new(applied.x, applied.y, 0.0));
+        self.w_m_c *= exponential_map(&twist, dt);
+        self.renderer.render(&self.scene, &self.w_m_c, 0.0)?;
+        let image = self.renderer.image().clone();
+        let mut record =
+            RailRecord { iteration: k, time: k as f64 * dt, rail_speed: speed, ..Default::default() };
+        let tracking = self.position.is_some();
+        if !tracking {
+            // Camera still until the moving object is detected.
+            let p = DetectionParameters {
+                threshold: self.config.detection.threshold,
+                closing_radius: self.config.detection.closing_radius,
+                fill_holes: true,
+                min_area: self.config.detection.min_area,
+            };
+            let found = detect_moving_object(&self.previous_image, &image, &p)?;
+            // While the object starts moving, the changed region is only part of it: accept a
+            // detection once two successive ones agree (areas within 20 %, centres of gravity
+            // within 2 px).
+            let confirmed = match (&self.candidate, &found) {
+                (Some(a), Some(b)) => {
+                    let (ga, gb) = (a.centre_of_gravity(), b.centre_of_gravity());
+                    let ratio = a.area() as f64 / b.area() as f64;
+                    (0.8..1.25).contains(&ratio) && (ga.u - gb.u).hypot(ga.v - gb.v) < 2.0
+                }
+                _ => false,
+            };
+            self.candidate = found.clone();
+            if let (true, Some(found)) = (confirmed, found) {
+                let mut g = found.centre_of_gravity();
+                let mask = erode_mask(found.mask(), self.config.detection.support_erosion);
+                if self.config.detection.half_displacement_correction {
+                    // The changed region is the union of the object's footprints in both
+                    // images: its centre of gravity lies midway between the two positions.
+                    // Half the displacement estimated over it moves it onto the current one
+                    // (kept as is if the estimate fails).
+                    let support = mask_to_gray(&mask);
+                    if let Ok(e) = self.estimator.estimate(&self.previous_image, &image, Some(&support), None)
+                    {
+                        let (du, dv) = e.model().displacement(g.u, g.v);
+                        g = PixelPoint::new(g.u + 0.5 * du, g.v + 0.5 * dv);
+                        self.warm = Some(*e.model());
+                        self.estimator_primed = true;
+                    }
+                }
+                self.s0_px = g;
+                self.initial_mask = Some(mask);
+                self.position = Some(IntegratedPosition::new(self.camera.to_normalized(g))?);
+                self.detected_at = Some(k);
+                let filter = self.config.kalman.filter(dt)?;
+                if self.config.control.law == "velocity" {
+                    let f = self.config.control.compensation.then_some(filter);
+                    self.velocity_law = Some(VelocityTrackingLaw::new(self.config.control.lambda, f)?);
+                } else {
+                    self.acceleration_law =
+                        Some(AccelerationTrackingLaw::new(self.config.control.lambda, dt, filter)?);
+                }
+            }
+        } else {
+            let support = self.support().map(|m| mask_to_gray(&m));
+            let estimate = if self.estimator_primed {
+                self.estimator.estimate_next(&image, support.as_ref(), self.warm.as_ref())
+            } else {
+                self.estimator.estimate(&self.previous_image, &image, support.as_ref(), self.warm.as_ref())
+            };
+            self.estimator_primed = true;
+            let estimate =
+                estimate.map_err(|e| CliError::Run(format!("iteration {k}: motion estimation: {e}")))?;
+            let model = *estimate.model();
+            self.warm = Some(model);
+            record.support_share = estimate.support_share();
+            // Normalized velocity field: the displacement over dt.
+            let n = model.to_normalized(&self.camera);
+            let [a1, a2, a3, a4, a5, a6] = n.a.map(|v| v / dt);
+            let [b1, b2] = n.b.map(|v| v / dt);
+            let field = ImageMotionModel { a1, a2, a3, a4, a5, a6, b1, b2 };
+            let position = self.position.as_mut().expect("tracking");
+            let s_dot = position.advance(&field, dt)?;
+            let s = position.as_vector();
+            record.a1_px_s = s_dot.x * self.camera.px();
+            record.a4_px_s = s_dot.y * self.camera.py();
+            if let Some(law) = &mut self.velocity_law {
+                let c = law.command(s, s_dot, applied)?;
+                self.rotation = c.rotation;
+                record.object_motion_x_px_s = c.object_motion_filtered.x * self.camera.px();
+                record.object_motion_y_px_s = c.object_motion_filtered.y * self.camera.py();
+            } else if let Some(law) = &mut self.acceleration_law {
+                // (a1, a4): the image velocity of the object region.
+                let c = law.command(s_dot, applied)?;
+                self.rotation = c.rotation;
+                record.omega_dot_x_deg = c.acceleration.x.to_degrees();
+                record.omega_dot_y_deg = c.acceleration.y.to_degrees();
+                record.object_motion_x_px_s = c.object_velocity_filtered.x * self.camera.px();
+                record.object_motion_y_px_s = c.object_velocity_filtered.y * self.camera.py();
+            }
+        }
+        let truth = self.true_centre()?;
+        let (cu, cv) = (self.camera.u0(), self.camera.v0());
+        record.true_x_px = truth.u - cu;
+        record.true_y_px = truth.v - cv;
+        match &self.position {
+            Some(p) => {
+                let e = self.camera.to_pixel(p.position());
+                record.tracking = true;
+                record.est_x_px = e.u - cu;
+                record.est_y_px = e.v - cv;
+            }
+            None => {
+                record.est_x_px = f64::NAN;
+                record.est_y_px = f64::NAN;
+            }
+        }
+        record.omega_x_deg = self.rotation.x.to_degrees();
+        record.omega_y_deg = self.rotation.y.to_degrees();
+        self.previous_image = image;
+        self.iteration = k;
+        record.iteration_ms = started.elapsed().as_secs_f64() * 1e3;
+        Ok(record)
+    }
+
+    /// The current image in RGB with the support (green tint) and the estimated centre
+    /// (red cross) drawn.
+    pub fn annotated_frame(&self) -> (u32, u32, Vec<u8>) {
+        let img = &self.previous_image;
+        let (w, h) = img.dimensions();
+        let support = self.support();
+        let mut rgb = Vec::with_capacity(w * h * 3);
+        for v in 0..h {
+            for u in 0..w {
+                let g = img.at(u, v);
+                let inside = support.as_ref().is_some_and(|m| m.at(u, v));
+                if inside {
+                    rgb.extend_from_slice(&[g / 2, g / 2 + 100, g / 2]);
+                } else {
+                    rgb.extend_from_slice(&[g, g, g]);
+                }
+            }
+        }
+        if let Some(p) = &self.position {
+            let e = self.camera.to_pixel(p.position());
+            draw_cross(&mut rgb, w, h, e.u, e.v, [230, 30, 30]);
+        }
+        draw_cross(&mut rgb, w, h, self.camera.u0(), self.camera.v0(), [30, 30, 230]);
+        (w as u32, h as u32, rgb)
+    }
+}
+
+/// A 9-pixel cross at `(u, v)`.
+pub fn draw_cross(rgb: &mut [u8], w: usize, h: usize, u: f64, v: f64, colour: [u8; 3]) {
+    let (cu, cv) = (u.round() as i64, v.round() as i64);
+    for d in -4i64..=4 {
+        for (x, y) in [(cu + d, cv), (cu, cv + d)] {
+            if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
+                let i = (y as usize * w + x as usize) * 3;
+                rgb[i..i + 3].copy_from_slice(&colour);
+            }
+        }
+    }
+}
+
+/// Frames side by side into one RGB strip.
+pub fn frame_strip(frames: &[(usize, u32, u32, Vec<u8>)]) -> Option<(u32, u32, Vec<u8>)> {
+    let (_, w, h, _) = frames.first()?;
+    let (w, h) = (*w as usize, *h as usize);
+    let gap = 4;
+    let total = frames.len() * w + (frames.len() - 1) * gap;
+    let mut out = vec![255u8; total * h * 3];
+    for (i, (_, _, _, rgb)) in frames.iter().enumerate() {
+        let x0 = i * (w + gap);
+        for v in 0..h {
+            let src = &rgb[v * w * 3..(v + 1) * w * 3];
+            out[(v * total + x0) * 3..(v * total + x0 + w) * 3].copy_from_slice(src);
+        }
+    }
+    Some((total as u32, h as u32, out))
+}
+
+/// Runs the simulation for `iterations`, keeping annotated frames at `frame_at`.
+pub fn simulate(
+    config: &RailConfig,
+    source: &str,
+    seed: u64,
+    iterations: usize,
+    frame_at: &[usize],
+) -> CliResult<RailRun> {
+    let mut sim = RailSimulation::new(config.clone(), source, seed)?;
+    let mut records = Vec::with_capacity(iterations);
+    let mut frames = Vec::new();
+    for _ in 1..iterations {
+        let r = sim.step()?;
+        if frame_at.contains(&r.iteration) {
+            let (w, h, rgb) = sim.annotated_frame();
+            frames.push((r.iteration, w, h, rgb));
+        }
+        records.push(r);
+    }
+    Ok(RailRun { records, detected_at: sim.detected_at, frames })
+}
+
+/// The changes of target speed after `from`: `(iteration, speed before, speed after)`.
+fn speed_changes(rail: &RailMotion, from: usize, until: usize) -> Vec<(usize, f64, f64)> {
+    let mut out = Vec::new();
+    let mut before = 0.0;
+    for &(k, v) in &rail.schedule {
+        if k > from && k < until && v != before {
+            out.push((k, before, v));
+        }
+        before = v;
+    }
+    out
+}
+
+/// The figures of the velocity run.
+#[derive(Debug, Clone, Serialize)]
+pub struct VelocityMetrics {
+    /// Largest |estimated − true| centre after detection (px).
+    pub max_estimation_error_px: f64,
+    /// RMS of the same (px).
+    pub rms_estimation_error_px: f64,
+    /// Largest error of the integrated displacement since detection, `(est - est0) - (true -
+    /// true0)` (px): the integration's own drift, without the detection's offset.
+    pub max_displacement_error_px: f64,
+    /// Offset of the detected centre of gravity from the true centre at detection (px).
+    pub detection_offset_px: f64,
+    /// Initial distance of the detected object from the image centre (px).
+    pub initial_error_px: f64,
+    /// Iterations from detection until the true centre is within 1 px of the image centre.
+    pub iterations_to_centre: Option<usize>,
+    /// Iterations from detection until the estimated centre (what the law regulates, the
+    /// paper's Fig. 4) is within 1 px of the image centre.
+    pub iterations_to_centre_estimated: Option<usize>,
+    /// Mean peak distance of the true centre from where it was at the change, for the changes
+    /// involving 8 cm/s-like speeds (< 0.2 m/s) (px).
+    pub overrun_slow_px: Option<f64>,
+    /// Mean iterations from those changes until back within 1 px of where it was.
+    pub absorb_slow_iterations: Option<f64>,
+    /// Same for the faster changes (px).
+    pub overrun_fast_px: Option<f64>,
+    /// Mean iterations for the faster changes.
+    pub absorb_fast_iterations: Option<f64>,
+    /// Mean |ω| over the second halves of the slow segments (deg/s).
+    pub rotation_slow_deg_s: Option<f64>,
+    /// Largest |ω| in the fast segments (deg/s).
+    pub rotation_fast_peak_deg_s: Option<f64>,
+    /// Median time of a tracking iteration (ms).
+    pub iteration_ms_median: f64,
+}
+
+fn mean(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// The velocity run's figures.
+pub fn velocity_metrics(config: &RailConfig, run: &RailRun) -> VelocityMetrics {
+    let tracked: Vec<&RailRecord> = run.records.iter().filter(|r| r.tracking).collect();
+    let errors: Vec<f64> =
+        tracked.iter().map(|r| (r.est_x_px - r.true_x_px).hypot(r.est_y_px - r.true_y_px)).collect();
+    let max_err = errors.iter().cloned().fold(0.0, f64::max);
+    let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len().max(1) as f64).sqrt();
+    let first = tracked.first();
+    let initial = first.map_or(f64::NAN, |r| r.true_x_px.hypot(r.true_y_px));
+    let (max_disp, offset) = match first {
+        Some(f) => (
+            tracked
+                .iter()
+                .map(|r| {
+                    ((r.est_x_px - f.est_x_px) - (r.true_x_px - f.true_x_px))
+                        .hypot((r.est_y_px - f.est_y_px) - (r.true_y_px - f.true_y_px))
+                })
+                .fold(0.0, f64::max),
+            (f.est_x_px - f.true_x_px).hypot(f.est_y_px - f.true_y_px),
+        ),
+        None => (f64::NAN, f64::NAN),
+    };
+    let det = run.detected_at.unwrap_or(0);
+    let to_centre = tracked.iter().find(|r| r.true_x_px.hypot(r.true_y_px) < 1.0).map(|r| r.iteration - det);
+    let to_centre_estimated =
+        tracked.iter().find(|r| r.est_x_px.hypot(r.est_y_px) < 1.0).map(|r| r.iteration - det);
+    let last = run.records.last().map_or(0, |r| r.iteration);
+    let at = |k: usize| run.records.iter().find(|r| r.iteration == k);
+    let (mut slow_o, mut slow_t, mut fast_o, mut fast_t) = (vec![], vec![], vec![], vec![]);
+    let changes = speed_changes(&config.rail, det + 40, last);
+    for (i, &(k, before, after)) in changes.iter().enumerate() {
+        let end = changes.get(i + 1).map_or(last, |c| c.0);
+        let window: Vec<&RailRecord> =
+            run.records.iter().filter(|r| r.iteration >= k && r.iteration < end).collect();
+        // The overrun is measured from where the object was held when the change came.
+        let Some(base) = window.first().map(|r| (r.true_x_px, r.true_y_px)) else { continue };
+        let away = |r: &RailRecord| (r.true_x_px - base.0).hypot(r.true_y_px - base.1);
+        let Some(peak) = window.iter().map(|r| away(r)).reduce(f64::max) else { continue };
+        let peak_at = window.iter().position(|r| away(r) == peak).expect("the peak is in the window");
+        let absorbed = window[peak_at..].iter().find(|r| away(r) < 1.0).map(|r| (r.iteration - k) as f64);
+        let fast = before.abs().max(after.abs()) >= 0.2;
+        if fast {
+            fast_o.push(peak);
+            fast_t.extend(absorbed);
+        } else {
+            slow_o.push(peak);
+            slow_t.extend(absorbed);
+        }
+    }
+    // Rotation rates in steady motion.
+    let mut slow_rot = vec![];
+    let mut fast_peak: Option<f64> = None;
+    let sched = &config.rail.schedule;
+    for (i, &(k, v)) in sched.iter().enumerate() {
+        let end = sched.get(i + 1).map_or(last, |s| s.0);
+        if v == 0.0 || k <= det {
+            continue;
+        }
+        if v.abs() < 0.2 {
+            for j in (k + end) / 2..end {
+                if let Some(r) = at(j) {
+                    slow_rot.push(r.omega_x_deg.hypot(r.omega_y_deg));
+                }
+            }
+        } else {
+            for j in k..end {
+                if let Some(r) = at(j) {
+                    let w = r.omega_x_deg.hypot(r.omega_y_deg);
+                    fast_peak = Some(fast_peak.map_or(w, |p| p.max(w)));
+                }
+            }
+        }
+    }
+    let mut times: Vec<f64> = tracked.iter().map(|r| r.iteration_ms).collect();
+    times.sort_by(f64::total_cmp);
+    VelocityMetrics {
+        max_estimation_error_px: max_err,
+        rms_estimation_error_px: rms,
+        max_displacement_error_px: max_disp,
+        detection_offset_px: offset,
+        initial_error_px: initial,
+        iterations_to_centre: to_centre,
+        iterations_to_centre_estimated: to_centre_estimated,
+        overrun_slow_px: mean(&slow_o),
+        absorb_slow_iterations: mean(&slow_t),
+        overrun_fast_px: mean(&fast_o),
+        absorb_fast_iterations: mean(&fast_t),
+        rotation_slow_deg_s: mean(&slow_rot),
+        rotation_fast_peak_deg_s: fast_peak,
+        iteration_ms_median: times.get(times.len() / 2).copied().unwrap_or(f64::NAN),
+    }
+}
+
+/// The figures of the acceleration run.
+#[derive(Debug, Clone, Serialize)]
+pub struct AccelerationMetrics {
+    /// Drift of the object's true image position at the end of each stop, from its
+    /// position at detection (px).
+    pub drift_at_stops_px: Vec<f64>,
+    /// Drift of the object's true image position over each stop, from the iteration the
+    /// rail starts to brake to the end of the stop (px).
+    pub drift_during_stops_px: Vec<f64>,
+    /// Distance of the object from the image centre at the end (px): the law does not centre.
+    pub final_distance_from_centre_px: f64,
+    /// Mean iterations from each speed change until |(a1, a4)| < 5 px/s.
+    pub settle_iterations: Option<f64>,
+    /// Largest |estimated − true| centre (px), the position being integrated on the side.
+    pub max_estimation_error_px: f64,
+    /// Median time of a tracking iteration (ms).
+    pub iteration_ms_median: f64,
+}
+
+/// The acceleration run's figures.
+pub fn acceleration_metrics(config: &RailConfig, run: &RailRun) -> AccelerationMetrics {
+    let det = run.detected_at.unwrap_or(0);
+    let last = run.records.last().map_or(0, |r| r.iteration);
+    let at = |k: usize| run.records.iter().find(|r| r.iteration == k);
+    let origin = at(det).map_or((0.0, 0.0), |r| (r.true_x_px, r.true_y_px));
+    let sched = &config.rail.schedule;
+    let (mut drifts, mut during) = (vec![], vec![]);
+    for (i, &(k, v)) in sched.iter().enumerate() {
+        let end = sched.get(i + 1).map_or(last, |s| s.0);
+        if v == 0.0 && k > det {
+            if let (Some(r), Some(b)) = (at(end.min(last)), at(k)) {
+                drifts.push((r.true_x_px - origin.0).hypot(r.true_y_px - origin.1));
+                during.push((r.true_x_px - b.true_x_px).hypot(r.true_y_px - b.true_y_px));
+            }
+        }
+    }
+    let mut settle = vec![];
+    let changes = speed_changes(&config.rail, det, last);
+    for (i, &(k, _, _)) in changes.iter().enumerate() {
+        let end = changes.get(i + 1).map_or(last, |c| c.0);
+        // After the transient: the first iteration past the peak of |(a1, a4)| under 5 px/s.
+        let window: Vec<&RailRecord> =
+            run.records.iter().filter(|r| r.iteration >= k && r.iteration < end).collect();
+        let speed = |r: &RailRecord| r.a1_px_s.hypot(r.a4_px_s);
+        let Some(peak) = window.iter().map(|r| speed(r)).reduce(f64::max) else { continue };
+        let p = window.iter().position(|r| speed(r) == peak).expect("peak in window");
+        if let Some(r) = window[p..].iter().find(|r| speed(r) < 5.0) {
+            settle.push((r.iteration - k) as f64);
+        }
+    }
+    let tracked: Vec<&RailRecord> = run.records.iter().filter(|r| r.tracking).collect();
+    let max_err = tracked
+        .iter()
+        .map(|r| (r.est_x_px - r.true_x_px).hypot(r.est_y_px - r.true_y_px))
+        .fold(0.0, f64::max);
+    let fin = run.records.last().map_or(f64::NAN, |r| r.true_x_px.hypot(r.true_y_px));
+    let mut times: Vec<f64> = tracked.iter().map(|r| r.iteration_ms).collect();
+    times.sort_by(f64::total_cmp);
+    AccelerationMetrics {
+        drift_at_stops_px: drifts,
+        drift_during_stops_px: during,
+        final_distance_from_centre_px: fin,
+        settle_iterations: mean(&settle),
+        max_estimation_error_px: max_err,
+        iteration_ms_median: times.get(times.len() / 2).copied().unwrap_or(f64::NAN),
+    }
+}
+
+/// Writes rows as CSV, columns in the given order (NaN written as `nan`).
+pub fn write_csv(path: &Path, header: &[&str], rows: &[Vec<f64>]) -> CliResult<()> {
+    let mut out = header.join(",");
+    out.push('\n');
+    for row in rows {
+        let cells: Vec<String> =
+            row.iter().map(|v| if v.is_nan() { "nan".into() } else { format!("{v}") }).collect();
+        out.push_str(&cells.join(","));
+        out.push('\n');
+    }
+    std::fs::write(path, out).map_err(|e| CliError::io(path, e))
+}
+
+impl RailRecord {
+    const HEADER: [&'static str; 18] = [
+        "iteration",
+        "time_s",
+        "rail_speed_m_s",
+        "tracking",
+        "true_x_px",
+        "true_y_px",
+        "est_x_px",
+        "est_y_px",
+        "omega_x_deg_s",
+        "omega_y_deg_s",
+        "omega_dot_x_deg_s2",
+        "omega_dot_y_deg_s2",
+        "a1_px_s",
+        "a4_px_s",
+        "object_motion_x_px_s",
+        "object_motion_y_px_s",
+        "support_share",
+        "iteration_ms",
+    ];
+
+    fn row(&self) -> Vec<f64> {
+        vec![
+            self.iteration as f64,
+            self.time,
+            self.rail_speed,
+            f64::from(u8::from(self.tracking)),
+            self.true_x_px,
+            self.true_y_px,
+            self.est_x_px,
+            self.est_y_px,
+            self.omega_x_deg,
+            self.omega_y_deg,
+            self.omega_dot_x_deg,
+            self.omega_dot_y_deg,
+            self.a1_px_s,
+            self.a4_px_s,
+            self.object_motion_x_px_s,
+            self.object_motion_y_px_s,
+            self.support_share,
+            self.iteration_ms,
+        ]
+    }
+}
+
+fn opt(v: Option<f64>) -> f64 {
+    v.unwrap_or(f64::NAN)
+}
+
+impl Runner for RailRunner {
+    fn kind(&self) -> &'static str {
+        "rail"
+    }
+
+    fn run(&self, name: &str, text: &str, source: &str, options: &RunOptions) -> CliResult<Outcome> {
+        let config = RailConfig::parse(text, source)?;
+        let iterations = if options.quick {
+            config.quick_iterations.min(config.rail.iterations)
+        } else {
+            config.rail.iterations
+        };
+        let frame_at: Vec<usize> =
+            [0.05, 0.3, 0.55, 0.8].iter().map(|f| (f * iterations as f64) as usize + 5).collect();
+        let run = simulate(&config, source, options.seed, iterations, &frame_at)?;
+        if run.detected_at.is_none() {
+            return Err(CliError::Run(format!("{name}: the moving object was never detected")));
+        }
+        let dir = &options.out_dir;
+        let rows: Vec<Vec<f64>> = run.records.iter().map(RailRecord::row).collect();
+        write_csv(&dir.join("rail.csv"), &RailRecord::HEADER, &rows)?;
+        let tracked: Vec<&RailRecord> = run.records.iter().filter(|r| r.tracking).collect();
+        let pts = |f: &dyn Fn(&RailRecord) -> f64| -> Vec<(f64, f64)> {
+            tracked.iter().map(|r| (r.iteration as f64, f(r))).collect()
+        };
+        let mut figures = Vec::new();
+        let chart =
+            |title, y_label| Chart { title, x_label: "iteration", y_label, equal_axes: false, y_down: false };
+        line_chart(
+            dir,
+            "centre",
+            &chart(
+                "Object centre in the image (true solid, estimated dashed)",
+                "pixels from the image centre",
+            ),
+            &[
+                Series::line("true x", pts(&|r| r.true_x_px)),
+                Series::line("true y", pts(&|r| r.true_y_px)),
+                Series::dashed("estimated x", pts(&|r| r.est_x_px)),
+                Series::dashed("estimated y", pts(&|r| r.est_y_px)),
+            ],
+        )?;
+        figures.push(Figure {
+            file: "centre.png".into(),
+            caption: "Object centre in the image (paper Fig. 4 / 9)".into(),
+        });
+        line_chart(
+            dir,
+            "estimation_error",
+            &chart("Estimated minus true centre", "pixels"),
+            &[
+                Series::line("x", pts(&|r| r.est_x_px - r.true_x_px)),
+                Series::line("y", pts(&|r| r.est_y_px - r.true_y_px)),
+            ],
+        )?;
+        figures.push(Figure {
+            file: "estimation_error.png".into(),
+            caption: "Estimated minus true centre (paper Fig. 3)".into(),
+        });
+        line_chart(
+            dir,
+            "rotation",
+            &chart("Commanded camera rotation", "deg/s"),
+            &[Series::line("ωx", pts(&|r| r.omega_x_deg)), Series::line("ωy", pts(&|r| r.omega_y_deg))],
+        )?;
+        figures.push(Figure {
+            file: "rotation.png".into(),
+            caption: "Commanded rotation (paper Fig. 5)".into(),
+        });
+        let acceleration = config.control.law == "acceleration";
+        if acceleration {
+            line_chart(
+                dir,
+                "constant_terms",
+                &chart("Image velocity of the object (a1, a4)", "px/s"),
+                &[Series::line("a1", pts(&|r| r.a1_px_s)), Series::line("a4", pts(&|r| r.a4_px_s))],
+            )?;
+            figures.push(Figure {
+                file: "constant_terms.png".into(),
+                caption: "(a1, a4) (paper Fig. 7)".into(),
+            });
+            line_chart(
+                dir,
+                "angular_acceleration",
+                &chart("Commanded angular acceleration", "deg/s²"),
+                &[
+                    Series::line("ω̇x", pts(&|r| r.omega_dot_x_deg)),
+                    Series::line("ω̇y", pts(&|r| r.omega_dot_y_deg)),
+                ],
+            )?;
+            figures.push(Figure {
+                file: "angular_acceleration.png".into(),
+                caption: "Angular acceleration (paper Fig. 8)".into(),
+            });
+        }
+        if let Some((w, h, rgb)) = frame_strip(&run.frames) {
+            save_rgb_png(&dir.join("frames.png"), w, h, rgb)?;
+            let its: Vec<String> = run.frames.iter().map(|f| f.0.to_string()).collect();
+            figures.push(Figure {
+                file: "frames.png".into(),
+                caption: format!(
+                    "Camera view at iterations {} (support green, estimate red, image centre blue)",
+                    its.join(", ")
+                ),
+            });
+        }
+        let (metrics, summary) = if acceleration {
+            let m = acceleration_metrics(&config, &run);
+            let mut metrics = Vec::new();
+            let papers = ["1-2", "10-15"];
+            for (i, d) in m.drift_during_stops_px.iter().enumerate() {
+                let label = format!("drift during stop {}", i + 1);
+                metrics.push(Metric::new(label, *d, papers.get(i).copied(), "px"));
+            }
+            for (i, d) in m.drift_at_stops_px.iter().enumerate() {
+                let label = format!("displacement since detection, end of stop {}", i + 1);
+                metrics.push(Metric::new(label, *d, None, "px"));
+            }
+            metrics.push(Metric::new(
+                "(a1, a4) back under 5 px/s after a change",
+                opt(m.settle_iterations),
+                Some("~100"),
+                "iterations",
+            ));
+            metrics.push(Metric::new(
+                "final distance from the image centre",
+                m.final_distance_from_centre_px,
+                Some("not centred"),
+                "px",
+            ));
+            metrics.push(Metric::new("iteration time (median)", m.iteration_ms_median, None, "ms"));
+            (metrics, serde_json::to_value(&m).map_err(|e| CliError::Run(e.to_string()))?)
+        } else {
+            let m = velocity_metrics(&config, &run);
+            let metrics = vec![
+                Metric::new("max |estimated - true centre|", m.max_estimation_error_px, Some("< 0.5"), "px"),
+                Metric::new("RMS |estimated - true centre|", m.rms_estimation_error_px, None, "px"),
+                Metric::new("detected centre of gravity - true centre", m.detection_offset_px, None, "px"),
+                Metric::new(
+                    "max error of the integrated displacement",
+                    m.max_displacement_error_px,
+                    None,
+                    "px",
+                ),
+                Metric::new("initial distance from the centre", m.initial_error_px, Some("~40"), "px"),
+                Metric::new(
+                    "iterations to bring the estimated centre within 1 px",
+                    m.iterations_to_centre_estimated.map_or(f64::NAN, |v| v as f64),
+                    Some("< 40"),
+                    "iterations",
+                ),
+                Metric::new(
+                    "iterations to bring the true centre within 1 px",
+                    m.iterations_to_centre.map_or(f64::NAN, |v| v as f64),
+                    None,
+                    "iterations",
+                ),
+                Metric::new("overrun at 8 cm/s starts/stops", opt(m.overrun_slow_px), Some("~10"), "px"),
+                Metric::new("absorbed in (8 cm/s)", opt(m.absorb_slow_iterations), Some("~20"), "iterations"),
+                Metric::new("overrun at 30 cm/s starts/stops", opt(m.overrun_fast_px), Some("~25"), "px"),
+                Metric::new(
+                    "absorbed in (30 cm/s)",
+                    opt(m.absorb_fast_iterations),
+                    Some("~50"),
+                    "iterations",
+                ),
+                Metric::new("rotation to follow 8 cm/s", opt(m.rotation_slow_deg_s), Some("~4"), "deg/s"),
+                Metric::new(
+                    "peak rotation at 30 cm/s",
+                    opt(m.rotation_fast_peak_deg_s),
+                    Some("~15"),
+                    "deg/s",
+                ),
+                Metric::new("iteration time (median)", m.iteration_ms_median, None, "ms"),
+            ];
+            (metrics, serde_json::to_value(&m).map_err(|e| CliError::Run(e.to_string()))?)
+        };
+        let summary = serde_json::json!({
+            "detected_at_iteration": run.detected_at,
+            "iterations": iterations,
+            "law": config.control.law,
+            "model": config.motion.model,
+            "kalman": config.kalman,
+            "metrics": summary,
+        });
+        // A figure this run cannot measure (too short, as with --quick) is left out.
+        let metrics: Vec<Metric> = metrics.into_iter().filter(|m| m.ours.is_finite()).collect();
+        Ok(Outcome {
+            name: name.to_string(),
+            title: config.title.clone(),
+            metrics,
+            figures,
+            files: vec!["rail.csv".into()],
+            summary,
+        })
+    }
+}
+
+/// `vservo bench` case `loop/rail`: one whole tracking iteration of the built-in scenario
+/// (render 256×256, motion estimate over the support, integration, filter, law), from the
+/// first tracked iteration on.
+pub fn bench_cases() -> Vec<crate::cmd::bench::BenchCase> {
+    let source = "built-in rail.toml";
+    let config =
+        RailConfig::parse(include_str!("../../scenarios/rail.toml"), source).expect("built-in scenario");
+    let fresh = move || -> RailSimulation {
+        let mut sim = RailSimulation::new(config.clone(), source, 1).expect("built-in scenario");
+        while sim.position.is_none() {
+            sim.step().expect("built-in scenario detects the object");
+        }
+        sim
+    };
+    let mut sim = fresh();
+    vec![crate::cmd::bench::BenchCase::new("loop/rail", move || {
+        // Start again before the schedule runs out, so every sample is a tracking iteration.
+        if sim.iteration + 2 >= sim.config.rail.iterations {
+            sim = fresh();
+        }
+        sim.step().expect("tracking iteration");
+    })]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn speed_profile_respects_the_acceleration_and_the_schedule() {
+        let rail = RailMotion { acceleration: 0.4, schedule: vec![(1, 0.08), (100, 0.0)], iterations: 200 };
+        let p = rail_speed_profile(&rail, 200, 0.04);
+        assert_eq!(p[0], (0.0, 0.0));
+        assert!((p[5].0 - 0.08).abs() < 1e-12, "8 cm/s after 5 steps of 1.6 cm/s");
+        assert!((p[50].0 - 0.08).abs() < 1e-12 && p[150].0.abs() < 1e-12);
+        // Distance: 99 steps of the plateau minus the ramps' shortfall, 0.08 * 0.04 * 99.
+        let travelled = p[199].1;
+        assert!((travelled - 0.08 * 0.04 * 99.0).abs() < 1e-9, "{travelled}");
+        for w in p.windows(2) {
+            assert!((w[1].0 - w[0].0).abs() <= 0.4 * 0.04 + 1e-12);
+        }
+    }
+}
