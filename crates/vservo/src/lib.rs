@@ -11,7 +11,8 @@
 //! - [`estimation`]: Kalman filters and the papers' estimators;
 //! - [`image`]: gray-level images in memory;
 //! - [`servo`]: the image-based servo task (stacked features, interaction matrix choices, gains);
-//! - [`control`]: control laws (pan-tilt point tracking);
+//! - [`control`]: control laws (pan-tilt point tracking; tracking and alignment from image motion);
+//! - [`detection`]: moving-object detection by image differencing;
 //! - [`simulation`]: seeded simulated experiments (the paper's `triangle`);
 //! - [`render`]: images of textured planes seen by the camera;
 //! - [`motion`]: robust multiresolution estimation of 2-D parametric motion.
@@ -22,6 +23,7 @@
 
 pub mod camera;
 pub mod control;
+pub mod detection;
 pub mod error;
 pub mod estimation;
 pub mod feature;
