@@ -184,6 +184,47 @@ pub fn save_rgb_png(path: &Path, width: u32, height: u32, buffer: Vec<u8>) -> Cl
     img.save(path).map_err(|e| CliError::Run(format!("{}: {e}", path.display())))
 }
 
+/// An RGB8 image halved in each direction by 2×2 averaging (odd last rows or columns dropped).
+pub fn half_size_rgb(width: u32, height: u32, rgb: &[u8]) -> Vec<u8> {
+    let (w, h) = (width as usize, height as usize);
+    let (hw, hh) = (w / 2, h / 2);
+    let mut out = Vec::with_capacity(hw * hh * 3);
+    for y in 0..hh {
+        for x in 0..hw {
+            for c in 0..3 {
+                let at = |dx: usize, dy: usize| u16::from(rgb[((2 * y + dy) * w + 2 * x + dx) * 3 + c]);
+                out.push(((at(0, 0) + at(1, 0) + at(0, 1) + at(1, 1) + 2) / 4) as u8);
+            }
+        }
+    }
+    out
+}
+
+/// Writes RGB8 frames (all `width × height`) as an animated GIF, `delay_ms` per frame,
+/// looping: the camera views of a run, played in a browser without a script.
+pub fn save_rgb_gif(
+    path: &Path,
+    width: u32,
+    height: u32,
+    frames: &[Vec<u8>],
+    delay_ms: u32,
+) -> CliResult<()> {
+    use image::codecs::gif::{GifEncoder, Repeat};
+    let fail = |e: image::ImageError| CliError::Run(format!("{}: {e}", path.display()));
+    let file = std::fs::File::create(path).map_err(|e| CliError::io(path, e))?;
+    // Speed 10 of 30: a fair palette at a few milliseconds a frame.
+    let mut encoder = GifEncoder::new_with_speed(std::io::BufWriter::new(file), 10);
+    encoder.set_repeat(Repeat::Infinite).map_err(fail)?;
+    for rgb in frames {
+        let rgba: Vec<u8> = rgb.chunks_exact(3).flat_map(|p| [p[0], p[1], p[2], 255]).collect();
+        let buffer = image::RgbaImage::from_raw(width, height, rgba)
+            .ok_or_else(|| CliError::Run(format!("{}: frame of the wrong size", path.display())))?;
+        let frame = image::Frame::from_parts(buffer, 0, 0, image::Delay::from_numer_denom_ms(delay_ms, 1));
+        encoder.encode_frame(frame).map_err(fail)?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -24,7 +24,10 @@ use vservo::pose::{exponential_map, Twist};
 use vservo::render::{Patch, RenderSettings, Renderer, Scene, Texture};
 
 use crate::error::{CliError, CliResult};
-use crate::plot::{line_chart, save_rgb_png, Chart, Series};
+use crate::plot::{half_size_rgb, line_chart, save_rgb_gif, save_rgb_png, Chart, Series};
+
+/// Iterations between two frames of the animated camera view.
+const ANIMATION_STEP: usize = 10;
 use crate::scenario::{check_range, parse_located, Figure, Metric, Outcome, RunOptions, Runner};
 
 /// The runner of `kind = "rail"`.
@@ -942,9 +945,15 @@ impl Runner for RailRunner {
         } else {
             config.rail.iterations
         };
-        let frame_at: Vec<usize> =
+        let strip_at: Vec<usize> =
             [0.05, 0.3, 0.55, 0.8].iter().map(|f| (f * iterations as f64) as usize + 5).collect();
-        let run = simulate(&config, source, options.seed, iterations, &frame_at)?;
+        // The animated view: one frame every ANIMATION_STEP iterations, plus the strip's.
+        let mut frame_at: Vec<usize> = (1..iterations).step_by(ANIMATION_STEP).collect();
+        frame_at.extend(&strip_at);
+        let mut run = simulate(&config, source, options.seed, iterations, &frame_at)?;
+        let animation: Vec<(usize, u32, u32, Vec<u8>)> =
+            run.frames.iter().filter(|f| (f.0 - 1) % ANIMATION_STEP == 0).cloned().collect();
+        run.frames.retain(|f| strip_at.contains(&f.0));
         if run.detected_at.is_none() {
             return Err(CliError::Run(format!("{name}: the moving object was never detected")));
         }
@@ -1023,6 +1032,19 @@ impl Runner for RailRunner {
             figures.push(Figure {
                 file: "angular_acceleration.png".into(),
                 caption: "Angular acceleration (paper Fig. 8)".into(),
+            });
+        }
+        if let Some(&(_, w, h, _)) = animation.first() {
+            // Half size keeps the page light: the texture does not compress.
+            let frames: Vec<Vec<u8>> = animation.iter().map(|f| half_size_rgb(w, h, &f.3)).collect();
+            let (w, h) = (w / 2, h / 2);
+            // Ten iterations of the loop (0.4 s at 25 images/s) shown in 0.2 s: twice real time.
+            save_rgb_gif(&dir.join("camera.gif"), w, h, &frames, 200 * ANIMATION_STEP as u32 / 10)?;
+            figures.push(Figure {
+                file: "camera.gif".into(),
+                caption: format!(
+                    "The camera's view, one image in {ANIMATION_STEP}, twice real time (support green, estimate red, image centre blue)"
+                ),
             });
         }
         if let Some((w, h, rgb)) = frame_strip(&run.frames) {
