@@ -52,7 +52,7 @@ use crate::error::{finite, Error, Result};
 use crate::image::{GrayImage, GrayImageF32, Image};
 
 use super::scene::{check_pose, Extent, Scene};
-use super::texture::Addressing;
+use super::texture::{Addressing, Texture};
 
 /// How textures are filtered.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -143,6 +143,7 @@ pub struct Renderer {
     depth: Option<GrayImageF32>,
     labels: Option<Image<u16>>,
     views: Vec<PatchView>,
+    scratch: RowScratch,
     rng: ChaCha8Rng,
 }
 
@@ -174,6 +175,7 @@ impl Renderer {
             depth: settings.depth.then(|| GrayImageF32::new(w, h)),
             labels: settings.labels.then(|| Image::new(w, h)),
             views: Vec::new(),
+            scratch: RowScratch::default(),
             rng: ChaCha8Rng::seed_from_u64(settings.noise_seed),
         })
     }
@@ -299,89 +301,211 @@ impl Renderer {
         Ok(info)
     }
 
-    /// The pixel loop.
+    /// The pixel loop, a row at a time: each patch's interval of hit pixels from its
+    /// homography (once a row, not a hit test a pixel), the nearest patch per pixel, then
+    /// each run of pixels won by one patch sampled by a loop specialised to its addressing
+    /// and filter, and last noise and the 8-bit conversion.
     fn fill(&mut self, scene: &Scene) -> FrameInfo {
-        let Self { settings, image, depth, labels, views, rng, .. } = self;
-        let h = image.height();
+        let Self { settings, image, depth, labels, views, rng, scratch, .. } = self;
+        let (w, h) = (image.width(), image.height());
         let background = settings.background as f32;
         let sigma = settings.noise_sigma as f32;
         let trilinear = settings.filter == TextureFilter::Trilinear;
         let patches = scene.patches();
+        scratch.resize(w);
+        let RowScratch { best_q, winner, value } = scratch;
         let mut covered = 0;
         for v in 0..h {
             let vf = v as f64;
-            for view in views.iter_mut() {
+            best_q.fill(0.0);
+            winner.fill(NO_PATCH);
+            for (index, view) in views.iter_mut().enumerate() {
                 let m = &view.m;
                 view.row = [m[1] * vf + m[2], m[4] * vf + m[5], m[7] * vf + m[8]];
+                let (lo, hi) = view.row_interval(w);
+                let (r2, m6) = (view.row[2], view.m[6]);
+                // The nearest hit (largest q = 1 / Z) wins; ties go to the earlier patch.
+                for (u, (bq, win)) in best_q[lo..hi].iter_mut().zip(&mut winner[lo..hi]).enumerate() {
+                    let q = r2 + m6 * (lo + u) as f64;
+                    if q > *bq {
+                        *bq = q;
+                        *win = index as u32;
+                    }
+                }
+            }
+            let mut u = 0;
+            while u < w {
+                let index = winner[u];
+                let end = u + winner[u..].iter().take_while(|&&x| x == index).count();
+                if index == NO_PATCH {
+                    value[u..end].fill(background);
+                } else {
+                    covered += end - u;
+                    let view = &views[index as usize];
+                    let texture = patches[view.patch].texture();
+                    let run = &mut value[u..end];
+                    match (view.addressing, trilinear) {
+                        (Addressing::Clamp, true) => sample_run::<false, true>(view, texture, u, run),
+                        (Addressing::Clamp, false) => sample_run::<false, false>(view, texture, u, run),
+                        (Addressing::Repeat, true) => sample_run::<true, true>(view, texture, u, run),
+                        (Addressing::Repeat, false) => sample_run::<true, false>(view, texture, u, run),
+                    }
+                }
+                u = end;
+            }
+            if let Some(d) = depth.as_mut() {
+                for ((d, &q), &win) in d.row_mut(v).iter_mut().zip(best_q.iter()).zip(winner.iter()) {
+                    *d = if win == NO_PATCH { f32::INFINITY } else { (1.0 / q) as f32 };
+                }
+            }
+            if let Some(l) = labels.as_mut() {
+                for (l, &win) in l.row_mut(v).iter_mut().zip(winner.iter()) {
+                    *l = if win == NO_PATCH { 0 } else { (views[win as usize].patch + 1) as u16 };
+                }
             }
             let out_row = image.row_mut(v);
-            let mut depth_row = depth.as_mut().map(|d| d.row_mut(v));
-            let mut label_row = labels.as_mut().map(|l| l.row_mut(v));
-            for (u, out) in out_row.iter_mut().enumerate() {
-                let uf = u as f64;
-                let mut best_q = 0.0;
-                let mut best: Option<&PatchView> = None;
-                let (mut b0, mut b1) = (0.0, 0.0);
-                for view in views.iter() {
-                    let q = view.row[2] + view.m[6] * uf;
-                    if q > best_q {
-                        let a0 = view.row[0] + view.m[0] * uf;
-                        let a1 = view.row[1] + view.m[3] * uf;
-                        // s = a0 / q in [-0.5, s_max] without dividing (q > 0).
-                        let half = -0.5 * q;
-                        if view.infinite
-                            || (a0 >= half && a0 <= view.s_max * q && a1 >= half && a1 <= view.t_max * q)
-                        {
-                            best_q = q;
-                            best = Some(view);
-                            b0 = a0;
-                            b1 = a1;
-                        }
-                    }
-                }
-                let mut value = background;
-                if let Some(view) = best {
-                    covered += 1;
-                    let inv = 1.0 / best_q;
-                    let (bs, bt) = (b0 * inv, b1 * inv);
-                    let texture = patches[view.patch].texture();
-                    let m = &view.m;
-                    value = if trilinear {
-                        let dsdu = (m[0] - bs * m[6]) * inv;
-                        let dtdu = (m[3] - bt * m[6]) * inv;
-                        let dsdv = (m[1] - bs * m[7]) * inv;
-                        let dtdv = (m[4] - bt * m[7]) * inv;
-                        let rho2 = (dsdu * dsdu + dtdu * dtdu).max(dsdv * dsdv + dtdv * dtdv) as f32;
-                        if rho2 <= 1.0 {
-                            texture.sample_bilinear(0, bs, bt, view.addressing)
-                        } else {
-                            texture.sample_trilinear(bs, bt, 0.5 * fast_log2(rho2), view.addressing)
-                        }
-                    } else {
-                        texture.sample_bilinear(0, bs, bt, view.addressing)
-                    };
-                    if let Some(d) = depth_row.as_mut() {
-                        d[u] = inv as f32;
-                    }
-                    if let Some(l) = label_row.as_mut() {
-                        l[u] = (view.patch + 1) as u16;
-                    }
-                } else {
-                    if let Some(d) = depth_row.as_mut() {
-                        d[u] = f32::INFINITY;
-                    }
-                    if let Some(l) = label_row.as_mut() {
-                        l[u] = 0;
-                    }
-                }
-                if sigma > 0.0 {
+            if sigma > 0.0 {
+                for (out, &x) in out_row.iter_mut().zip(value.iter()) {
                     let n: f32 = StandardNormal.sample(rng);
-                    value += sigma * n;
+                    *out = (x + sigma * n + 0.5).clamp(0.0, 255.0) as u8;
                 }
-                *out = (value + 0.5).clamp(0.0, 255.0) as u8;
+            } else {
+                for (out, &x) in out_row.iter_mut().zip(value.iter()) {
+                    *out = (x + 0.5).clamp(0.0, 255.0) as u8;
+                }
             }
         }
         FrameInfo { covered_pixels: covered }
+    }
+}
+
+/// `winner` of a pixel no patch covers.
+const NO_PATCH: u32 = u32::MAX;
+
+/// Row buffers of [`Renderer::fill`], kept between frames.
+#[derive(Debug, Clone, Default)]
+struct RowScratch {
+    /// Largest `a2 = 1 / Z` so far per pixel (0: none).
+    best_q: Vec<f64>,
+    /// Index in `views` of the nearest patch per pixel, [`NO_PATCH`] if none.
+    winner: Vec<u32>,
+    /// Gray level per pixel before noise and rounding.
+    value: Vec<f32>,
+}
+
+impl RowScratch {
+    fn resize(&mut self, w: usize) {
+        self.best_q.resize(w, 0.0);
+        self.winner.resize(w, NO_PATCH);
+        self.value.resize(w, 0.0);
+    }
+}
+
+impl PatchView {
+    /// Whether pixel `u` of the current row sees this patch (`a2 > 0` and, for a rectangle,
+    /// `(s, t)` inside it): the exact per-pixel test that [`PatchView::row_interval`] solves.
+    #[inline]
+    fn hits(&self, u: usize) -> bool {
+        let uf = u as f64;
+        let m = &self.m;
+        let q = self.row[2] + m[6] * uf;
+        if q <= 0.0 {
+            return false;
+        }
+        if self.infinite {
+            return true;
+        }
+        let a0 = self.row[0] + m[0] * uf;
+        let a1 = self.row[1] + m[3] * uf;
+        // s = a0 / q in [-0.5, s_max] without dividing (q > 0).
+        let half = -0.5 * q;
+        a0 >= half && a0 <= self.s_max * q && a1 >= half && a1 <= self.t_max * q
+    }
+
+    /// The pixels `lo..hi` of the current row that see this patch. Every condition of
+    /// [`PatchView::hits`] is linear in `u` along a row (`c + d u ≥ 0`), so the set is an
+    /// interval; it is solved in floating point, then its ends are settled by the exact
+    /// per-pixel test so that rounding cannot move the silhouette.
+    fn row_interval(&self, w: usize) -> (usize, usize) {
+        let [r0, r1, r2] = self.row;
+        let m = &self.m;
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        let mut limit = |c: f64, d: f64| {
+            if d > 0.0 {
+                lo = lo.max(-c / d);
+            } else if d < 0.0 {
+                hi = hi.min(-c / d);
+            } else if c < 0.0 {
+                hi = f64::NEG_INFINITY;
+            }
+        };
+        limit(r2, m[6]);
+        if !self.infinite {
+            limit(r0 + 0.5 * r2, m[0] + 0.5 * m[6]);
+            limit(self.s_max * r2 - r0, self.s_max * m[6] - m[0]);
+            limit(r1 + 0.5 * r2, m[3] + 0.5 * m[6]);
+            limit(self.t_max * r2 - r1, self.t_max * m[6] - m[3]);
+        }
+        // Also catches a NaN bound.
+        if lo.partial_cmp(&hi).is_none_or(|o| o == std::cmp::Ordering::Greater) {
+            return (0, 0);
+        }
+        // A candidate range one pixel wider than the solution (saturating casts), clamped to
+        // the row, then shrunk and grown to where the exact test changes.
+        let wi = w as i64;
+        let mut a = ((lo as i64).saturating_sub(1)).clamp(0, wi) as usize;
+        let mut b = ((hi as i64).saturating_add(2)).clamp(0, wi) as usize;
+        while a < b && !self.hits(a) {
+            a += 1;
+        }
+        while b > a && !self.hits(b - 1) {
+            b -= 1;
+        }
+        if a == b {
+            return (0, 0);
+        }
+        while a > 0 && self.hits(a - 1) {
+            a -= 1;
+        }
+        while b < w && self.hits(b) {
+            b += 1;
+        }
+        (a, b)
+    }
+}
+
+/// Samples the texture of `view` for the run of pixels `u0..u0 + run.len()` of the current
+/// row (all of which see this patch), specialised to its addressing and filter.
+#[inline(never)]
+fn sample_run<const REPEAT: bool, const TRILINEAR: bool>(
+    view: &PatchView,
+    texture: &Texture,
+    u0: usize,
+    run: &mut [f32],
+) {
+    let m = &view.m;
+    let [r0, r1, r2] = view.row;
+    for (k, out) in run.iter_mut().enumerate() {
+        let uf = (u0 + k) as f64;
+        let q = r2 + m[6] * uf;
+        let a0 = r0 + m[0] * uf;
+        let a1 = r1 + m[3] * uf;
+        let inv = 1.0 / q;
+        let (bs, bt) = (a0 * inv, a1 * inv);
+        *out = if TRILINEAR {
+            let dsdu = (m[0] - bs * m[6]) * inv;
+            let dtdu = (m[3] - bt * m[6]) * inv;
+            let dsdv = (m[1] - bs * m[7]) * inv;
+            let dtdv = (m[4] - bt * m[7]) * inv;
+            let rho2 = (dsdu * dsdu + dtdu * dtdu).max(dsdv * dsdv + dtdv * dtdv) as f32;
+            if rho2 <= 1.0 {
+                texture.bilinear0::<REPEAT>(bs, bt)
+            } else {
+                texture.trilinear::<REPEAT>(bs, bt, 0.5 * fast_log2(rho2))
+            }
+        } else {
+            texture.bilinear0::<REPEAT>(bs, bt)
+        };
     }
 }
 

@@ -211,6 +211,17 @@ impl Texture {
     /// `⌊lod⌋ + 1`, `lod` clamped to `[0, level_count - 1]` (0 and below: pure bilinear).
     #[inline]
     pub fn sample_trilinear(&self, s: f64, t: f64, lod: f32, addressing: Addressing) -> f32 {
+        match addressing {
+            Addressing::Clamp => self.trilinear::<false>(s, t, lod),
+            Addressing::Repeat => self.trilinear::<true>(s, t, lod),
+        }
+    }
+
+    /// [`Texture::sample_trilinear`] with the addressing fixed at compile time (`REPEAT`),
+    /// inlined into the renderer's loops.
+    #[inline(always)]
+    pub(crate) fn trilinear<const REPEAT: bool>(&self, s: f64, t: f64, lod: f32) -> f32 {
+        let addressing = if REPEAT { Addressing::Repeat } else { Addressing::Clamp };
         let max = (self.levels.len() - 1) as f32;
         let lod = if lod > 0.0 { lod.min(max) } else { 0.0 };
         let l0 = lod as usize;
@@ -223,6 +234,14 @@ impl Texture {
             let b = self.bilinear_shifted(l0 + 1, s, t, addressing);
             a + frac * (b - a)
         }
+    }
+
+    /// [`Texture::sample_bilinear`] with the addressing fixed at compile time (`REPEAT`).
+    #[inline(always)]
+    pub(crate) fn bilinear0<const REPEAT: bool>(&self, s: f64, t: f64) -> f32 {
+        let addressing = if REPEAT { Addressing::Repeat } else { Addressing::Clamp };
+        let (s, t) = self.shifted(s, t, addressing);
+        bilinear(&self.levels[0], self.scales[0], s, t, addressing)
     }
 }
 

@@ -1,0 +1,40 @@
+//! Renders the bench scene (`benches/render.rs`) a number of times, for instruction counts:
+//!
+//! ```text
+//! cargo build --release -p vservo --example render_frames
+//! valgrind --tool=callgrind --toggle-collect='*Renderer*render*' \
+//!     target/release/examples/render_frames 256 256 10
+//! ```
+//!
+//! Instructions per pixel = the collected `Ir` / (frames × width × height).
+
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Vector3};
+use vservo::camera::CameraIntrinsics;
+use vservo::render::{Patch, RenderSettings, Renderer, Scene, Texture};
+
+fn main() {
+    let args: Vec<u32> = std::env::args().skip(1).map(|a| a.parse().expect("integer argument")).collect();
+    let (w, h, frames) = match args[..] {
+        [w, h, n] => (w, h, n),
+        _ => (256, 256, 10),
+    };
+    let background = Arc::new(Texture::noise(1, 256, 2.0, 40.0).unwrap());
+    let target = Arc::new(Texture::noise(2, 128, 1.5, 50.0).unwrap());
+    let mut scene = Scene::new();
+    scene.push(Patch::infinite_plane(background, 1.0, 1.0, Isometry3::translation(0.0, 0.0, 2.0)).unwrap());
+    let w_m_t = Isometry3::new(Vector3::new(0.05, -0.02, 1.0), Vector3::new(0.5, 0.2, 0.1));
+    scene.push(Patch::rectangle(target, 0.3, 0.3, w_m_t).unwrap());
+    let focal = if w == 256 { 300.0 } else { 600.0 };
+    let cam = CameraIntrinsics::centred(focal, w, h).unwrap();
+    let mut renderer =
+        Renderer::new(cam, RenderSettings { background: 128.0, ..RenderSettings::default() }).unwrap();
+    let w_m_c = Isometry3::new(Vector3::new(0.01, 0.0, 0.0), Vector3::new(0.0, 0.02, 0.0));
+    let mut sum = 0u64;
+    for _ in 0..frames {
+        renderer.render(&scene, &w_m_c, 0.0).unwrap();
+        sum += renderer.image().as_slice().iter().map(|&p| u64::from(p)).sum::<u64>();
+    }
+    println!("{w}x{h}, {frames} frames, checksum {sum}");
+}
