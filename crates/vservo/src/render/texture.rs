@@ -38,7 +38,7 @@ pub enum Addressing {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Texture {
     levels: Vec<GrayImageF32>,
-    /// `(65536 W_l / W, 65536 H_l / H)` per level (16.16 fixed-point texel coordinates).
+    /// `(W_l / W, H_l / H)` per level.
     scales: Vec<(f64, f64)>,
     /// `(1 / W, 1 / H)`.
     inverse_size: (f64, f64),
@@ -82,10 +82,8 @@ impl Texture {
             let next = downsample(last);
             levels.push(next);
         }
-        let scales = levels
-            .iter()
-            .map(|l| (FIXED_ONE * l.width() as f64 / w as f64, FIXED_ONE * l.height() as f64 / h as f64))
-            .collect();
+        let scales =
+            levels.iter().map(|l| (l.width() as f64 / w as f64, l.height() as f64 / h as f64)).collect();
         Ok(Self {
             levels,
             scales,
@@ -181,8 +179,9 @@ impl Texture {
     ///
     /// With `(s_l, t_l)` the level's coordinates, `i = ⌊s_l⌋`, `a = s_l - i` (same for `t`):
     /// `T = (1-a)(1-b) T[i,j] + a(1-b) T[i+1,j] + (1-a) b T[i,j+1] + a b T[i+1,j+1]`.
-    /// The fractions `a`, `b` are kept to 1/65536 texel (16.16 fixed point, one conversion
-    /// instead of a floor: this is the renderer's innermost operation).
+    /// The coordinates are rounded to 1/65536 texel (16.16 fixed point by a float addition
+    /// instead of a floor or a float-to-int conversion: this is the renderer's innermost
+    /// operation).
     #[inline]
     pub fn sample_bilinear(&self, level: usize, s: f64, t: f64, addressing: Addressing) -> f32 {
         let (s, t) = self.shifted(s, t, addressing);
@@ -224,8 +223,11 @@ impl Texture {
         let addressing = if REPEAT { Addressing::Repeat } else { Addressing::Clamp };
         let max = (self.levels.len() - 1) as f32;
         let lod = if lod > 0.0 { lod.min(max) } else { 0.0 };
-        let l0 = lod as usize;
-        let frac = lod - l0 as f32;
+        // ⌊lod⌋ and its fraction (to 1/65536) without a float-to-int conversion: adding
+        // 1.5 · 2^7 leaves round(65536 lod) in the low mantissa bits (0 <= lod < 64).
+        let fixed = (lod + 192.0).to_bits() & 0x003f_ffff;
+        let l0 = (fixed >> 16) as usize;
+        let frac = (fixed & 0xffff) as f32 * (1.0 / 65536.0);
         let (s, t) = self.shifted(s, t, addressing);
         let a = self.bilinear_shifted(l0, s, t, addressing);
         if frac == 0.0 {
@@ -256,17 +258,29 @@ fn downsample(img: &GrayImageF32) -> GrayImageF32 {
     })
 }
 
-const FIXED_ONE: f64 = 65536.0;
+/// `1.5 · 2^36`: `x + FIXED_MAGIC` for `|x| < 2^35` has `round(65536 x)` in the low 32 bits
+/// of its representation (16.16 fixed point without the saturating float-to-int conversion).
+const FIXED_MAGIC: f64 = 1.5 * (1u64 << 36) as f64;
+
+/// `round(65536 x)` for `|x| < 2^15` (see [`FIXED_MAGIC`]).
+#[inline(always)]
+fn to_fixed(x: f64) -> i32 {
+    (x + FIXED_MAGIC).to_bits() as u32 as i32
+}
+
+/// `1.5 · 2^52`: `(x + ROUND_MAGIC) - ROUND_MAGIC` is `x` rounded to an integer (`|x| < 2^51`).
+const ROUND_MAGIC: f64 = 1.5 * (1u64 << 52) as f64;
 
 /// Bilinear sample of one level at shifted level-0 coordinates `(s + 1/2, t + 1/2)`
-/// (see [`Texture::shifted`]); `scale` is `(65536 W_l / W, 65536 H_l / H)`.
+/// (see [`Texture::shifted`]); `scale` is `(W_l / W, H_l / H)`.
 #[inline(always)]
 fn bilinear(img: &GrayImageF32, (sx, sy): (f64, f64), s: f64, t: f64, addressing: Addressing) -> f32 {
     let (w, h) = img.dimensions();
-    // Level coordinates s_l = (s + 1/2) W_l / W - 1/2, in 16.16 fixed point; the arithmetic
-    // shift is the floor, negative values included.
-    let fs = (s * sx - 0.5 * FIXED_ONE) as i32;
-    let ft = (t * sy - 0.5 * FIXED_ONE) as i32;
+    // Level coordinates s_l = (s + 1/2) W_l / W - 1/2, in 16.16 fixed point (s is wrapped or
+    // clamped, so |s_l| <= MAX_SIZE + 1); the arithmetic shift is the floor, negative values
+    // included.
+    let fs = to_fixed(s * sx - 0.5);
+    let ft = to_fixed(t * sy - 0.5);
     let (i, j) = (fs >> 16, ft >> 16);
     const INV: f32 = 1.0 / 65536.0;
     let (a, b) = ((fs & 0xffff) as f32 * INV, (ft & 0xffff) as f32 * INV);
@@ -292,16 +306,16 @@ fn bilinear(img: &GrayImageF32, (sx, sy): (f64, f64), s: f64, t: f64, addressing
     top + b * (bottom - top)
 }
 
-/// `s` brought into `[0, n)` (period `n`, `inv_n = 1 / n`); far-off values (beyond 2^53)
+/// `s` brought into `[0, n)` (period `n`, `inv_n = 1 / n`); far-off values (beyond 2^51 periods)
 /// end up anywhere in range, which only happens where the texture is minified to its mean.
 #[inline(always)]
 fn wrap(s: f64, n: f64, inv_n: f64) -> f64 {
     let k = s * inv_n;
-    let mut i = k as i64;
-    if (i as f64) > k {
-        i -= 1;
+    let mut i = (k + ROUND_MAGIC) - ROUND_MAGIC;
+    if i > k {
+        i -= 1.0;
     }
-    let r = s - i as f64 * n;
+    let r = s - i * n;
     if (0.0..n).contains(&r) {
         r
     } else {
