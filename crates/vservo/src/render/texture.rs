@@ -44,6 +44,58 @@ pub struct Texture {
     inverse_size: (f64, f64),
     /// `(W, H)` as floats (integer-to-float conversions are not free in the pixel loop).
     size: (f64, f64),
+    /// The levels with a border per addressing (`[clamp, repeat]`), for the renderer.
+    padded: [Vec<PaddedLevel>; 2],
+}
+
+/// A mipmap level with a border of 1 texel before and 2 after on both axes, filled as the
+/// addressing reads outside the level (edge texel or wrapped), so that a bilinear sample
+/// reads 2×2 neighbours with neither clamping nor wrapping of indices.
+#[derive(Debug, Clone, PartialEq)]
+struct PaddedLevel {
+    /// Row-major, `stride = W_l + 3` columns; texel `(x, y)` at `(y + 1) stride + x + 1`.
+    data: Vec<f32>,
+    stride: usize,
+    /// `W_l`, `H_l`.
+    size: (i32, i32),
+    /// `(W_l / W, H_l / H)`.
+    scale: (f64, f64),
+}
+
+impl PaddedLevel {
+    fn new(level: &GrayImageF32, scale: (f64, f64), addressing: Addressing) -> Self {
+        let (w, h) = level.dimensions();
+        let (wi, hi) = (w as isize, h as isize);
+        let index = |x: isize, n: isize| match addressing {
+            Addressing::Clamp => x.clamp(0, n - 1) as usize,
+            Addressing::Repeat => x.rem_euclid(n) as usize,
+        };
+        let mut data = Vec::with_capacity((w + 3) * (h + 3));
+        for y in -1..hi + 2 {
+            for x in -1..wi + 2 {
+                data.push(level.at(index(x, wi), index(y, hi)));
+            }
+        }
+        Self { data, stride: w + 3, size: (w as i32, h as i32), scale }
+    }
+
+    /// Bilinear sample at shifted level-0 coordinates (see [`bilinear`], same arithmetic).
+    #[inline(always)]
+    fn bilinear(&self, s: f64, t: f64) -> f32 {
+        let fs = to_fixed(s * self.scale.0 - 0.5);
+        let ft = to_fixed(t * self.scale.1 - 0.5);
+        // Wrapped or clamped coordinates put i in [-1, W_l]; the clamp only guards rounding.
+        let i = (fs >> 16).clamp(-1, self.size.0);
+        let j = (ft >> 16).clamp(-1, self.size.1);
+        const INV: f32 = 1.0 / 65536.0;
+        let (a, b) = ((fs & 0xffff) as f32 * INV, (ft & 0xffff) as f32 * INV);
+        let stride = self.stride;
+        let k = (j + 1) as usize * stride + (i + 1) as usize;
+        let quad = &self.data[k..k + stride + 2];
+        let top = quad[0] + a * (quad[1] - quad[0]);
+        let bottom = quad[stride] + a * (quad[stride + 1] - quad[stride]);
+        top + b * (bottom - top)
+    }
 }
 
 impl Texture {
@@ -82,9 +134,13 @@ impl Texture {
             let next = downsample(last);
             levels.push(next);
         }
-        let scales =
+        let scales: Vec<(f64, f64)> =
             levels.iter().map(|l| (l.width() as f64 / w as f64, l.height() as f64 / h as f64)).collect();
+        let padded = [Addressing::Clamp, Addressing::Repeat].map(|addressing| {
+            levels.iter().zip(&scales).map(|(l, &scale)| PaddedLevel::new(l, scale, addressing)).collect()
+        });
         Ok(Self {
+            padded,
             levels,
             scales,
             inverse_size: (1.0 / w as f64, 1.0 / h as f64),
@@ -229,11 +285,12 @@ impl Texture {
         let l0 = (fixed >> 16) as usize;
         let frac = (fixed & 0xffff) as f32 * (1.0 / 65536.0);
         let (s, t) = self.shifted(s, t, addressing);
-        let a = self.bilinear_shifted(l0, s, t, addressing);
+        let padded = &self.padded[usize::from(REPEAT)];
+        let a = padded[l0].bilinear(s, t);
         if frac == 0.0 {
             a
         } else {
-            let b = self.bilinear_shifted(l0 + 1, s, t, addressing);
+            let b = padded[l0 + 1].bilinear(s, t);
             a + frac * (b - a)
         }
     }
@@ -243,7 +300,7 @@ impl Texture {
     pub(crate) fn bilinear0<const REPEAT: bool>(&self, s: f64, t: f64) -> f32 {
         let addressing = if REPEAT { Addressing::Repeat } else { Addressing::Clamp };
         let (s, t) = self.shifted(s, t, addressing);
-        bilinear(&self.levels[0], self.scales[0], s, t, addressing)
+        self.padded[usize::from(REPEAT)][0].bilinear(s, t)
     }
 }
 
