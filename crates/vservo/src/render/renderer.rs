@@ -493,11 +493,14 @@ fn sample_run<const REPEAT: bool, const TRILINEAR: bool>(
         let inv = 1.0 / q;
         let (bs, bt) = (a0 * inv, a1 * inv);
         *out = if TRILINEAR {
-            let dsdu = (m[0] - bs * m[6]) * inv;
-            let dtdu = (m[3] - bt * m[6]) * inv;
-            let dsdv = (m[1] - bs * m[7]) * inv;
-            let dtdv = (m[4] - bt * m[7]) * inv;
-            let rho2 = (dsdu * dsdu + dtdu * dtdu).max(dsdv * dsdv + dtdv * dtdv) as f32;
+            // The Jacobian's columns times a2 (the common factor 1 / a2 applied once, squared).
+            let dsdu = m[0] - bs * m[6];
+            let dtdu = m[3] - bt * m[6];
+            let dsdv = m[1] - bs * m[7];
+            let dtdv = m[4] - bt * m[7];
+            let (ru, rv) = (dsdu * dsdu + dtdu * dtdu, dsdv * dsdv + dtdv * dtdv);
+            // Both finite: a plain comparison instead of f64::max's NaN handling.
+            let rho2 = ((if ru > rv { ru } else { rv }) * (inv * inv)) as f32;
             if rho2 <= 1.0 {
                 texture.bilinear0::<REPEAT>(bs, bt)
             } else {

@@ -46,6 +46,8 @@ pub struct Texture {
     size: (f64, f64),
     /// The levels with a border per addressing (`[clamp, repeat]`), for the renderer.
     padded: [Vec<PaddedLevel>; 2],
+    /// `level_count - 1` as a float.
+    max_lod: f32,
 }
 
 /// A mipmap level with a border of 1 texel before and 2 after on both axes, filled as the
@@ -55,7 +57,8 @@ pub struct Texture {
 struct PaddedLevel {
     /// Row-major, `stride = W_l + 3` columns; texel `(x, y)` at `(y + 1) stride + x + 1`.
     data: Vec<f32>,
-    stride: usize,
+    /// `u32` so that `stride + 2` provably cannot overflow (fewer bounds checks).
+    stride: u32,
     /// `W_l`, `H_l`.
     size: (i32, i32),
     /// `(W_l / W, H_l / H)`.
@@ -76,7 +79,7 @@ impl PaddedLevel {
                 data.push(level.at(index(x, wi), index(y, hi)));
             }
         }
-        Self { data, stride: w + 3, size: (w as i32, h as i32), scale }
+        Self { data, stride: (w + 3) as u32, size: (w as i32, h as i32), scale }
     }
 
     /// Bilinear sample at shifted level-0 coordinates (see [`bilinear`], same arithmetic).
@@ -84,12 +87,13 @@ impl PaddedLevel {
     fn bilinear(&self, s: f64, t: f64) -> f32 {
         let fs = to_fixed(s * self.scale.0 - 0.5);
         let ft = to_fixed(t * self.scale.1 - 0.5);
-        // Wrapped or clamped coordinates put i in [-1, W_l]; the clamp only guards rounding.
-        let i = (fs >> 16).clamp(-1, self.size.0);
-        let j = (ft >> 16).clamp(-1, self.size.1);
+        // Wrapped or clamped coordinates put i in [-1, W_l]; the bound only guards rounding
+        // (max/min rather than clamp, which checks its bounds' order at run time).
+        let i = (fs >> 16).max(-1).min(self.size.0);
+        let j = (ft >> 16).max(-1).min(self.size.1);
         const INV: f32 = 1.0 / 65536.0;
         let (a, b) = ((fs & 0xffff) as f32 * INV, (ft & 0xffff) as f32 * INV);
-        let stride = self.stride;
+        let stride = self.stride as usize;
         let k = (j + 1) as usize * stride + (i + 1) as usize;
         let quad = &self.data[k..k + stride + 2];
         let top = quad[0] + a * (quad[1] - quad[0]);
@@ -140,6 +144,7 @@ impl Texture {
             levels.iter().zip(&scales).map(|(l, &scale)| PaddedLevel::new(l, scale, addressing)).collect()
         });
         Ok(Self {
+            max_lod: (levels.len() - 1) as f32,
             padded,
             levels,
             scales,
@@ -277,8 +282,16 @@ impl Texture {
     #[inline(always)]
     pub(crate) fn trilinear<const REPEAT: bool>(&self, s: f64, t: f64, lod: f32) -> f32 {
         let addressing = if REPEAT { Addressing::Repeat } else { Addressing::Clamp };
-        let max = (self.levels.len() - 1) as f32;
-        let lod = if lod > 0.0 { lod.min(max) } else { 0.0 };
+        let max = self.max_lod;
+        let lod = if lod > 0.0 {
+            if lod < max {
+                lod
+            } else {
+                max
+            }
+        } else {
+            0.0
+        };
         // ⌊lod⌋ and its fraction (to 1/65536) without a float-to-int conversion: adding
         // 1.5 · 2^7 leaves round(65536 lod) in the low mantissa bits (0 <= lod < 64).
         let fixed = (lod + 192.0).to_bits() & 0x003f_ffff;
