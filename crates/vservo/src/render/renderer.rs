@@ -325,8 +325,10 @@ impl Renderer {
                 let (lo, hi) = view.row_interval(w);
                 let (r2, m6) = (view.row[2], view.m[6]);
                 // The nearest hit (largest q = 1 / Z) wins; ties go to the earlier patch.
-                for (u, (bq, win)) in best_q[lo..hi].iter_mut().zip(&mut winner[lo..hi]).enumerate() {
-                    let q = r2 + m6 * (lo + u) as f64;
+                let mut uf = lo as f64 - 1.0;
+                for (bq, win) in best_q[lo..hi].iter_mut().zip(&mut winner[lo..hi]) {
+                    uf += 1.0;
+                    let q = r2 + m6 * uf;
                     if q > *bq {
                         *bq = q;
                         *win = index as u32;
@@ -485,8 +487,10 @@ fn sample_run<const REPEAT: bool, const TRILINEAR: bool>(
 ) {
     let m = &view.m;
     let [r0, r1, r2] = view.row;
-    for (k, out) in run.iter_mut().enumerate() {
-        let uf = (u0 + k) as f64;
+    // The column as a float counter (exact for integers; no integer-to-float per pixel).
+    let mut uf = u0 as f64 - 1.0;
+    for out in run.iter_mut() {
+        uf += 1.0;
         let q = r2 + m[6] * uf;
         let a0 = r0 + m[0] * uf;
         let a1 = r1 + m[3] * uf;
