@@ -85,8 +85,10 @@ impl PaddedLevel {
     /// Bilinear sample at shifted level-0 coordinates (see [`bilinear`], same arithmetic).
     #[inline(always)]
     fn bilinear(&self, s: f64, t: f64) -> f32 {
-        let fs = to_fixed(s * self.scale.0 - 0.5);
-        let ft = to_fixed(t * self.scale.1 - 0.5);
+        // to_fixed(x - 1/2) with the 1/2 folded into the magic constant (exact: its ulp is
+        // 2^-16): one addition instead of two.
+        let fs = ((s * self.scale.0 + (FIXED_MAGIC - 0.5)).to_bits() as u32) as i32;
+        let ft = ((t * self.scale.1 + (FIXED_MAGIC - 0.5)).to_bits() as u32) as i32;
         // Wrapped or clamped coordinates put i in [-1, W_l]; the bound only guards rounding
         // (max/min rather than clamp, which checks its bounds' order at run time).
         let i = (fs >> 16).max(-1).min(self.size.0);
