@@ -38,12 +38,70 @@ pub enum Addressing {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Texture {
     levels: Vec<GrayImageF32>,
-    /// `(65536 W_l / W, 65536 H_l / H)` per level (16.16 fixed-point texel coordinates).
+    /// `(W_l / W, H_l / H)` per level.
     scales: Vec<(f64, f64)>,
     /// `(1 / W, 1 / H)`.
     inverse_size: (f64, f64),
     /// `(W, H)` as floats (integer-to-float conversions are not free in the pixel loop).
     size: (f64, f64),
+    /// The levels with a border per addressing (`[clamp, repeat]`), for the renderer.
+    padded: [Vec<PaddedLevel>; 2],
+    /// `level_count - 1` as a float.
+    max_lod: f32,
+}
+
+/// A mipmap level with a border of 1 texel before and 2 after on both axes, filled as the
+/// addressing reads outside the level (edge texel or wrapped), so that a bilinear sample
+/// reads 2×2 neighbours with neither clamping nor wrapping of indices.
+#[derive(Debug, Clone, PartialEq)]
+struct PaddedLevel {
+    /// Row-major, `stride = W_l + 3` columns; texel `(x, y)` at `(y + 1) stride + x + 1`.
+    data: Vec<f32>,
+    /// `u32` so that `stride + 2` provably cannot overflow (fewer bounds checks).
+    stride: u32,
+    /// `W_l`, `H_l`.
+    size: (i32, i32),
+    /// `(W_l / W, H_l / H)`.
+    scale: (f64, f64),
+}
+
+impl PaddedLevel {
+    fn new(level: &GrayImageF32, scale: (f64, f64), addressing: Addressing) -> Self {
+        let (w, h) = level.dimensions();
+        let (wi, hi) = (w as isize, h as isize);
+        let index = |x: isize, n: isize| match addressing {
+            Addressing::Clamp => x.clamp(0, n - 1) as usize,
+            Addressing::Repeat => x.rem_euclid(n) as usize,
+        };
+        let mut data = Vec::with_capacity((w + 3) * (h + 3));
+        for y in -1..hi + 2 {
+            for x in -1..wi + 2 {
+                data.push(level.at(index(x, wi), index(y, hi)));
+            }
+        }
+        Self { data, stride: (w + 3) as u32, size: (w as i32, h as i32), scale }
+    }
+
+    /// Bilinear sample at shifted level-0 coordinates (see [`bilinear`], same arithmetic).
+    #[inline(always)]
+    fn bilinear(&self, s: f64, t: f64) -> f32 {
+        // to_fixed(x - 1/2) with the 1/2 folded into the magic constant (exact: its ulp is
+        // 2^-16): one addition instead of two.
+        let fs = ((s * self.scale.0 + (FIXED_MAGIC - 0.5)).to_bits() as u32) as i32;
+        let ft = ((t * self.scale.1 + (FIXED_MAGIC - 0.5)).to_bits() as u32) as i32;
+        // Wrapped or clamped coordinates put i in [-1, W_l]; the bound only guards rounding
+        // (max/min rather than clamp, which checks its bounds' order at run time).
+        let i = (fs >> 16).max(-1).min(self.size.0);
+        let j = (ft >> 16).max(-1).min(self.size.1);
+        const INV: f32 = 1.0 / 65536.0;
+        let (a, b) = ((fs & 0xffff) as f32 * INV, (ft & 0xffff) as f32 * INV);
+        let stride = self.stride as usize;
+        let k = (j + 1) as usize * stride + (i + 1) as usize;
+        let quad = &self.data[k..k + stride + 2];
+        let top = quad[0] + a * (quad[1] - quad[0]);
+        let bottom = quad[stride] + a * (quad[stride + 1] - quad[stride]);
+        top + b * (bottom - top)
+    }
 }
 
 impl Texture {
@@ -82,11 +140,14 @@ impl Texture {
             let next = downsample(last);
             levels.push(next);
         }
-        let scales = levels
-            .iter()
-            .map(|l| (FIXED_ONE * l.width() as f64 / w as f64, FIXED_ONE * l.height() as f64 / h as f64))
-            .collect();
+        let scales: Vec<(f64, f64)> =
+            levels.iter().map(|l| (l.width() as f64 / w as f64, l.height() as f64 / h as f64)).collect();
+        let padded = [Addressing::Clamp, Addressing::Repeat].map(|addressing| {
+            levels.iter().zip(&scales).map(|(l, &scale)| PaddedLevel::new(l, scale, addressing)).collect()
+        });
         Ok(Self {
+            max_lod: (levels.len() - 1) as f32,
+            padded,
             levels,
             scales,
             inverse_size: (1.0 / w as f64, 1.0 / h as f64),
@@ -181,8 +242,9 @@ impl Texture {
     ///
     /// With `(s_l, t_l)` the level's coordinates, `i = ⌊s_l⌋`, `a = s_l - i` (same for `t`):
     /// `T = (1-a)(1-b) T[i,j] + a(1-b) T[i+1,j] + (1-a) b T[i,j+1] + a b T[i+1,j+1]`.
-    /// The fractions `a`, `b` are kept to 1/65536 texel (16.16 fixed point, one conversion
-    /// instead of a floor: this is the renderer's innermost operation).
+    /// The coordinates are rounded to 1/65536 texel (16.16 fixed point by a float addition
+    /// instead of a floor or a float-to-int conversion: this is the renderer's innermost
+    /// operation).
     #[inline]
     pub fn sample_bilinear(&self, level: usize, s: f64, t: f64, addressing: Addressing) -> f32 {
         let (s, t) = self.shifted(s, t, addressing);
@@ -211,18 +273,49 @@ impl Texture {
     /// `⌊lod⌋ + 1`, `lod` clamped to `[0, level_count - 1]` (0 and below: pure bilinear).
     #[inline]
     pub fn sample_trilinear(&self, s: f64, t: f64, lod: f32, addressing: Addressing) -> f32 {
-        let max = (self.levels.len() - 1) as f32;
-        let lod = if lod > 0.0 { lod.min(max) } else { 0.0 };
-        let l0 = lod as usize;
-        let frac = lod - l0 as f32;
+        match addressing {
+            Addressing::Clamp => self.trilinear::<false>(s, t, lod),
+            Addressing::Repeat => self.trilinear::<true>(s, t, lod),
+        }
+    }
+
+    /// [`Texture::sample_trilinear`] with the addressing fixed at compile time (`REPEAT`),
+    /// inlined into the renderer's loops.
+    #[inline(always)]
+    pub(crate) fn trilinear<const REPEAT: bool>(&self, s: f64, t: f64, lod: f32) -> f32 {
+        let addressing = if REPEAT { Addressing::Repeat } else { Addressing::Clamp };
+        let max = self.max_lod;
+        let lod = if lod > 0.0 {
+            if lod < max {
+                lod
+            } else {
+                max
+            }
+        } else {
+            0.0
+        };
+        // ⌊lod⌋ and its fraction (to 1/65536) without a float-to-int conversion: adding
+        // 1.5 · 2^7 leaves round(65536 lod) in the low mantissa bits (0 <= lod < 64).
+        let fixed = (lod + 192.0).to_bits() & 0x003f_ffff;
+        let l0 = (fixed >> 16) as usize;
+        let frac = (fixed & 0xffff) as f32 * (1.0 / 65536.0);
         let (s, t) = self.shifted(s, t, addressing);
-        let a = self.bilinear_shifted(l0, s, t, addressing);
+        let padded = &self.padded[usize::from(REPEAT)];
+        let a = padded[l0].bilinear(s, t);
         if frac == 0.0 {
             a
         } else {
-            let b = self.bilinear_shifted(l0 + 1, s, t, addressing);
+            let b = padded[l0 + 1].bilinear(s, t);
             a + frac * (b - a)
         }
+    }
+
+    /// [`Texture::sample_bilinear`] with the addressing fixed at compile time (`REPEAT`).
+    #[inline(always)]
+    pub(crate) fn bilinear0<const REPEAT: bool>(&self, s: f64, t: f64) -> f32 {
+        let addressing = if REPEAT { Addressing::Repeat } else { Addressing::Clamp };
+        let (s, t) = self.shifted(s, t, addressing);
+        self.padded[usize::from(REPEAT)][0].bilinear(s, t)
     }
 }
 
@@ -237,17 +330,29 @@ fn downsample(img: &GrayImageF32) -> GrayImageF32 {
     })
 }
 
-const FIXED_ONE: f64 = 65536.0;
+/// `1.5 · 2^36`: `x + FIXED_MAGIC` for `|x| < 2^35` has `round(65536 x)` in the low 32 bits
+/// of its representation (16.16 fixed point without the saturating float-to-int conversion).
+const FIXED_MAGIC: f64 = 1.5 * (1u64 << 36) as f64;
+
+/// `round(65536 x)` for `|x| < 2^15` (see [`FIXED_MAGIC`]).
+#[inline(always)]
+fn to_fixed(x: f64) -> i32 {
+    (x + FIXED_MAGIC).to_bits() as u32 as i32
+}
+
+/// `1.5 · 2^52`: `(x + ROUND_MAGIC) - ROUND_MAGIC` is `x` rounded to an integer (`|x| < 2^51`).
+const ROUND_MAGIC: f64 = 1.5 * (1u64 << 52) as f64;
 
 /// Bilinear sample of one level at shifted level-0 coordinates `(s + 1/2, t + 1/2)`
-/// (see [`Texture::shifted`]); `scale` is `(65536 W_l / W, 65536 H_l / H)`.
+/// (see [`Texture::shifted`]); `scale` is `(W_l / W, H_l / H)`.
 #[inline(always)]
 fn bilinear(img: &GrayImageF32, (sx, sy): (f64, f64), s: f64, t: f64, addressing: Addressing) -> f32 {
     let (w, h) = img.dimensions();
-    // Level coordinates s_l = (s + 1/2) W_l / W - 1/2, in 16.16 fixed point; the arithmetic
-    // shift is the floor, negative values included.
-    let fs = (s * sx - 0.5 * FIXED_ONE) as i32;
-    let ft = (t * sy - 0.5 * FIXED_ONE) as i32;
+    // Level coordinates s_l = (s + 1/2) W_l / W - 1/2, in 16.16 fixed point (s is wrapped or
+    // clamped, so |s_l| <= MAX_SIZE + 1); the arithmetic shift is the floor, negative values
+    // included.
+    let fs = to_fixed(s * sx - 0.5);
+    let ft = to_fixed(t * sy - 0.5);
     let (i, j) = (fs >> 16, ft >> 16);
     const INV: f32 = 1.0 / 65536.0;
     let (a, b) = ((fs & 0xffff) as f32 * INV, (ft & 0xffff) as f32 * INV);
@@ -273,16 +378,16 @@ fn bilinear(img: &GrayImageF32, (sx, sy): (f64, f64), s: f64, t: f64, addressing
     top + b * (bottom - top)
 }
 
-/// `s` brought into `[0, n)` (period `n`, `inv_n = 1 / n`); far-off values (beyond 2^53)
+/// `s` brought into `[0, n)` (period `n`, `inv_n = 1 / n`); far-off values (beyond 2^51 periods)
 /// end up anywhere in range, which only happens where the texture is minified to its mean.
 #[inline(always)]
 fn wrap(s: f64, n: f64, inv_n: f64) -> f64 {
     let k = s * inv_n;
-    let mut i = k as i64;
-    if (i as f64) > k {
-        i -= 1;
+    let mut i = (k + ROUND_MAGIC) - ROUND_MAGIC;
+    if i > k {
+        i -= 1.0;
     }
-    let r = s - i as f64 * n;
+    let r = s - i * n;
     if (0.0..n).contains(&r) {
         r
     } else {
