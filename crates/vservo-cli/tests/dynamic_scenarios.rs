@@ -1,4 +1,4 @@
-//! The image-based scenarios of paper 001 run end to end with `--quick`.
+//! The image-based scenarios of Crétual & Chaumette 1998 run end to end with `--quick`.
 
 use std::path::PathBuf;
 use std::process::Command;

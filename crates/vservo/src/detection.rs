@@ -1,4 +1,4 @@
-//! Moving-object detection by image differencing (paper 001 Sec. 3.1, SPEC section 5
+//! Moving-object detection by image differencing (Crétual & Chaumette 1998 Sec. 3.1, SPEC section 5
 //! "Detection").
 //!
 //! With the camera still, each of two successive images is averaged over 3×3 pixels (against

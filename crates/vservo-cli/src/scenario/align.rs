@@ -1,4 +1,4 @@
-//! Scenario `align` (paper 001 Sec. 4, SPEC section 8): bringing the image plane parallel to a
+//! Scenario `align` (Crétual & Chaumette 1998 Sec. 4, SPEC section 8): bringing the image plane parallel to a
 //! textured plane from the quadratic terms of its estimated image motion, while keeping the
 //! initial image centre fixed by open-loop or closed-loop fixation. Rendered images only.
 

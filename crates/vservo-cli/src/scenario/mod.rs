@@ -120,17 +120,17 @@ pub const BUILTINS: &[Builtin] = &[
     },
     Builtin {
         name: "rail",
-        description: "paper 001: tracking a textured square on a rail from rendered images (velocity law)",
+        description: "Crétual & Chaumette 1998: tracking a textured square on a rail from rendered images (velocity law)",
         toml: include_str!("../../scenarios/rail.toml"),
     },
     Builtin {
         name: "rail-acceleration",
-        description: "paper 001: the same square kept still by regulating (a1, a4) (acceleration law)",
+        description: "Crétual & Chaumette 1998: the same square kept still by regulating (a1, a4) (acceleration law)",
         toml: include_str!("../../scenarios/rail-acceleration.toml"),
     },
     Builtin {
         name: "align",
-        description: "paper 001: aligning the image plane with a plane, open- and closed-loop fixation",
+        description: "Crétual & Chaumette 1998: aligning the image plane with a plane, open- and closed-loop fixation",
         toml: include_str!("../../scenarios/align.toml"),
     },
 ];

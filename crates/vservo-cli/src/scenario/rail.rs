@@ -1,4 +1,4 @@
-//! Scenario `rail` (paper 001 Sec. 3.3 and 3.5, SPEC section 5): a textured square translating
+//! Scenario `rail` (Crétual & Chaumette 1998 Sec. 3.3 and 3.5, SPEC section 5): a textured square translating
 //! on a rail parallel to the image plane, tracked by a rotating camera from rendered images
 //! only: detection by differencing, robust multiresolution motion estimation over the
 //! object's support, integration of the position, Kalman-filtered compensation, and the

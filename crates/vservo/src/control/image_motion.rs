@@ -1,4 +1,4 @@
-//! Control laws from estimated 2-D image motion (paper 001, Crétual & Chaumette ICRA'98; SPEC
+//! Control laws from estimated 2-D image motion (Crétual & Chaumette 1998, Crétual & Chaumette ICRA'98; SPEC
 //! sections 5 and 8): geometric features recovered by integrating the image motion, then
 //! regulated by classical image-based control.
 //!
@@ -238,7 +238,7 @@ impl PixelDisplacementModel {
 }
 
 /// A position recovered by integrating the image motion: `s_k = s_{k-1} + ṡ_k δt`, with `ṡ_k`
-/// the motion model's velocity at `s_{k-1}` (paper 001 eq. 1).
+/// the motion model's velocity at `s_{k-1}` (Crétual & Chaumette 1998 eq. 1).
 ///
 /// ```
 /// use vservo::camera::NormalizedPoint;
@@ -317,7 +317,7 @@ pub struct TrackingCommand {
     pub object_motion_filtered: Vector2<f64>,
 }
 
-/// Law (a) of paper 001 (Sec. 3.2, SPEC 5 "Control (velocity)"): the camera rotations that
+/// Law (a) of Crétual & Chaumette 1998 (Sec. 3.2, SPEC 5 "Control (velocity)"): the camera rotations that
 /// centre the integrated position `s = (x, y)` with exponential decay, compensating the
 /// object's own motion.
 ///
@@ -422,7 +422,7 @@ pub struct AccelerationCommand {
     pub object_acceleration: Vector2<f64>,
 }
 
-/// Law (b) of paper 001 (Sec. 3.4, SPEC 5 "Control (acceleration)"), the comparison: regulate
+/// Law (b) of Crétual & Chaumette 1998 (Sec. 3.4, SPEC 5 "Control (acceleration)"), the comparison: regulate
 /// the constant motion terms `s1 = (a1, a4)` to zero with rotational accelerations.
 ///
 /// ```text
@@ -553,7 +553,7 @@ impl AlignmentCommand {
     }
 }
 
-/// Alignment with closed-loop fixation (paper 001 Sec. 4.1, third law; SPEC section 8):
+/// Alignment with closed-loop fixation (Crétual & Chaumette 1998 Sec. 4.1, third law; SPEC section 8):
 /// with `s = (x, y, b1 + Ωy, b2 - Ωx)`, `(x, y)` the integrated displacement of the initial
 /// image centre, and `ṡ = A u + vz s`, the exponential decay `ṡ = -λ s` gives
 ///
@@ -582,7 +582,7 @@ pub fn closed_loop_fixation(lambda: f64, depth: f64, vz: f64, s: Vector4<f64>) -
     Ok(AlignmentCommand { tx: u[0], ty: u[1], omega_x: u[2], omega_y: u[3] })
 }
 
-/// Alignment with open-loop fixation (paper 001 Sec. 4.1, second law; SPEC section 8): the
+/// Alignment with open-loop fixation (Crétual & Chaumette 1998 Sec. 4.1, second law; SPEC section 8): the
 /// rotations of the alignment task, `Ωy = (λ + vz) e1 / vz`, `Ωx = -(λ + vz) e2 / vz` for the
 /// alignment error `e = (b1 + Ωy, b2 - Ωx)`, and the translations that cancel the image
 /// motion of the centre they cause, `(vx, vy) = (-Ωy, Ωx)`, i.e. `Tx = -Zp Ωy`,

@@ -207,7 +207,7 @@ impl<const N: usize, const M: usize> LinearKalmanFilter<N, M> {
 impl<const N: usize> LinearKalmanFilter<N, N> {
     /// A random walk measured directly: `F = I`, `H = I`. With
     /// [`predict_with_input`](Self::predict_with_input) it is also the constant-velocity
-    /// model with a known displacement per step (paper 000's position filter,
+    /// model with a known displacement per step (Firouzi & Najjaran 2010's position filter,
     /// `P⁻ = P + ΔP̂`).
     pub fn random_walk(
         x0: SVector<f64, N>,
@@ -304,7 +304,7 @@ impl<const N: usize> Sequenced<N> {
 }
 
 /// Constant acceleration with coloured noise, measuring the signal itself (ViSP's
-/// `stateConstAccWithColoredNoise_MeasureVel`), the filter of paper 001 on `∂s/∂t`.
+/// `stateConstAccWithColoredNoise_MeasureVel`), the filter of Crétual & Chaumette 1998 on `∂s/∂t`.
 ///
 /// State `x = (v, ν, a)`: the signal, a coloured noise term (AR(1) with correlation `ρ`)
 /// and the signal's rate of change:
