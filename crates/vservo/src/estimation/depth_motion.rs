@@ -75,6 +75,10 @@ pub struct WindowSolution {
     pub residual_per_dof: Option<f64>,
     /// Reciprocal condition number of the (centred) normal matrix, `λ_min / λ_max`.
     pub reciprocal_condition: f64,
+    /// The direction of `(P, ΔP)` the window sees worst (unit eigenvector of the smallest
+    /// eigenvalue of the normal matrix). With every ray through one point `H` it is the
+    /// scaling `(P - H, ΔP)` of SPEC section 4.
+    pub weakest_direction: Vector6<f64>,
 }
 
 /// The bearing-window least squares of SPEC section 4: for each frame `k` of the window,
@@ -174,6 +178,8 @@ pub fn bearing_window_least_squares(
     }
     let floor = 1e-14 * lmax;
     let lmin = eig.eigenvalues.min().max(0.0);
+    let imin = eig.eigenvalues.imin();
+    let weakest_direction = eig.eigenvectors.column(imin).normalize();
     let mut solution = Vector6::zeros();
     let mut covariance = Matrix6::zeros();
     for i in 0..6 {
@@ -220,6 +226,7 @@ pub fn bearing_window_least_squares(
         range_variance,
         residual_per_dof,
         reciprocal_condition: lmin / lmax,
+        weakest_direction,
     })
 }
 
@@ -339,12 +346,13 @@ pub struct DepthMotionConfig {
     pub image_motion: ImageMotionMode,
     /// How the least squares and the filters are put together.
     pub structure: EstimatorStructure,
-    /// When the window least squares says the distance is not observable, keep the
-    /// filter's distance and its variance along the ray as predicted (hold the last good
-    /// depth, its uncertainty growing): the image update may then only correct the
-    /// position across the ray and the motion. Without it, the extended filter's
+    /// When the window's geometry (the rays to where the filter puts the object in each
+    /// frame) does not fix the distance, update the bearing filter with its gain projected
+    /// off the direction of `(P, ΔP)` the window cannot see (a Schmidt, or consider,
+    /// update): the state does not move along it and its variance there is kept, so the
+    /// last good depth is held with its uncertainty. Without it, the extended filter's
     /// linearization at a noisy estimate creates information the data do not hold, and the
-    /// reported sigma becomes far too small.
+    /// reported sigma becomes far too small. (Structure `BearingFilter` only.)
     pub hold_unobservable_depth: bool,
     /// Multiply the window covariance by `W` before feeding it to the filters: consecutive
     /// windows share `W - 1` frames, so each frame's information would otherwise be counted
@@ -483,19 +491,39 @@ impl DepthMotionEstimator {
         z.clamp(self.config.depth_min, self.config.depth_max)
     }
 
-    /// Whether the frames of the window fix the distance along the newest ray: the window
-    /// least squares, weighted for the range `range`, gives it a relative standard deviation
-    /// within `max_relative_range_sigma`.
-    fn window_sees_depth(&self, range: f64) -> bool {
+    /// The direction of `(P, ΔP)` the window cannot see, if the window's frames do not fix
+    /// the distance along the newest ray; `None` when they do (or the window is too short).
+    ///
+    /// The information is that of the window's geometry, not of its noisy bearings: the
+    /// window least squares is evaluated on the rays from each frame's optical centre to
+    /// where the state `x = (P, ΔP)` puts the object then, `P - a ΔP`, weighted by the
+    /// per-frame sigmas at range `range`. On the measured bearings, image noise makes rays
+    /// that all pass through the tilt-axis point look as if they did not, and the least
+    /// squares reads that scatter as depth information (an errors-in-variables effect:
+    /// with `σ = 0.002` it claimed ±17% on rays that carry none, and pulled the distance
+    /// to the head). The Fisher information at the estimate has no such term: it is the
+    /// one the filter's own update uses.
+    fn window_blind_direction(&self, x: &Vector6<f64>, range: f64) -> Option<Vector6<f64>> {
         let w = self.window.len();
         if w < 3 {
-            return false;
+            return None;
         }
-        let obs: Vec<BearingObservation> = self.window.iter().copied().collect();
+        let (pos, dp) = (x.fixed_rows::<3>(0).into_owned(), x.fixed_rows::<3>(3).into_owned());
+        let obs: Vec<BearingObservation> = self
+            .window
+            .iter()
+            .enumerate()
+            .map(|(k, o)| {
+                let a = (w - 1 - k) as f64;
+                let d = pos - a * dp - o.centre.coords;
+                let bearing = if d.norm() > 0.0 { d.normalize() } else { o.bearing };
+                BearingObservation { centre: o.centre, bearing }
+            })
+            .collect();
         let sigmas: Vec<f64> = (0..w).map(|k| self.ray_sigma(range, w - 1 - k)).collect();
-        bearing_window_least_squares(&obs, &sigmas)
-            .map(|s| s.range_variance.sqrt() <= self.config.max_relative_range_sigma * range)
-            .unwrap_or(false)
+        let s = bearing_window_least_squares(&obs, &sigmas).ok()?;
+        (s.range_variance.sqrt() > self.config.max_relative_range_sigma * range)
+            .then_some(s.weakest_direction)
     }
 
     /// The paper's structure (see [`EstimatorStructure::WindowLeastSquares`]); returns
@@ -607,16 +635,22 @@ impl DepthMotionEstimator {
     ) -> Result<(bool, Option<(Vector6<f64>, Matrix6<f64>)>)> {
         let s_img = self.image_sigma();
         let mut measured = false;
-        let window_observable = match &self.joint_filter {
+        // The direction of (P, ΔP) the recent frames cannot see (SPEC section 4: with the
+        // object tracked on the axis, the scaling about the tilt-axis point), if any.
+        let blind = match &self.joint_filter {
             Some(f) if self.config.hold_unobservable_depth => {
-                let pos = Point3::from(f.state().fixed_rows::<3>(0).into_owned());
-                self.window_sees_depth(self.clamp_depth((pos - obs.centre).norm()))
+                // At the prediction for this frame (the window already holds it).
+                let mut x = *f.state();
+                let moved = x.fixed_rows::<3>(0) + x.fixed_rows::<3>(3);
+                x.fixed_rows_mut::<3>(0).copy_from(&moved);
+                let pos = Point3::from(moved);
+                self.window_blind_direction(&x, self.clamp_depth((pos - obs.centre).norm()))
             }
-            _ => true,
+            _ => None,
         };
+        let window_observable = blind.is_none();
         if let Some(f) = self.joint_filter.as_mut() {
             f.predict();
-            let predicted_state = *f.state();
             let pos = Point3::from(f.state().fixed_rows::<3>(0).into_owned());
             // The image point itself is the measurement (an extended Kalman update,
             // linearized at the prediction), not the ray: the pseudo-linear form
@@ -651,8 +685,26 @@ impl DepthMotionEstimator {
                 f.set_covariance(p);
             }
             let before = ray_variance(f, &obs.bearing);
-            let z_lin = residual + h * f.state();
-            f.update_with_model(&z_lin, &h, &(Matrix2::identity() * var))?;
+            // The extended Kalman update, in Joseph form so that the covariance stays the
+            // true one for the gain actually used. When the window is blind along a direction
+            // `v`, the gain is projected off it (a Schmidt, or consider, update): this frame
+            // carries no information along `v`, and the linearization at the current estimate
+            // would otherwise invent some, moving the depth along the unobservable family and
+            // shrinking its variance (the known inconsistency of bearing-only EKFs). The
+            // state then does not move along `v`, and `vᵀ Σ v` is kept exactly.
+            let p_prior = *f.covariance();
+            let r = Matrix2::identity() * var;
+            let s_inv = (h * p_prior * h.transpose() + r).try_inverse().ok_or_else(|| Error::Singular {
+                what: "bearing filter innovation covariance",
+                detail: "not invertible".into(),
+            })?;
+            let mut gain = p_prior * h.transpose() * s_inv;
+            if let Some(v) = blind {
+                gain = (Matrix6::identity() - v * v.transpose()) * gain;
+            }
+            let ikh = Matrix6::identity() - gain * h;
+            f.set_state(f.state() + gain * residual);
+            f.set_covariance(symmetrize(ikh * p_prior * ikh.transpose() + gain * r * gain.transpose()));
             // Depth bounds: a state that left them along the ray is put back on the bound
             // (a constrained filter); the collapse toward the optical centre that a
             // bearing-only filter drifts into on noisy data stops there.
@@ -664,21 +716,6 @@ impl DepthMotionEstimator {
                 let moved = pos.coords + obs.bearing * (bounded - along);
                 x.fixed_rows_mut::<3>(0).copy_from(&moved);
                 f.set_state(x);
-            }
-            if !window_observable {
-                // Hold the depth: undo the update's move along the ray, and give back the
-                // variance along it that the update took.
-                let pos = Point3::from(f.state().fixed_rows::<3>(0).into_owned());
-                let pred = Point3::from(predicted_state.fixed_rows::<3>(0).into_owned());
-                let u = obs.bearing;
-                let mut x = *f.state();
-                x.fixed_rows_mut::<3>(0).copy_from(&(pos.coords - u * u.dot(&(pos - pred))));
-                f.set_state(x);
-                let taken = (before - ray_variance(f, &u)).max(0.0);
-                let mut p = *f.covariance();
-                let block = p.fixed_view::<3, 3>(0, 0) + u * u.transpose() * taken;
-                p.fixed_view_mut::<3, 3>(0, 0).copy_from(&block);
-                f.set_covariance(p);
             }
             let after = ray_variance(f, &obs.bearing);
             let z = obs.bearing.dot(&(Point3::from(f.state().fixed_rows::<3>(0).into_owned()) - obs.centre));

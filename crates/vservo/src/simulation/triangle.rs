@@ -154,9 +154,11 @@ impl TriangleConfig {
                 image_motion: crate::estimation::ImageMotionMode::Fused,
                 overlap_inflation: true,
                 structure: crate::estimation::depth_motion::EstimatorStructure::BearingFilter,
-                // Measured, not assumed: holding the depth when the window cannot see it
-                // made the no-noise coverage worse (0.974 vs 0.994 for distance_motion,
-                // seed 1) and did not help with image noise (0.224 either way, 100 seeds).
+                // Measured, not assumed: the consider update along the direction the
+                // window's geometry cannot see raises the 2σ coverage with image noise
+                // 0.002 (100 seeds) from 0.21-0.29 to 0.45-0.56, MSEs unchanged, but the
+                // depth error after the corners grows (median 0.31 -> 0.57) and without
+                // noise seed 3's `none` falls to 0.86 coverage: not on by default yet.
                 hold_unobservable_depth: false,
             },
             active_depth: None,
