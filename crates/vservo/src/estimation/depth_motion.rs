@@ -1066,6 +1066,12 @@ mod tests {
         let range_true = (obs[9].centre - (Point3::new(12.0, -5.0, 8.0) + dp * 9.0)).norm();
         assert!(s.range_variance.sqrt() > 10.0 * range_true, "σ {}", s.range_variance.sqrt());
         assert!(s.reciprocal_condition < 1e-10);
+        // The direction the window cannot see is the scaling about H: (P - H, ΔP).
+        let mut family = Vector6::zeros();
+        family.fixed_rows_mut::<3>(0).copy_from(&(Point3::new(12.0, -5.0, 8.0) + dp * 9.0 - h));
+        family.fixed_rows_mut::<3>(3).copy_from(&dp);
+        let cos = s.weakest_direction.dot(&family.normalize()).abs();
+        assert!(cos > 0.999, "weakest direction {:?}, |cos| {cos}", s.weakest_direction);
         // The same object seen from centres off the line through H: well determined.
         let obs2: Vec<_> = (0..10)
             .map(|k| {
