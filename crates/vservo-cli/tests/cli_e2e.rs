@@ -300,3 +300,38 @@ fn bench_names_are_stable_and_json_has_its_shape() {
     let out = vservo(&["bench", "--filter", "no-such-bench"]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn a_missing_texture_file_in_a_scenario_is_refused() {
+    let text = builtin_text("rail");
+    let bad = text.replacen(
+        "[object.texture]\n",
+        "[object.texture]\nfile = \"no-such-texture.png\" # missing\n",
+        1,
+    );
+    assert_refused("missing-texture.toml", &bad, &["no-such-texture.png", "object.texture.file"]);
+}
+
+#[test]
+fn a_texture_file_in_a_scenario_is_used() {
+    let dir = temp_dir("texture-file");
+    // A 64x64 gray texture with structure in both directions.
+    let pixels: Vec<u8> = (0..64 * 64).map(|i| ((i % 64) * 7 ^ (i / 64) * 13) as u8).collect();
+    image::GrayImage::from_raw(64, 64, pixels).unwrap().save(dir.join("tex.png")).unwrap();
+    let text = builtin_text("rail");
+    let with_file =
+        text.replacen("[object.texture]\n", "[object.texture]\nfile = \"tex.png\" # beside the file\n", 1);
+    let file = dir.join("rail-file.toml");
+    std::fs::write(&file, with_file).unwrap();
+    let out = vservo(&[
+        "run",
+        file.to_str().unwrap(),
+        "--quick",
+        "--quiet",
+        "--out",
+        dir.join("out").to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(dir.join("out/rail-file/summary.json").is_file());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
