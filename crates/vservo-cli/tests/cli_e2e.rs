@@ -316,7 +316,7 @@ fn a_missing_texture_file_in_a_scenario_is_refused() {
 fn a_texture_file_in_a_scenario_is_used() {
     let dir = temp_dir("texture-file");
     // A 64x64 gray texture with structure in both directions.
-    let pixels: Vec<u8> = (0..64 * 64).map(|i| ((i % 64) * 7 ^ (i / 64) * 13) as u8).collect();
+    let pixels: Vec<u8> = (0..64 * 64).map(|i| (((i % 64) * 7) ^ ((i / 64) * 13)) as u8).collect();
     image::GrayImage::from_raw(64, 64, pixels).unwrap().save(dir.join("tex.png")).unwrap();
     let text = builtin_text("rail");
     let with_file =
