@@ -24,7 +24,8 @@ fi
 
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
-cargo run --release --locked -q -p vservo-cli -- run --quick --quiet --out "$work/out" >/dev/null
+# The dev profile (dependencies optimised) reuses what the tests built: no release build in CI.
+cargo run --locked -q -p vservo-cli -- run --quick --quiet --out "$work/out" >/dev/null
 
 flags=(--headless --no-sandbox --disable-gpu --disable-quic --no-first-run
        --disable-background-networking --disable-component-update --disable-sync
