@@ -153,21 +153,8 @@ impl<const N: usize, const M: usize> LinearKalmanFilter<N, M> {
         z: &SVector<f64, M>,
         r: &SMatrix<f64, M, M>,
     ) -> Result<Innovation<M>> {
-        check_finite("measurement", z)?;
-        check_finite("measurement noise", r)?;
-        let residual = z - self.h * self.x;
-        let ph_t = self.p * self.h.transpose();
-        let s = symmetrize(self.h * ph_t + r);
-        let s_inv = s.try_inverse().ok_or_else(|| Error::Singular {
-            what: "innovation covariance",
-            detail: "H P Hᵀ + R is not invertible".into(),
-        })?;
-        let k = ph_t * s_inv;
-        self.x += k * residual;
-        let i_kh = SMatrix::<f64, N, N>::identity() - k * self.h;
-        // Joseph's form: (I - K H) P (I - K H)ᵀ + K R Kᵀ, symmetric PD by construction.
-        self.p = symmetrize(i_kh * self.p * i_kh.transpose() + k * r * k.transpose());
-        let innovation = Innovation { residual, covariance: s };
+        let h = self.h;
+        let (innovation, k) = self.joseph_update(z, &h, r)?;
         self.last_innovation = Some(innovation);
         self.last_gain = Some(k);
         Ok(innovation)
@@ -186,8 +173,19 @@ impl<const N: usize, const M: usize> LinearKalmanFilter<N, M> {
         h: &SMatrix<f64, K, N>,
         r: &SMatrix<f64, K, K>,
     ) -> Result<Innovation<K>> {
-        check_finite("measurement", z)?;
         check_finite("measurement matrix", h)?;
+        Ok(self.joseph_update(z, h, r)?.0)
+    }
+
+    /// The update itself, for any measurement size: gain `K = P Hᵀ S⁻¹`, `x += K (z - H x)`,
+    /// and Joseph's form `(I - K H) P (I - K H)ᵀ + K R Kᵀ`, symmetric PD by construction.
+    fn joseph_update<const K: usize>(
+        &mut self,
+        z: &SVector<f64, K>,
+        h: &SMatrix<f64, K, N>,
+        r: &SMatrix<f64, K, K>,
+    ) -> Result<(Innovation<K>, SMatrix<f64, N, K>)> {
+        check_finite("measurement", z)?;
         check_finite("measurement noise", r)?;
         let residual = z - h * self.x;
         let ph_t = self.p * h.transpose();
@@ -200,7 +198,7 @@ impl<const N: usize, const M: usize> LinearKalmanFilter<N, M> {
         self.x += k * residual;
         let i_kh = SMatrix::<f64, N, N>::identity() - k * h;
         self.p = symmetrize(i_kh * self.p * i_kh.transpose() + k * r * k.transpose());
-        Ok(Innovation { residual, covariance: s })
+        Ok((Innovation { residual, covariance: s }, k))
     }
 }
 
