@@ -407,7 +407,9 @@ impl DepthMotionConfig {
 pub struct DepthMotionEstimate {
     /// Depth of the object in the current camera, `Z` (clamped to the depth bounds).
     pub depth: f64,
-    /// Its standard deviation.
+    /// Its standard deviation. With the bearing filter, never below what the parallax of
+    /// the frames since the last manoeuvre supports: along the unobservable scaling about
+    /// the tilt-axis point the filter's own variance is not trusted.
     pub depth_sigma: f64,
     /// How the depth was obtained this frame.
     pub depth_quality: DepthQuality,
@@ -435,6 +437,12 @@ pub struct DepthMotionEstimator {
     position_filter: Option<LinearKalmanFilter<3, 3>>,
     image_filter: Option<LinearKalmanFilter<2, 2>>,
     joint_filter: Option<LinearKalmanFilter<6, 6>>,
+    /// Optical centres of the frames since the bearing filter started or its manoeuvre gate
+    /// last fired (oldest first): the frames over which the motion is one constant `ΔP`.
+    since_manoeuvre: VecDeque<Point3<f64>>,
+    /// Variance of the depth given the geometry of those frames alone (see
+    /// [`DepthMotionEstimator::parallax_depth_variance`]).
+    parallax_depth_variance: Option<f64>,
     previous: Option<(Isometry3<f64>, NormalizedPoint, f64)>,
     last: Option<DepthMotionEstimate>,
 }
@@ -443,6 +451,11 @@ pub struct DepthMotionEstimator {
 /// the sub-pixel precision of a good point detector. Noise-free simulated images are exact
 /// to ~1e-15, but no real measurement is, and weights of 1e12 only amplify round-off.
 const IMAGE_SIGMA_FLOOR: f64 = 1e-4;
+
+/// Longest run of frames kept for [`DepthMotionEstimator::parallax_depth_variance`]: it
+/// bounds the cost (a 6×6 least squares over them each frame); a frame that old is weighted
+/// by the object's random-walk drift `√a σ_v` and adds little.
+const MAX_SINCE_MANOEUVRE: usize = 400;
 
 impl DepthMotionEstimator {
     /// An estimator; refuses an invalid configuration.
@@ -455,6 +468,8 @@ impl DepthMotionEstimator {
             position_filter: None,
             image_filter: None,
             joint_filter: None,
+            since_manoeuvre: VecDeque::new(),
+            parallax_depth_variance: None,
             previous: None,
             last: None,
         })
@@ -489,6 +504,52 @@ impl DepthMotionEstimator {
 
     fn clamp_depth(&self, z: f64) -> f64 {
         z.clamp(self.config.depth_min, self.config.depth_max)
+    }
+
+    /// Variance of the depth `Z = z_cᵀ (P - C)` that the parallax of the frames since the last
+    /// manoeuvre can support, for the state `x = (P, ΔP)`.
+    ///
+    /// The depth is observable only through the parallax of the optical centre's motion, and
+    /// along the scaling `P = H + μ (P_true - H)`, `ΔP = μ ΔP_true` (SPEC section 4) only
+    /// through the object being off the axis. Between manoeuvres the motion is one constant
+    /// `ΔP`, so all those frames constrain the same `(P, ΔP)`: their joint least squares,
+    /// evaluated on the rays from each frame's centre to where `x` puts the object then,
+    /// `P - a ΔP` (the geometry, not the noisy bearings, whose scatter the least squares would
+    /// read as depth), weighted by the per-frame sigmas, gives the information on the scale
+    /// that the data can really hold. At a manoeuvre the old frames stop constraining the new
+    /// `ΔP`, and with it the scale, so the run restarts. The filter's own covariance may be
+    /// smaller (the extended update at a noisy estimate creates information along the
+    /// scaling), but never legitimately smaller than what this parallax gives, apart from
+    /// the position information carried across the corner, which this bound ignores: it is
+    /// conservative there.
+    fn parallax_depth_variance(
+        &self,
+        x: &Vector6<f64>,
+        z_c: &Vector3<f64>,
+        centre: &Point3<f64>,
+    ) -> Option<f64> {
+        let n = self.since_manoeuvre.len();
+        if n < 3 {
+            return None;
+        }
+        let (pos, dp) = (x.fixed_rows::<3>(0).into_owned(), x.fixed_rows::<3>(3).into_owned());
+        let range = self.clamp_depth((Point3::from(pos) - centre).norm());
+        let obs: Vec<BearingObservation> = self
+            .since_manoeuvre
+            .iter()
+            .enumerate()
+            .filter_map(|(k, c)| {
+                let d = pos - (n - 1 - k) as f64 * dp - c.coords;
+                (d.norm() > 0.0).then(|| BearingObservation { centre: *c, bearing: d.normalize() })
+            })
+            .collect();
+        if obs.len() != n {
+            return None;
+        }
+        let sigmas: Vec<f64> = (0..n).map(|k| self.ray_sigma(range, n - 1 - k)).collect();
+        let s = bearing_window_least_squares(&obs, &sigmas).ok()?;
+        let cpp: Matrix3<f64> = s.covariance.fixed_view::<3, 3>(0, 0).into_owned();
+        Some((z_c.transpose() * cpp * z_c)[(0, 0)])
     }
 
     /// The direction of `(P, ΔP)` the window cannot see, if the window's frames do not fix
@@ -665,6 +726,8 @@ impl DepthMotionEstimator {
                     // The estimate went behind the camera: drop it and start again from the
                     // window, reporting the prior meanwhile.
                     self.joint_filter = None;
+                    self.since_manoeuvre.clear();
+                    self.parallax_depth_variance = None;
                     return Ok((false, None));
                 }
             };
@@ -683,6 +746,12 @@ impl DepthMotionEstimator {
                 let j = SMatrix::<f64, 6, 3>::from_fn(|r, c| if r % 3 == c { 1.0 } else { 0.0 });
                 let p = f.covariance() + j * j.transpose() * self.config.motion_jump_sigma.powi(2);
                 f.set_covariance(p);
+                // The old frames no longer constrain the new motion, nor the scale.
+                self.since_manoeuvre.clear();
+            }
+            self.since_manoeuvre.push_back(obs.centre);
+            while self.since_manoeuvre.len() > MAX_SINCE_MANOEUVRE {
+                self.since_manoeuvre.pop_front();
             }
             let before = ray_variance(f, &obs.bearing);
             // The extended Kalman update, in Joseph form so that the covariance stays the
@@ -772,10 +841,16 @@ impl DepthMotionEstimator {
                         Matrix6::identity(),
                         Matrix6::identity(),
                     )?);
+                    self.since_manoeuvre = self.window.iter().map(|o| o.centre).collect();
                     measured = true;
                 }
             }
         }
+        let z_c = b_m_c.rotation * Vector3::z();
+        self.parallax_depth_variance = self
+            .joint_filter
+            .as_ref()
+            .map(|f| self.parallax_depth_variance(f.state(), &z_c, &obs.centre).unwrap_or(f64::INFINITY));
         Ok((measured, self.joint_filter.as_ref().map(|f| (*f.state(), *f.covariance()))))
     }
 
@@ -805,7 +880,14 @@ impl DepthMotionEstimator {
                 let pos = Point3::from(x.fixed_rows::<3>(0).into_owned());
                 let z = z_c.dot(&(pos - obs.centre));
                 let cpp: Matrix3<f64> = cov.fixed_view::<3, 3>(0, 0).into_owned();
-                let var = (z_c.transpose() * cpp * z_c)[(0, 0)];
+                let mut var = (z_c.transpose() * cpp * z_c)[(0, 0)];
+                // The bearing filter's variance along the unobservable scaling is not to be
+                // trusted below what the parallax since the last manoeuvre supports.
+                if let (EstimatorStructure::BearingFilter, Some(v)) =
+                    (self.config.structure, self.parallax_depth_variance)
+                {
+                    var = var.max(v);
+                }
                 let quality = if depth_measured { DepthQuality::Measured } else { DepthQuality::Held };
                 // The clamp is a bound on the truth: the standard deviation never needs to
                 // exceed the width of the bounds.
