@@ -33,7 +33,7 @@ use nalgebra::{
 };
 
 use crate::camera::{project, NormalizedPoint};
-use crate::error::{finite, positive, Error, Result};
+use crate::error::{finite, non_negative, positive, Error, Result};
 use crate::estimation::kalman::LinearKalmanFilter;
 
 /// One frame's bearing ray: the optical centre and the unit direction towards the object,
@@ -391,13 +391,7 @@ impl DepthMotionConfig {
         positive("prior depth", self.prior_depth)?;
         positive("max relative range sigma", self.max_relative_range_sigma)?;
         positive("max motion sigma", self.max_motion_sigma)?;
-        if !(self.motion_jump_sigma.is_finite() && self.motion_jump_sigma >= 0.0) {
-            return Err(Error::InvalidParameter {
-                name: "motion jump sigma",
-                value: self.motion_jump_sigma,
-                allowed: "a finite number >= 0",
-            });
-        }
+        non_negative("motion jump sigma", self.motion_jump_sigma)?;
         Ok(())
     }
 }

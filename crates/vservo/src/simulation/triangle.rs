@@ -8,7 +8,7 @@ use rand_distr::{Distribution, Normal};
 
 use crate::camera::{project, NormalizedPoint};
 use crate::control::PanTiltTracking;
-use crate::error::{finite, positive, Error, Result};
+use crate::error::{finite, non_negative, positive, Error, Result};
 use crate::estimation::depth_motion::{DepthMotionConfig, DepthMotionEstimator, DepthQuality};
 use crate::robot::{PanTiltHead, Robot};
 
@@ -181,13 +181,7 @@ impl TriangleConfig {
                 allowed: "at least one sample (and one a side)",
             });
         }
-        if !(self.velocity_noise.is_finite() && self.velocity_noise >= 0.0) {
-            return Err(Error::InvalidParameter {
-                name: "velocity noise",
-                value: self.velocity_noise,
-                allowed: "a finite number >= 0",
-            });
-        }
+        non_negative("velocity noise", self.velocity_noise)?;
         if !(self.gain > 0.0 && self.gain < 2.0) {
             return Err(Error::InvalidParameter { name: "gain", value: self.gain, allowed: "0 < λ < 2" });
         }
@@ -195,13 +189,7 @@ impl TriangleConfig {
         finite("q0 pan", self.initial_joints[0])?;
         finite("q0 tilt", self.initial_joints[1])?;
         positive("rate limit", self.rate_limit)?;
-        if !(self.image_noise.is_finite() && self.image_noise >= 0.0) {
-            return Err(Error::InvalidParameter {
-                name: "image noise",
-                value: self.image_noise,
-                allowed: "a finite number >= 0",
-            });
-        }
+        non_negative("image noise", self.image_noise)?;
         positive("field of view", self.field_of_view)?;
         if let Some(a) = &self.active_depth {
             finite("active depth offset", a.offset)?;
