@@ -125,17 +125,23 @@ impl Pyramid {
         level.width = w;
         level.height = h;
         level.image.resize(w * h, 0.0);
-        self.scratch.resize(w * h, 0.0);
+        // The horizontal pass goes into a ring of RING rows (cache-resident at any width)
+        // rather than a full-size scratch image, so each source row is read once and only
+        // the output is written to memory; the vertical pass then takes its 7 rows from it.
+        const RING: usize = 8;
+        let r = GAUSS_1.len() / 2;
+        self.scratch.resize(RING * w, 0.0);
         self.row_in.resize(w, 0.0);
-        // Rows first: horizontal pass row by row into the scratch image...
+        let mut filtered = 0; // source rows filtered so far
         for v in 0..h {
-            image.row_f32(v, &mut self.row_in);
-            filter_row(&self.row_in, &mut self.scratch[v * w..(v + 1) * w], &GAUSS_1);
-        }
-        // ...then the vertical pass, which also streams rows (weighted sums of 7 rows).
-        for v in 0..h {
+            while filtered < (v + r + 1).min(h) {
+                image.row_f32(filtered, &mut self.row_in);
+                let slot = filtered % RING;
+                filter_row(&self.row_in, &mut self.scratch[slot * w..(slot + 1) * w], &GAUSS_1);
+                filtered += 1;
+            }
             let out = &mut level.image[v * w..(v + 1) * w];
-            filter_column_into(&self.scratch, w, h, v, &GAUSS_1, out);
+            filter_column_ring(&self.scratch, w, h, v, RING, &GAUSS_1, out);
         }
     }
 
@@ -217,6 +223,34 @@ fn filter_column_into<const K: usize>(
 
 /// Level `l + 1` from level `l`: 5-tap filter and even-pixel subsampling. Vertical first,
 /// on the even rows only (streaming rows), then horizontal at the even columns only.
+/// Row `v` of the vertical filter `k` over the rows of a ring buffer (source row `j` in
+/// slot `j % ring`, borders replicated): the same sums, in the same order, as
+/// [`filter_column_into`] over the whole image.
+fn filter_column_ring<const K: usize>(
+    ring_rows: &[f32],
+    w: usize,
+    h: usize,
+    v: usize,
+    ring: usize,
+    k: &[f32; K],
+    out: &mut [f32],
+) {
+    let r = K / 2;
+    let row = |j: isize| {
+        let slot = (v as isize + j).clamp(0, h as isize - 1) as usize % ring;
+        &ring_rows[slot * w..(slot + 1) * w]
+    };
+    for (o, &c) in out.iter_mut().zip(row(0)) {
+        *o = k[r] * c;
+    }
+    for d in 1..=r {
+        let (lo, hi) = (row(-(d as isize)), row(d as isize));
+        for ((o, &a), &b) in out.iter_mut().zip(lo).zip(hi) {
+            *o += k[r + d] * (a + b);
+        }
+    }
+}
+
 fn reduce(lower: &Level, upper: &mut Level, row: &mut Vec<f32>) {
     let (w, h) = (lower.width, lower.height);
     let (w2, h2) = (w.div_ceil(2), h.div_ceil(2));
