@@ -288,7 +288,7 @@ fn bench_names_are_stable_and_json_has_its_shape() {
         }
     }
     for name in &expected {
-        assert!(names.lines().any(|l| l.starts_with(name.as_str())), "bench {name} is listed:\n{names}");
+        assert!(names.lines().any(|l| l == name), "bench {name} is listed:\n{names}");
     }
     let out = vservo(&["bench", "--filter", "loop/visp-four-points", "--json", "--seconds", "0.05"]);
     assert!(out.status.success(), "{}", stderr(&out));
@@ -334,4 +334,11 @@ fn a_texture_file_in_a_scenario_is_used() {
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(dir.join("out/rail-file/summary.json").is_file());
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_zero_focal_length_in_a_scenario_is_refused() {
+    let text = builtin_text("rail");
+    let bad = with_value(&text, "focal_px", "0.0 # no lens");
+    assert_refused("zero-focal.toml", &bad, &["camera.focal_px", "allowed"]);
 }

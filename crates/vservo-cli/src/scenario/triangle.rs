@@ -508,11 +508,11 @@ fn write_figures(dir: &Path, conditions: &[ConditionRuns], quick: bool) -> CliRe
     Ok(figures)
 }
 
-/// `vservo bench` cases: `loop/triangle/run` times one whole 600-sample run of
+/// `vservo bench` cases: `loop/triangle` times one whole 600-sample run of
 /// distance_motion (estimator + control law + head), single-threaded.
 pub fn bench_cases() -> Vec<BenchCase> {
     let config = TriangleConfig::paper();
-    vec![BenchCase::new("loop/triangle/run", move || {
+    vec![BenchCase::new("loop/triangle", move || {
         let r = config.run(Condition::DistanceMotion, 1).expect("the paper's configuration is valid");
         std::hint::black_box(r.samples.len());
     })]
