@@ -8,11 +8,9 @@
 //!
 //! Instructions per pixel = the collected `Ir` / (frames × width × height).
 
-use std::sync::Arc;
-
 use nalgebra::{Isometry3, Vector3};
 use vservo::camera::CameraIntrinsics;
-use vservo::render::{Patch, RenderSettings, Renderer, Scene, Texture};
+use vservo::render::{RenderSettings, Renderer};
 
 fn main() {
     let args: Vec<u32> = std::env::args().skip(1).map(|a| a.parse().expect("integer argument")).collect();
@@ -20,12 +18,7 @@ fn main() {
         [w, h, n] => (w, h, n),
         _ => (256, 256, 10),
     };
-    let background = Arc::new(Texture::noise(1, 256, 2.0, 40.0).unwrap());
-    let target = Arc::new(Texture::noise(2, 128, 1.5, 50.0).unwrap());
-    let mut scene = Scene::new();
-    scene.push(Patch::infinite_plane(background, 1.0, 1.0, Isometry3::translation(0.0, 0.0, 2.0)).unwrap());
-    let w_m_t = Isometry3::new(Vector3::new(0.05, -0.02, 1.0), Vector3::new(0.5, 0.2, 0.1));
-    scene.push(Patch::rectangle(target, 0.3, 0.3, w_m_t).unwrap());
+    let scene = vservo::render::benchmark_scene().unwrap();
     let focal = if w == 256 { 300.0 } else { 600.0 };
     let cam = CameraIntrinsics::centred(focal, w, h).unwrap();
     let mut renderer =

@@ -1,13 +1,12 @@
 //! `vservo render`: the image a camera at a given pose takes of a scene file.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 use clap::Args;
 use nalgebra::{Isometry3, Vector3};
 use vservo::camera::CameraIntrinsics;
 use vservo::pose::pose_from_translation_theta_u;
-use vservo::render::{Patch, RenderSettings, Renderer, Scene, Texture};
+use vservo::render::{RenderSettings, Renderer};
 
 use crate::cmd::bench::BenchCase;
 use crate::error::{CliError, CliResult};
@@ -135,27 +134,12 @@ fn write_u16(path: &Path, w: usize, h: usize, data: Vec<u16>) -> CliResult<()> {
     buf.save(path).map_err(|e| CliError::Run(format!("{}: {e}", path.display())))
 }
 
-/// The scene of the benchmarks: a textured background plane at 2 m and a 0.3 m target
-/// rectangle at 1 m, tilted.
-fn bench_scene() -> Scene {
-    let background = Arc::new(Texture::noise(1, 256, 2.0, 40.0).expect("valid noise texture"));
-    let target = Arc::new(Texture::noise(2, 128, 1.5, 50.0).expect("valid noise texture"));
-    let mut scene = Scene::new();
-    scene.push(
-        Patch::infinite_plane(background, 1.0, 1.0, Isometry3::translation(0.0, 0.0, 2.0))
-            .expect("valid patch"),
-    );
-    let w_m_t = Isometry3::new(Vector3::new(0.05, -0.02, 1.0), Vector3::new(0.5, 0.2, 0.1));
-    scene.push(Patch::rectangle(target, 0.3, 0.3, w_m_t).expect("valid patch"));
-    scene
-}
-
 /// `render/256x256` and `render/640x480`: one frame of the two-patch scene, no noise.
 pub fn bench_cases() -> Vec<BenchCase> {
     [(256u32, 256u32, 300.0), (640, 480, 600.0)]
         .into_iter()
         .map(|(w, h, focal)| {
-            let scene = bench_scene();
+            let scene = vservo::render::benchmark_scene().expect("the benchmark scene is valid");
             let cam = CameraIntrinsics::centred(focal, w, h).expect("valid camera");
             let mut renderer =
                 Renderer::new(cam, RenderSettings { background: 128.0, ..RenderSettings::default() })

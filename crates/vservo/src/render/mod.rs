@@ -15,5 +15,5 @@ pub mod scene;
 pub mod texture;
 
 pub use renderer::{FrameInfo, RenderSettings, Renderer, TextureFilter};
-pub use scene::{Extent, Patch, Scene};
+pub use scene::{benchmark_scene, Extent, Patch, Scene};
 pub use texture::{Addressing, Texture};

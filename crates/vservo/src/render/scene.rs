@@ -234,3 +234,18 @@ pub(crate) fn check_pose(name: &'static str, m: &Isometry3<f64>) -> Result<()> {
         Err(Error::InvalidParameter { name, value: f64::NAN, allowed: "a pose with finite components" })
     }
 }
+
+/// The benchmark scene, the image-based scenarios' typical one: a textured background plane
+/// 2 m ahead (procedural noise repeated every metre) and a 0.3 m textured target rectangle
+/// 1 m ahead, tilted. Shared by the criterion bench, `vservo bench` and the instruction-count
+/// example, so they all time the same work.
+pub fn benchmark_scene() -> Result<Scene> {
+    let background = Arc::new(Texture::noise(1, 256, 2.0, 40.0)?);
+    let target = Arc::new(Texture::noise(2, 128, 1.5, 50.0)?);
+    let mut scene = Scene::new();
+    scene.push(Patch::infinite_plane(background, 1.0, 1.0, Isometry3::translation(0.0, 0.0, 2.0))?);
+    let w_m_t =
+        Isometry3::new(nalgebra::Vector3::new(0.05, -0.02, 1.0), nalgebra::Vector3::new(0.5, 0.2, 0.1));
+    scene.push(Patch::rectangle(target, 0.3, 0.3, w_m_t)?);
+    Ok(scene)
+}
