@@ -33,6 +33,7 @@ struct EstimatorFile {
     max_relative_range_sigma: f64,
     max_motion_sigma: f64,
     hold_unobservable_depth: bool,
+    relinearize_run: bool,
 }
 
 #[derive(Debug, Deserialize)]
@@ -159,6 +160,7 @@ fn config_from(
     c.estimator.max_relative_range_sigma = e.max_relative_range_sigma;
     c.estimator.max_motion_sigma = e.max_motion_sigma;
     c.estimator.hold_unobservable_depth = e.hold_unobservable_depth;
+    c.estimator.relinearize_run = e.relinearize_run;
     c.validate().map_err(|err| CliError::input(source, err))?;
     Ok((c, active))
 }

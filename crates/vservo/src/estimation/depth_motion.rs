@@ -15,6 +15,10 @@
 //! 4. the **position filter** (`P⁻ = P + ΔP̂`, `Σ⁻ = Σ + Σ_ΔP + Q_P`) is updated by the bearing
 //!    (the two directions across the ray, always well measured) and, only when the window
 //!    makes it observable, by the distance along the ray `C + z̃ u`;
+//!    With the bearing filter (the default structure), the filter instead measures each image
+//!    point directly, and every frame its estimate is re-linearized over all the frames since
+//!    the last manoeuvre (a batch maximum a posteriori, one Gauss-Newton step), which removes
+//!    the drift of the extended filter along the weakly observable scale;
 //! 5. outputs: the depth `Z = z_cᵀ (P̂ - C)` with its standard deviation and a
 //!    [`DepthQuality`], and the image motion `dp̂/dt` with its covariance, fusing the 3-D
 //!    prediction with the image-space measurement `Δp - Lq Δq` (which needs no 3-D estimate).
@@ -358,6 +362,14 @@ pub struct DepthMotionConfig {
     /// windows share `W - 1` frames, so each frame's information would otherwise be counted
     /// `W` times and the filters would be `W` times too confident.
     pub overlap_inflation: bool,
+    /// Each frame, re-linearize every frame since the last manoeuvre at the current estimate
+    /// (a Gauss-Newton step on the batch maximum a posteriori over the run, the object's
+    /// velocity jitter as a random walk, the filter's knowledge from before the manoeuvre as
+    /// the prior) and, when that fixes the depth to `max_relative_range_sigma`, replace the
+    /// bearing filter's state and covariance by it. The extended filter alone drifts along
+    /// the weakly observable scaling about the tilt-axis point under image noise (see
+    /// `DepthMotionEstimator::run_map_estimate`). (Structure `BearingFilter` only.)
+    pub relinearize_run: bool,
 }
 
 impl DepthMotionConfig {
@@ -433,7 +445,13 @@ pub struct DepthMotionEstimator {
     joint_filter: Option<LinearKalmanFilter<6, 6>>,
     /// Optical centres of the frames since the bearing filter started or its manoeuvre gate
     /// last fired (oldest first): the frames over which the motion is one constant `ΔP`.
-    since_manoeuvre: VecDeque<Point3<f64>>,
+    since_manoeuvre: VecDeque<BearingObservation>,
+    /// Frames since the run began (not capped: the age of `run_prior`'s frame is this - 1).
+    run_frames: usize,
+    /// What the filter knew at the first frame of the run, before that frame's update, from
+    /// the frames before the manoeuvre: `(x, Σ)` of `(P, ΔP)` at that frame. `None` for the
+    /// first run (the window that started the filter holds its frames).
+    run_prior: Option<(Vector6<f64>, Matrix6<f64>)>,
     /// Variance of the depth given the geometry of those frames alone (see
     /// [`DepthMotionEstimator::parallax_depth_variance`]).
     parallax_depth_variance: Option<f64>,
@@ -451,6 +469,11 @@ const IMAGE_SIGMA_FLOOR: f64 = 1e-4;
 /// by the object's random-walk drift `√a σ_v` and adds little.
 const MAX_SINCE_MANOEUVRE: usize = 400;
 
+/// Gauss-Newton iterations of [`DepthMotionEstimator::run_map_estimate`] a frame: it starts
+/// from the filter's estimate, which is the last frame's solution updated by one frame, so
+/// one step reaches the minimum (measured: two change the 100-seed medians by < 5%).
+const RUN_GAUSS_NEWTON_ITERATIONS: usize = 1;
+
 impl DepthMotionEstimator {
     /// An estimator; refuses an invalid configuration.
     pub fn new(config: DepthMotionConfig) -> Result<Self> {
@@ -463,6 +486,8 @@ impl DepthMotionEstimator {
             image_filter: None,
             joint_filter: None,
             since_manoeuvre: VecDeque::new(),
+            run_frames: 0,
+            run_prior: None,
             parallax_depth_variance: None,
             previous: None,
             last: None,
@@ -516,12 +541,7 @@ impl DepthMotionEstimator {
     /// scaling), but never legitimately smaller than what this parallax gives, apart from
     /// the position information carried across the corner, which this bound ignores: it is
     /// conservative there.
-    fn parallax_depth_variance(
-        &self,
-        x: &Vector6<f64>,
-        z_c: &Vector3<f64>,
-        centre: &Point3<f64>,
-    ) -> Option<f64> {
+    fn parallax_covariance(&self, x: &Vector6<f64>, centre: &Point3<f64>) -> Option<Matrix6<f64>> {
         let n = self.since_manoeuvre.len();
         if n < 3 {
             return None;
@@ -532,9 +552,9 @@ impl DepthMotionEstimator {
             .since_manoeuvre
             .iter()
             .enumerate()
-            .filter_map(|(k, c)| {
-                let d = pos - (n - 1 - k) as f64 * dp - c.coords;
-                (d.norm() > 0.0).then(|| BearingObservation { centre: *c, bearing: d.normalize() })
+            .filter_map(|(k, o)| {
+                let d = pos - (n - 1 - k) as f64 * dp - o.centre.coords;
+                (d.norm() > 0.0).then(|| BearingObservation { centre: o.centre, bearing: d.normalize() })
             })
             .collect();
         if obs.len() != n {
@@ -542,8 +562,169 @@ impl DepthMotionEstimator {
         }
         let sigmas: Vec<f64> = (0..n).map(|k| self.ray_sigma(range, n - 1 - k)).collect();
         let s = bearing_window_least_squares(&obs, &sigmas).ok()?;
-        let cpp: Matrix3<f64> = s.covariance.fixed_view::<3, 3>(0, 0).into_owned();
-        Some((z_c.transpose() * cpp * z_c)[(0, 0)])
+        Some(s.covariance)
+    }
+
+    /// The maximum a posteriori `(P, ΔP)` over the frames since the last manoeuvre, by
+    /// Gauss-Newton from `x`, with its covariance; `None` when those frames (and the run's
+    /// prior) do not fix the depth to `max_relative_range_sigma`, or the solve fails.
+    ///
+    /// For the frame of age `a` with measured unit bearing `u_a` from the optical centre
+    /// `C_a`, the object is at `P - a ΔP`, seen in the direction `w_a = d_a / ‖d_a‖`,
+    /// `d_a = P - a ΔP - C_a`; the residual is the angle between `w_a` and `u_a`, its two
+    /// components `E_a w_a` on the unit vectors `E_a` across `u_a`, with the standard
+    /// deviation `σ_a = ray_sigma(‖d_a‖, a) / ‖d_a‖` (image noise, and the object's
+    /// random-walk drift off the constant-velocity line). With the prior `N(x₀, Σ₀)` on the
+    /// run's first frame (age `a₀`), i.e. on `A x`, `A = [I  -a₀ I; 0  I]`, the cost is
+    ///
+    /// ```text
+    /// J(x) = Σ_a ‖E_a w_a(x)‖² / σ_a²  +  (A x - x₀)ᵀ Σ₀⁻¹ (A x - x₀)
+    /// ```
+    ///
+    /// and each Gauss-Newton step solves `N δ = g`, with `N = Σ_a J_aᵀ J_a / σ_a² + Aᵀ Σ₀⁻¹ A`,
+    /// `J_a = E_a (I - w_a w_aᵀ) / ‖d_a‖ [I  -a I]`; the covariance is `N⁻¹`.
+    ///
+    /// Why: the extended filter linearizes each frame once, at the estimate of that time;
+    /// along the scaling about the tilt-axis point (SPEC section 4) the information per
+    /// frame is tiny, of the order of the linearization errors, which then accumulate into
+    /// a bias its covariance does not know (the well-known drift of Cartesian bearing-only
+    /// filters). Re-linearizing every frame of the run at the current estimate removes that
+    /// accumulation: the estimate becomes the batch one, whose covariance is the parallax's.
+    /// The angle residual, not the pseudo-linear `E_a d_a` (a length), keeps the noisy
+    /// bearing out of the weights (no errors-in-variables bias).
+    fn run_map_estimate(&self, x: &Vector6<f64>, z_c: &Vector3<f64>) -> Option<(Vector6<f64>, Matrix6<f64>)> {
+        let n = self.since_manoeuvre.len();
+        if n < 3 {
+            return None;
+        }
+        let prior = self.run_prior.as_ref().and_then(|(x0, c0)| {
+            let a0 = (self.run_frames - 1) as f64;
+            let mut a = Matrix6::identity();
+            a.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-a0 * Matrix3::identity()));
+            // The prior is on the object's actual position then, `P - a₀ ΔP - w_a₀`: its
+            // walk since is added to the position block (marginally).
+            let mut c0 = *c0;
+            let walk = Matrix3::identity() * (a0 * self.config.motion_jitter_sigma.powi(2));
+            let block = c0.fixed_view::<3, 3>(0, 0) + walk;
+            c0.fixed_view_mut::<3, 3>(0, 0).copy_from(&block);
+            let info = symmetrize(c0).try_inverse()?;
+            Some((a, info, *x0))
+        });
+        let mut x = *x;
+        let (mut cost, mut normal, mut grad) = self.run_normal_equations(&x, prior.as_ref())?;
+        let mut accepted = false;
+        for _ in 0..RUN_GAUSS_NEWTON_ITERATIONS {
+            let (step, _) = floored_solve(&normal, &grad)?;
+            let x_new = x + step;
+            if !x_new.iter().all(|v| v.is_finite()) {
+                break;
+            }
+            // Gauss-Newton is trusted only while it lowers the cost: far from the minimum
+            // (just after a corner) its step can overshoot along the weak scaling.
+            match self.run_normal_equations(&x_new, prior.as_ref()) {
+                Some((c, n2, g2)) if c < cost => {
+                    (x, cost, normal, grad) = (x_new, c, n2, g2);
+                    accepted = true;
+                }
+                _ => break,
+            }
+        }
+        if !accepted {
+            // Not even one step helped: keep the filter's own estimate.
+            return None;
+        }
+        let (_, cov) = floored_solve(&normal, &grad)?;
+        // The depth must be fixed by the run, else the estimate along the scaling is noise.
+        let newest = self.since_manoeuvre[n - 1].centre;
+        let z = z_c.dot(&(Point3::from(x.fixed_rows::<3>(0).into_owned()) - newest)).abs();
+        let cpp: Matrix3<f64> = cov.fixed_view::<3, 3>(0, 0).into_owned();
+        let depth_sigma = (z_c.transpose() * cpp * z_c)[(0, 0)].max(0.0).sqrt();
+        // (A NaN sigma fails the test too.)
+        (depth_sigma <= self.config.max_relative_range_sigma * z).then(|| (x, symmetrize(cov)))
+    }
+
+    /// The cost `J(x)`, normal matrix `N` and the right-hand side `-∇J/2` of
+    /// [`Self::run_map_estimate`] at `x`, the object's random walk marginalized out.
+    ///
+    /// The object of age `a` is at `P - a ΔP - w_a`: `w_a = Σ_{j ≤ a} n_j` is the walk of its
+    /// velocity jitter back from now (`w_0 = 0`, increments `n_j ~ N(0, σ_v² I)`), common
+    /// to all the older frames, not an independent error a frame (treating it so would
+    /// count the same drift once per frame and make the batch overconfident). The
+    /// linearized problem over `(δx, w_1 … w_m)` has a block-tridiagonal information in
+    /// `w`; eliminating `w_m` (oldest) to `w_1` in turn, each a 3×3 Schur complement,
+    /// leaves the exact normal equations for `δx`, and the reduced cost, in `O(n)`.
+    #[allow(clippy::type_complexity)]
+    fn run_normal_equations(
+        &self,
+        x: &Vector6<f64>,
+        prior: Option<&(Matrix6<f64>, Matrix6<f64>, Vector6<f64>)>,
+    ) -> Option<(f64, Matrix6<f64>, Vector6<f64>)> {
+        let n = self.since_manoeuvre.len();
+        let s_img = self.image_sigma();
+        let iw = 1.0 / (s_img * s_img);
+        let sv2 = self.config.motion_jitter_sigma.powi(2);
+        // A walk too small to matter (or none) is left out: its information 1/σ_v² would
+        // only be round-off.
+        let walk = sv2 > 1e-30;
+        let mut normal = Matrix6::zeros();
+        // b: the linear term, cost = c + 2 bᵀ z + zᵀ Λ z.
+        let mut b_x = Vector6::zeros();
+        let mut cost = 0.0;
+        // The running eliminated block of the next (younger) w: diagonal, coupling to x, rhs.
+        let mut d_next = Matrix3::zeros();
+        let mut c_next = SMatrix::<f64, 3, 6>::zeros();
+        let mut b_next = Vector3::zeros();
+        let (pos, dp) = (x.fixed_rows::<3>(0).into_owned(), x.fixed_rows::<3>(3).into_owned());
+        for (k, o) in self.since_manoeuvre.iter().enumerate() {
+            let age = n - 1 - k;
+            let d = pos - age as f64 * dp - o.centre.coords;
+            let dist = d.norm();
+            if dist.is_nan() || dist <= 0.0 {
+                return None;
+            }
+            let w = d / dist;
+            let u = o.bearing;
+            // Behind the centre: the angle residual would be small for the wrong side.
+            if w.dot(&u) <= 0.0 {
+                return None;
+            }
+            let helper = if u.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+            let e1 = u.cross(&helper).normalize();
+            let e2 = u.cross(&e1);
+            let e = SMatrix::<f64, 2, 3>::from_rows(&[e1.transpose(), e2.transpose()]);
+            let r = e * w;
+            let j_p = e * (Matrix3::identity() - w * w.transpose()) / dist;
+            let mut j = SMatrix::<f64, 2, 6>::zeros();
+            j.fixed_view_mut::<2, 3>(0, 0).copy_from(&j_p);
+            j.fixed_view_mut::<2, 3>(0, 3).copy_from(&(-(age as f64) * j_p));
+            normal += j.transpose() * j * iw;
+            b_x += j.transpose() * r * iw;
+            cost += r.norm_squared() * iw;
+            if walk && age >= 1 {
+                // This frame's w_a: ∂r/∂w_a = -J_P. Its walk prior: the increments to the
+                // neighbours (one only for the oldest, whose older side is not in the run).
+                let k_w = -j_p;
+                let links = if k == 0 { 1.0 } else { 2.0 };
+                let d_a = d_next + k_w.transpose() * k_w * iw + Matrix3::identity() * (links / sv2);
+                let c_a = c_next + k_w.transpose() * j * iw;
+                let b_a = b_next + k_w.transpose() * r * iw;
+                let d_inv = symmetrize(d_a).try_inverse()?;
+                normal -= c_a.transpose() * d_inv * c_a;
+                b_x -= c_a.transpose() * d_inv * b_a;
+                cost -= (b_a.transpose() * d_inv * b_a)[(0, 0)];
+                // The link -I/σ_v² to the younger w_{a-1} passes the rest on.
+                d_next = -d_inv / (sv2 * sv2);
+                c_next = d_inv * c_a / sv2;
+                b_next = d_inv * b_a / sv2;
+            }
+        }
+        if let Some((a, info, x0)) = prior {
+            let dx = a * x - x0;
+            normal += a.transpose() * info * a;
+            b_x += a.transpose() * info * dx;
+            cost += (dx.transpose() * info * dx)[(0, 0)];
+        }
+        Some((cost, symmetrize(normal), -b_x))
     }
 
     /// The direction of `(P, ΔP)` the window cannot see, if the window's frames do not fix
@@ -721,6 +902,8 @@ impl DepthMotionEstimator {
                     // window, reporting the prior meanwhile.
                     self.joint_filter = None;
                     self.since_manoeuvre.clear();
+                    self.run_frames = 0;
+                    self.run_prior = None;
                     self.parallax_depth_variance = None;
                     return Ok((false, None));
                 }
@@ -740,10 +923,14 @@ impl DepthMotionEstimator {
                 let j = SMatrix::<f64, 6, 3>::from_fn(|r, c| if r % 3 == c { 1.0 } else { 0.0 });
                 let p = f.covariance() + j * j.transpose() * self.config.motion_jump_sigma.powi(2);
                 f.set_covariance(p);
-                // The old frames no longer constrain the new motion, nor the scale.
+                // The old frames no longer constrain the new motion, nor the scale; what
+                // they said is carried by the filter's prediction, the new run's prior.
                 self.since_manoeuvre.clear();
+                self.run_frames = 0;
+                self.run_prior = Some((*f.state(), *f.covariance()));
             }
-            self.since_manoeuvre.push_back(obs.centre);
+            self.since_manoeuvre.push_back(*obs);
+            self.run_frames += 1;
             while self.since_manoeuvre.len() > MAX_SINCE_MANOEUVRE {
                 self.since_manoeuvre.pop_front();
             }
@@ -835,16 +1022,31 @@ impl DepthMotionEstimator {
                         Matrix6::identity(),
                         Matrix6::identity(),
                     )?);
-                    self.since_manoeuvre = self.window.iter().map(|o| o.centre).collect();
+                    self.since_manoeuvre = self.window.iter().copied().collect();
+                    self.run_frames = self.since_manoeuvre.len();
+                    self.run_prior = None;
                     measured = true;
                 }
             }
         }
         let z_c = b_m_c.rotation * Vector3::z();
-        self.parallax_depth_variance = self
-            .joint_filter
-            .as_ref()
-            .map(|f| self.parallax_depth_variance(f.state(), &z_c, &obs.centre).unwrap_or(f64::INFINITY));
+        if self.config.relinearize_run {
+            if let Some(x) = self.joint_filter.as_ref().map(|f| *f.state()) {
+                if let Some((x_map, c_map)) = self.run_map_estimate(&x, &z_c) {
+                    if let Some(f) = self.joint_filter.as_mut() {
+                        f.set_state(x_map);
+                        f.set_covariance(c_map);
+                    }
+                }
+            }
+        }
+        let parallax = self.joint_filter.as_ref().map(|f| self.parallax_covariance(f.state(), &obs.centre));
+        self.parallax_depth_variance = parallax.map(|c| {
+            c.map_or(f64::INFINITY, |c| {
+                let cpp: Matrix3<f64> = c.fixed_view::<3, 3>(0, 0).into_owned();
+                (z_c.transpose() * cpp * z_c)[(0, 0)]
+            })
+        });
         Ok((measured, self.joint_filter.as_ref().map(|f| (*f.state(), *f.covariance()))))
     }
 
@@ -1016,6 +1218,25 @@ fn fuse(
 
 fn symmetrize<const N: usize>(m: SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
     (m + m.transpose()) * 0.5
+}
+
+/// `N⁻¹ g` and `N⁻¹` for a symmetric `N`, its eigenvalues floored at `1e-14 λ_max` (the
+/// floor of [`bearing_window_least_squares`]); `None` for a zero or non-finite `N`.
+fn floored_solve(normal: &Matrix6<f64>, g: &Vector6<f64>) -> Option<(Vector6<f64>, Matrix6<f64>)> {
+    let eig = SymmetricEigen::new(symmetrize(*normal));
+    let lmax = eig.eigenvalues.max();
+    if !(lmax.is_finite() && lmax > 0.0) {
+        return None;
+    }
+    let mut x = Vector6::zeros();
+    let mut inv = Matrix6::zeros();
+    for i in 0..6 {
+        let v = eig.eigenvectors.column(i);
+        let l = eig.eigenvalues[i].max(1e-14 * lmax);
+        x += v * (v.dot(g) / l);
+        inv += v * v.transpose() / l;
+    }
+    Some((x, inv))
 }
 
 fn symmetric_max_eigenvalue(m: &Matrix3<f64>) -> f64 {
@@ -1195,6 +1416,98 @@ mod tests {
         assert!((0.6..1.6).contains(&mean), "mean normalized squared error {mean}");
     }
 
+    /// The O(n) elimination of the object's random walk gives the normal equations and cost
+    /// of the dense generalized least squares: residual covariance `s² I + G K Gᵀ`, with
+    /// `K_ab = min(a, b) σ_v² I` and `G = ∂r/∂w` (here by finite differences, as is `J`).
+    #[test]
+    fn random_walk_elimination_matches_the_dense_generalized_least_squares() {
+        use nalgebra::{DMatrix, DVector};
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let noise = Normal::new(0.0, 1.0).unwrap();
+        let config = DepthMotionConfig { image_sigma: 2e-3, motion_jitter_sigma: 3e-3, ..test_config() };
+        let mut est = DepthMotionEstimator::new(config).unwrap();
+        let n = 7;
+        let frames: Vec<BearingObservation> = (0..n)
+            .map(|k| {
+                let t = 0.2 * k as f64;
+                let c = Point3::new(2.0 * t.cos(), 2.0 * t.sin(), 10.0);
+                let object = Point3::new(12.0 + 0.05 * noise.sample(&mut rng), -5.0 + 0.1 * k as f64, 8.0);
+                ray(c, object + Vector3::new(0.0, 0.03 * noise.sample(&mut rng), 0.0))
+            })
+            .collect();
+        est.since_manoeuvre = frames.iter().copied().collect();
+        let mut x = Vector6::zeros();
+        x.fixed_rows_mut::<3>(0).copy_from(&Vector3::new(12.3, -4.2, 8.1));
+        x.fixed_rows_mut::<3>(3).copy_from(&Vector3::new(0.01, 0.12, -0.01));
+        let (cost, normal, rhs) = est.run_normal_equations(&x, None).unwrap();
+
+        // The residual of frame k (age a) in any orthonormal basis across its bearing.
+        let residual = |k: usize, x: &Vector6<f64>, w: &Vector3<f64>| -> Vector2<f64> {
+            let a = (n - 1 - k) as f64;
+            let d = x.fixed_rows::<3>(0) - a * x.fixed_rows::<3>(3) - w - frames[k].centre.coords;
+            let u = frames[k].bearing;
+            let e1 = u.cross(&Vector3::new(0.3, -0.5, 0.8)).normalize();
+            let e2 = u.cross(&e1);
+            let wv = d.normalize();
+            Vector2::new(e1.dot(&wv), e2.dot(&wv))
+        };
+        let m = n - 1; // w_1 … w_m (ages), w_0 = 0
+        let (mut r, mut j, mut g) =
+            (DVector::zeros(2 * n), DMatrix::zeros(2 * n, 6), DMatrix::zeros(2 * n, 3 * m));
+        let h = 1e-7;
+        for k in 0..n {
+            let age = n - 1 - k;
+            let r0 = residual(k, &x, &Vector3::zeros());
+            r.rows_mut(2 * k, 2).copy_from(&r0);
+            for i in 0..6 {
+                let mut xp = x;
+                xp[i] += h;
+                j.view_mut((2 * k, i), (2, 1)).copy_from(&((residual(k, &xp, &Vector3::zeros()) - r0) / h));
+            }
+            if age >= 1 {
+                for i in 0..3 {
+                    let mut w = Vector3::zeros();
+                    w[i] = h;
+                    g.view_mut((2 * k, 3 * (age - 1) + i), (2, 1))
+                        .copy_from(&((residual(k, &x, &w) - r0) / h));
+                }
+            }
+        }
+        let sv2 = config.motion_jitter_sigma.powi(2);
+        let k_walk = DMatrix::from_fn(3 * m, 3 * m, |p, q| {
+            if p % 3 == q % 3 {
+                (p / 3 + 1).min(q / 3 + 1) as f64 * sv2
+            } else {
+                0.0
+            }
+        });
+        let s2 = config.image_sigma.powi(2);
+        let cov = DMatrix::identity(2 * n, 2 * n) * s2 + &g * k_walk * g.transpose();
+        let info = cov.try_inverse().unwrap();
+        let dense_normal = j.transpose() * &info * &j;
+        let dense_rhs = -(j.transpose() * &info * &r);
+        let dense_cost = (r.transpose() * &info * &r)[(0, 0)];
+        assert!((cost - dense_cost).abs() <= 1e-5 * dense_cost, "cost {cost} vs {dense_cost}");
+        for p in 0..6 {
+            assert!((rhs[p] - dense_rhs[p]).abs() <= 1e-4 * dense_rhs.amax(), "rhs {rhs} vs {dense_rhs}");
+            for q in 0..6 {
+                let scale = dense_normal.amax();
+                assert!(
+                    (normal[(p, q)] - dense_normal[(p, q)]).abs() <= 1e-5 * scale,
+                    "normal ({p},{q}) {} vs {}",
+                    normal[(p, q)],
+                    dense_normal[(p, q)]
+                );
+            }
+        }
+        // And the walk matters here: the same frames counted as independent give more
+        // information than the truth.
+        let independent = j.transpose() * &j / s2;
+        assert!((independent - dense_normal).amax() > 0.01 * normal.amax());
+    }
+
     #[test]
     fn refuses_bad_windows() {
         let o = ray(Point3::origin(), Point3::new(1.0, 0.0, 0.0));
@@ -1225,6 +1538,7 @@ mod tests {
             overlap_inflation: true,
             structure: EstimatorStructure::BearingFilter,
             hold_unobservable_depth: true,
+            relinearize_run: true,
         }
     }
 }

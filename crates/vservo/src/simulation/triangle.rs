@@ -160,6 +160,7 @@ impl TriangleConfig {
                 // depth error after the corners grows (median 0.31 -> 0.57) and without
                 // noise seed 3's `none` falls to 0.86 coverage: not on by default yet.
                 hold_unobservable_depth: false,
+                relinearize_run: true,
             },
             active_depth: None,
         }
@@ -565,12 +566,12 @@ mod tests {
     }
 
     /// 100 seeds with image noise 0.002: nothing lost, distance_motion's median MSE within
-    /// 1.5x of the oracle's, and the depth honest (pooled over the seeds, after sample 100,
-    /// the true depth within two reported sigmas in at least 90% of the samples) in the
-    /// conditions whose control keeps the object near the axis: distance, distance_motion
-    /// and the oracle. Not in `none` (measured 0.82): its constant `ẑ = 1` leaves the object
-    /// well off the axis, so the parallax bound on the sigma is small, and the bearing filter
-    /// is biased there by more than that (see the estimator's notes).
+    /// 1.5x of the oracle's, and the depth honest in every condition (pooled over the seeds,
+    /// after sample 100, the true depth within two reported sigmas in at least 90% of the
+    /// samples), `none` included, whose constant `ẑ = 1` leaves the object 0.1-0.2 off the
+    /// axis: there the depth is observable, and the estimate must follow it, not just widen
+    /// its sigma. So the median relative depth error must also stay under 0.2 (the extended
+    /// filter alone, without the run re-linearization, measured 0.30-0.38).
     #[test]
     fn noisy_images_over_100_seeds() {
         let runs = batch(0.002, 1..101);
@@ -579,14 +580,18 @@ mod tests {
         }
         let med = |i: usize| median(&runs.iter().map(|r| r[i].mse()).collect::<Vec<_>>());
         assert!(med(2) <= 1.5 * med(3), "distance_motion {} vs oracle {}", med(2), med(3));
-        for i in 1..4 {
+        for i in 0..4 {
             let (mut inside, mut n) = (0usize, 0usize);
             for s in runs.iter().flat_map(|r| r[i].samples.iter().skip(100)) {
                 n += 1;
                 inside += usize::from((s.depth_estimate - s.depth_true).abs() <= 2.0 * s.depth_sigma);
             }
             let share = inside as f64 / n as f64;
-            assert!(share >= 0.9, "{}: within 2σ {share}", runs[0][i].condition.name());
+            let name = runs[0][i].condition.name();
+            assert!(share >= 0.9, "{name}: within 2σ {share}");
+            let errors: Vec<f64> = runs.iter().flat_map(|r| r[i].depth_relative_errors(100)).collect();
+            let error = median(&errors);
+            assert!(error < 0.2, "{name}: median relative depth error {error}");
         }
     }
 
