@@ -459,6 +459,19 @@ pub struct DepthMotionEstimator {
     last: Option<DepthMotionEstimate>,
 }
 
+/// What [`DepthMotionEstimator::run_normal_equations`] gives at one estimate.
+struct RunNormalEquations {
+    /// The reduced cost `J(x)`.
+    cost: f64,
+    /// The normal matrix `N`.
+    normal: Matrix6<f64>,
+    /// `-∇J/2`: the Gauss-Newton step is `N⁻¹` of it.
+    rhs: Vector6<f64>,
+    /// The normal matrix of the parallax bound at `x` (no prior, jitter per frame), the
+    /// one [`DepthMotionEstimator::parallax_covariance`] inverts.
+    parallax: Matrix6<f64>,
+}
+
 /// Floor of the image sigma (normalized units): 1e-4 is 0.05 px at a 500 px focal length,
 /// the sub-pixel precision of a good point detector. Noise-free simulated images are exact
 /// to ~1e-15, but no real measurement is, and weights of 1e12 only amplify round-off.
@@ -589,10 +602,18 @@ impl DepthMotionEstimator {
     /// frame is tiny, of the order of the linearization errors, which then accumulate into
     /// a bias its covariance does not know (the well-known drift of Cartesian bearing-only
     /// filters). Re-linearizing every frame of the run at the current estimate removes that
-    /// accumulation: the estimate becomes the batch one, whose covariance is the parallax's.
+    /// accumulation: the estimate becomes the batch one, with the batch's covariance.
     /// The angle residual, not the pseudo-linear `E_a d_a` (a length), keeps the noisy
     /// bearing out of the weights (no errors-in-variables bias).
-    fn run_map_estimate(&self, x: &Vector6<f64>, z_c: &Vector3<f64>) -> Option<(Vector6<f64>, Matrix6<f64>)> {
+    ///
+    /// Also returns, from the same pass, the parallax bound's covariance at the solution
+    /// (see [`Self::parallax_covariance`]), which the caller would otherwise compute again.
+    #[allow(clippy::type_complexity)]
+    fn run_map_estimate(
+        &self,
+        x: &Vector6<f64>,
+        z_c: &Vector3<f64>,
+    ) -> Option<(Vector6<f64>, Matrix6<f64>, Option<Matrix6<f64>>)> {
         let n = self.since_manoeuvre.len();
         if n < 3 {
             return None;
@@ -611,10 +632,10 @@ impl DepthMotionEstimator {
             Some((a, info, *x0))
         });
         let mut x = *x;
-        let (mut cost, mut normal, mut grad) = self.run_normal_equations(&x, prior.as_ref())?;
+        let mut eq = self.run_normal_equations(&x, prior.as_ref())?;
         let mut accepted = false;
         for _ in 0..RUN_GAUSS_NEWTON_ITERATIONS {
-            let (step, _) = floored_solve(&normal, &grad)?;
+            let (step, _) = floored_solve(&eq.normal, &eq.rhs)?;
             let x_new = x + step;
             if !x_new.iter().all(|v| v.is_finite()) {
                 break;
@@ -622,8 +643,8 @@ impl DepthMotionEstimator {
             // Gauss-Newton is trusted only while it lowers the cost: far from the minimum
             // (just after a corner) its step can overshoot along the weak scaling.
             match self.run_normal_equations(&x_new, prior.as_ref()) {
-                Some((c, n2, g2)) if c < cost => {
-                    (x, cost, normal, grad) = (x_new, c, n2, g2);
+                Some(next) if next.cost < eq.cost => {
+                    (x, eq) = (x_new, next);
                     accepted = true;
                 }
                 _ => break,
@@ -633,14 +654,15 @@ impl DepthMotionEstimator {
             // Not even one step helped: keep the filter's own estimate.
             return None;
         }
-        let (_, cov) = floored_solve(&normal, &grad)?;
+        let (_, cov) = floored_solve(&eq.normal, &eq.rhs)?;
         // The depth must be fixed by the run, else the estimate along the scaling is noise.
         let newest = self.since_manoeuvre[n - 1].centre;
         let z = z_c.dot(&(Point3::from(x.fixed_rows::<3>(0).into_owned()) - newest)).abs();
         let cpp: Matrix3<f64> = cov.fixed_view::<3, 3>(0, 0).into_owned();
         let depth_sigma = (z_c.transpose() * cpp * z_c)[(0, 0)].max(0.0).sqrt();
         // (A NaN sigma fails the test too.)
-        (depth_sigma <= self.config.max_relative_range_sigma * z).then(|| (x, symmetrize(cov)))
+        let parallax = floored_solve(&eq.parallax, &Vector6::zeros()).map(|(_, c)| c);
+        (depth_sigma <= self.config.max_relative_range_sigma * z).then(|| (x, symmetrize(cov), parallax))
     }
 
     /// The cost `J(x)`, normal matrix `N` and the right-hand side `-∇J/2` of
@@ -653,12 +675,11 @@ impl DepthMotionEstimator {
     /// linearized problem over `(δx, w_1 … w_m)` has a block-tridiagonal information in
     /// `w`; eliminating `w_m` (oldest) to `w_1` in turn, each a 3×3 Schur complement,
     /// leaves the exact normal equations for `δx`, and the reduced cost, in `O(n)`.
-    #[allow(clippy::type_complexity)]
     fn run_normal_equations(
         &self,
         x: &Vector6<f64>,
         prior: Option<&(Matrix6<f64>, Matrix6<f64>, Vector6<f64>)>,
-    ) -> Option<(f64, Matrix6<f64>, Vector6<f64>)> {
+    ) -> Option<RunNormalEquations> {
         let n = self.since_manoeuvre.len();
         let s_img = self.image_sigma();
         let iw = 1.0 / (s_img * s_img);
@@ -666,65 +687,94 @@ impl DepthMotionEstimator {
         // A walk too small to matter (or none) is left out: its information 1/σ_v² would
         // only be round-off.
         let walk = sv2 > 1e-30;
-        let mut normal = Matrix6::zeros();
-        // b: the linear term, cost = c + 2 bᵀ z + zᵀ Λ z.
-        let mut b_x = Vector6::zeros();
+        // The normal matrix and b (cost = c + 2 bᵀ z + zᵀ Λ z) in 3×3 blocks: a frame of age
+        // `a` enters through `J_a = J_P [I  -a I]`, so its blocks are `M`, `-a M`, `a² M`.
+        let (mut n_pp, mut n_pd, mut n_dd) = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
+        let (mut b_p, mut b_d) = (Vector3::zeros(), Vector3::zeros());
         let mut cost = 0.0;
-        // The running eliminated block of the next (younger) w: diagonal, coupling to x, rhs.
+        // The running eliminated block of the next (younger) w: diagonal, coupling to (P, ΔP),
+        // rhs.
         let mut d_next = Matrix3::zeros();
-        let mut c_next = SMatrix::<f64, 3, 6>::zeros();
+        let (mut c_next_p, mut c_next_d) = (Matrix3::zeros(), Matrix3::zeros());
         let mut b_next = Vector3::zeros();
         let (pos, dp) = (x.fixed_rows::<3>(0).into_owned(), x.fixed_rows::<3>(3).into_owned());
+        let range = self.clamp_depth((Point3::from(pos) - self.since_manoeuvre[n - 1].centre).norm());
+        let (mut par_pp, mut par_pd, mut par_dd) = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
         for (k, o) in self.since_manoeuvre.iter().enumerate() {
             let age = n - 1 - k;
-            let d = pos - age as f64 * dp - o.centre.coords;
+            let a = age as f64;
+            let d = pos - a * dp - o.centre.coords;
             let dist = d.norm();
             if dist.is_nan() || dist <= 0.0 {
                 return None;
             }
             let w = d / dist;
             let u = o.bearing;
+            let cos = u.dot(&w);
             // Behind the centre: the angle residual would be small for the wrong side.
-            if w.dot(&u) <= 0.0 {
+            if cos <= 0.0 {
                 return None;
             }
-            let helper = if u.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
-            let e1 = u.cross(&helper).normalize();
-            let e2 = u.cross(&e1);
-            let e = SMatrix::<f64, 2, 3>::from_rows(&[e1.transpose(), e2.transpose()]);
-            let r = e * w;
-            let j_p = e * (Matrix3::identity() - w * w.transpose()) / dist;
-            let mut j = SMatrix::<f64, 2, 6>::zeros();
-            j.fixed_view_mut::<2, 3>(0, 0).copy_from(&j_p);
-            j.fixed_view_mut::<2, 3>(0, 3).copy_from(&(-(age as f64) * j_p));
-            normal += j.transpose() * j * iw;
-            b_x += j.transpose() * r * iw;
-            cost += r.norm_squared() * iw;
+            let p_w = Matrix3::identity() - w * w.transpose();
+            // The parallax bound's terms: the projector across the ray to where x puts the
+            // object, weighted as in `parallax_covariance`.
+            let across = p_w / self.ray_sigma(range, age).powi(2);
+            par_pp += across;
+            par_pd -= a * across;
+            par_dd += a * a * across;
+            // With `E_aᵀ E_a = I - u uᵀ` and `q = (I - w wᵀ) u`: `J_Pᵀ J_P = (I - w wᵀ - q qᵀ)
+            // / ‖d‖²`, `J_Pᵀ r = -(u·w) q / ‖d‖`, `‖r‖² = 1 - (u·w)²`: no basis needed.
+            let q = u - w * cos;
+            let m = (p_w - q * q.transpose()) * (iw / (dist * dist));
+            let v = q * (-cos * iw / dist);
+            n_pp += m;
+            n_pd -= a * m;
+            n_dd += a * a * m;
+            b_p += v;
+            b_d -= a * v;
+            cost += (1.0 - cos * cos).max(0.0) * iw;
             if walk && age >= 1 {
                 // This frame's w_a: ∂r/∂w_a = -J_P. Its walk prior: the increments to the
                 // neighbours (one only for the oldest, whose older side is not in the run).
-                let k_w = -j_p;
                 let links = if k == 0 { 1.0 } else { 2.0 };
-                let d_a = d_next + k_w.transpose() * k_w * iw + Matrix3::identity() * (links / sv2);
-                let c_a = c_next + k_w.transpose() * j * iw;
-                let b_a = b_next + k_w.transpose() * r * iw;
+                let d_a = d_next + m + Matrix3::identity() * (links / sv2);
+                let (c_p, c_d) = (c_next_p - m, c_next_d + a * m);
+                let b_a = b_next - v;
                 let d_inv = symmetrize(d_a).try_inverse()?;
-                normal -= c_a.transpose() * d_inv * c_a;
-                b_x -= c_a.transpose() * d_inv * b_a;
-                cost -= (b_a.transpose() * d_inv * b_a)[(0, 0)];
+                let (dc_p, dc_d, db) = (d_inv * c_p, d_inv * c_d, d_inv * b_a);
+                n_pp -= c_p.transpose() * dc_p;
+                n_pd -= c_p.transpose() * dc_d;
+                n_dd -= c_d.transpose() * dc_d;
+                b_p -= c_p.transpose() * db;
+                b_d -= c_d.transpose() * db;
+                cost -= b_a.dot(&db);
                 // The link -I/σ_v² to the younger w_{a-1} passes the rest on.
                 d_next = -d_inv / (sv2 * sv2);
-                c_next = d_inv * c_a / sv2;
-                b_next = d_inv * b_a / sv2;
+                c_next_p = dc_p / sv2;
+                c_next_d = dc_d / sv2;
+                b_next = db / sv2;
             }
         }
+        let mut normal = Matrix6::zeros();
+        normal.fixed_view_mut::<3, 3>(0, 0).copy_from(&n_pp);
+        normal.fixed_view_mut::<3, 3>(0, 3).copy_from(&n_pd);
+        normal.fixed_view_mut::<3, 3>(3, 0).copy_from(&n_pd.transpose());
+        normal.fixed_view_mut::<3, 3>(3, 3).copy_from(&n_dd);
+        let mut b_x = Vector6::zeros();
+        b_x.fixed_rows_mut::<3>(0).copy_from(&b_p);
+        b_x.fixed_rows_mut::<3>(3).copy_from(&b_d);
+        let mut parallax = Matrix6::zeros();
+        parallax.fixed_view_mut::<3, 3>(0, 0).copy_from(&par_pp);
+        parallax.fixed_view_mut::<3, 3>(0, 3).copy_from(&par_pd);
+        parallax.fixed_view_mut::<3, 3>(3, 0).copy_from(&par_pd.transpose());
+        parallax.fixed_view_mut::<3, 3>(3, 3).copy_from(&par_dd);
         if let Some((a, info, x0)) = prior {
             let dx = a * x - x0;
             normal += a.transpose() * info * a;
             b_x += a.transpose() * info * dx;
             cost += (dx.transpose() * info * dx)[(0, 0)];
         }
-        Some((cost, symmetrize(normal), -b_x))
+        Some(RunNormalEquations { cost, normal: symmetrize(normal), rhs: -b_x, parallax })
     }
 
     /// The direction of `(P, ΔP)` the window cannot see, if the window's frames do not fix
@@ -1030,17 +1080,22 @@ impl DepthMotionEstimator {
             }
         }
         let z_c = b_m_c.rotation * Vector3::z();
+        let mut parallax_at_map = None;
         if self.config.relinearize_run {
             if let Some(x) = self.joint_filter.as_ref().map(|f| *f.state()) {
-                if let Some((x_map, c_map)) = self.run_map_estimate(&x, &z_c) {
+                if let Some((x_map, c_map, parallax)) = self.run_map_estimate(&x, &z_c) {
                     if let Some(f) = self.joint_filter.as_mut() {
                         f.set_state(x_map);
                         f.set_covariance(c_map);
                     }
+                    parallax_at_map = parallax;
                 }
             }
         }
-        let parallax = self.joint_filter.as_ref().map(|f| self.parallax_covariance(f.state(), &obs.centre));
+        let parallax = match parallax_at_map {
+            Some(c) => Some(Some(c)),
+            None => self.joint_filter.as_ref().map(|f| self.parallax_covariance(f.state(), &obs.centre)),
+        };
         self.parallax_depth_variance = parallax.map(|c| {
             c.map_or(f64::INFINITY, |c| {
                 let cpp: Matrix3<f64> = c.fixed_view::<3, 3>(0, 0).into_owned();
@@ -1441,7 +1496,12 @@ mod tests {
         let mut x = Vector6::zeros();
         x.fixed_rows_mut::<3>(0).copy_from(&Vector3::new(12.3, -4.2, 8.1));
         x.fixed_rows_mut::<3>(3).copy_from(&Vector3::new(0.01, 0.12, -0.01));
-        let (cost, normal, rhs) = est.run_normal_equations(&x, None).unwrap();
+        let eq = est.run_normal_equations(&x, None).unwrap();
+        let (cost, normal, rhs) = (eq.cost, eq.normal, eq.rhs);
+        // The parallax bound accumulated in the same pass is the one computed on its own.
+        let alone = est.parallax_covariance(&x, &frames[n - 1].centre).unwrap();
+        let (_, together) = floored_solve(&eq.parallax, &Vector6::zeros()).unwrap();
+        assert!((together - alone).amax() <= 1e-6 * alone.amax(), "{together} vs {alone}");
 
         // The residual of frame k (age a) in any orthonormal basis across its bearing.
         let residual = |k: usize, x: &Vector6<f64>, w: &Vector3<f64>| -> Vector2<f64> {
