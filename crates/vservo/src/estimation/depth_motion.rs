@@ -453,7 +453,7 @@ pub struct DepthMotionEstimator {
     /// first run (the window that started the filter holds its frames).
     run_prior: Option<(Vector6<f64>, Matrix6<f64>)>,
     /// Variance of the depth given the geometry of those frames alone (see
-    /// [`DepthMotionEstimator::parallax_depth_variance`]).
+    /// [`DepthMotionEstimator::parallax_covariance`]).
     parallax_depth_variance: Option<f64>,
     previous: Option<(Isometry3<f64>, NormalizedPoint, f64)>,
     last: Option<DepthMotionEstimate>,
@@ -477,9 +477,10 @@ struct RunNormalEquations {
 /// to ~1e-15, but no real measurement is, and weights of 1e12 only amplify round-off.
 const IMAGE_SIGMA_FLOOR: f64 = 1e-4;
 
-/// Longest run of frames kept for [`DepthMotionEstimator::parallax_depth_variance`]: it
-/// bounds the cost (a 6×6 least squares over them each frame); a frame that old is weighted
-/// by the object's random-walk drift `√a σ_v` and adds little.
+/// Longest run of frames kept for [`DepthMotionEstimator::parallax_covariance`] and
+/// [`DepthMotionEstimator::run_map_estimate`]: it bounds their cost (a pass over the run
+/// each frame); a frame that old carries the object's random-walk drift `√a σ_v` and adds
+/// little.
 const MAX_SINCE_MANOEUVRE: usize = 400;
 
 /// Gauss-Newton iterations of [`DepthMotionEstimator::run_map_estimate`] a frame: it starts
@@ -538,8 +539,9 @@ impl DepthMotionEstimator {
         z.clamp(self.config.depth_min, self.config.depth_max)
     }
 
-    /// Variance of the depth `Z = z_cᵀ (P - C)` that the parallax of the frames since the last
-    /// manoeuvre can support, for the state `x = (P, ΔP)`.
+    /// Covariance of `(P, ΔP)` that the parallax of the frames since the last manoeuvre can
+    /// support, for the state `x = (P, ΔP)`; the caller projects it on the depth
+    /// `Z = z_cᵀ (P - C)`.
     ///
     /// The depth is observable only through the parallax of the optical centre's motion, and
     /// along the scaling `P = H + μ (P_true - H)`, `ΔP = μ ΔP_true` (SPEC section 4) only

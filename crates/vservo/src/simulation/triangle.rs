@@ -160,6 +160,10 @@ impl TriangleConfig {
                 // depth error after the corners grows (median 0.31 -> 0.57) and without
                 // noise seed 3's `none` falls to 0.86 coverage: not on by default yet.
                 hold_unobservable_depth: false,
+                // Measured (100 seeds, image noise 0.002): the 2σ coverage after sample 100
+                // in `none` goes from 0.82 to 0.99 (0.94-1.00 to 0.99-1.00 in the others) and
+                // the median relative depth error from 0.30-0.38 to 0.045-0.057, MSEs within
+                // 0.5%; the cost is ~3.3x the instructions of a whole run.
                 relinearize_run: true,
             },
             active_depth: None,
