@@ -12,6 +12,7 @@
 
 pub mod renderer;
 pub mod scene;
+mod span;
 pub mod texture;
 
 pub use renderer::{FrameInfo, RenderSettings, Renderer, TextureFilter};

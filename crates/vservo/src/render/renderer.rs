@@ -28,7 +28,7 @@
 //!
 //! gives the pixel's footprint `ρ = max(|∂(s,t)/∂u|, |∂(s,t)/∂v|)` in texels and the level of
 //! detail `λ = log2 ρ`. The sample blends the bilinear samples of mipmap levels `⌊λ⌋` and
-//! `⌊λ⌋ + 1` ([`Texture::sample_trilinear`]); when the texture is magnified (`ρ ≤ 1`) that is
+//! `⌊λ⌋ + 1` ([`super::Texture::sample_trilinear`]); when the texture is magnified (`ρ ≤ 1`) that is
 //! plain bilinear interpolation of the source.
 //!
 //! Why mipmaps and not supersampling: the cost is a fixed 8 texel reads a pixel whatever the
@@ -52,7 +52,8 @@ use crate::error::{finite, Error, Result};
 use crate::image::{GrayImage, GrayImageF32, Image};
 
 use super::scene::{check_pose, Extent, Scene};
-use super::texture::{Addressing, Texture};
+use super::span::{sample_span, SpanScratch};
+use super::texture::Addressing;
 
 /// How textures are filtered.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -313,7 +314,7 @@ impl Renderer {
         let trilinear = settings.filter == TextureFilter::Trilinear;
         let patches = scene.patches();
         scratch.resize(w);
-        let RowScratch { best_q, winner, value } = scratch;
+        let RowScratch { best_q, winner, value, span } = scratch;
         let mut covered = 0;
         for v in 0..h {
             let vf = v as f64;
@@ -346,11 +347,20 @@ impl Renderer {
                     let view = &views[index as usize];
                     let texture = patches[view.patch].texture();
                     let run = &mut value[u..end];
+                    let (m, row) = (&view.m, view.row);
                     match (view.addressing, trilinear) {
-                        (Addressing::Clamp, true) => sample_run::<false, true>(view, texture, u, run),
-                        (Addressing::Clamp, false) => sample_run::<false, false>(view, texture, u, run),
-                        (Addressing::Repeat, true) => sample_run::<true, true>(view, texture, u, run),
-                        (Addressing::Repeat, false) => sample_run::<true, false>(view, texture, u, run),
+                        (Addressing::Clamp, true) => {
+                            sample_span::<false, true>(m, row, texture, u, run, span)
+                        }
+                        (Addressing::Clamp, false) => {
+                            sample_span::<false, false>(m, row, texture, u, run, span)
+                        }
+                        (Addressing::Repeat, true) => {
+                            sample_span::<true, true>(m, row, texture, u, run, span)
+                        }
+                        (Addressing::Repeat, false) => {
+                            sample_span::<true, false>(m, row, texture, u, run, span)
+                        }
                     }
                 }
                 u = end;
@@ -393,6 +403,8 @@ struct RowScratch {
     winner: Vec<u32>,
     /// Gray level per pixel before noise and rounding.
     value: Vec<f32>,
+    /// The block arrays of [`sample_span`] (boxed: a few kilobytes).
+    span: Box<SpanScratch>,
 }
 
 impl RowScratch {
@@ -476,69 +488,120 @@ impl PatchView {
     }
 }
 
-/// Samples the texture of `view` for the run of pixels `u0..u0 + run.len()` of the current
-/// row (all of which see this patch), specialised to its addressing and filter.
-#[inline(never)]
-fn sample_run<const REPEAT: bool, const TRILINEAR: bool>(
-    view: &PatchView,
-    texture: &Texture,
-    u0: usize,
-    run: &mut [f32],
-) {
-    let m = &view.m;
-    let [r0, r1, r2] = view.row;
-    // The column as a float counter (exact for integers; no integer-to-float per pixel).
-    let mut uf = u0 as f64 - 1.0;
-    for out in run.iter_mut() {
-        uf += 1.0;
-        let q = r2 + m[6] * uf;
-        let a0 = r0 + m[0] * uf;
-        let a1 = r1 + m[3] * uf;
-        let inv = 1.0 / q;
-        let (bs, bt) = (a0 * inv, a1 * inv);
-        *out = if TRILINEAR {
-            // The Jacobian's columns times a2 (the common factor 1 / a2 applied once, squared).
-            let dsdu = m[0] - bs * m[6];
-            let dtdu = m[3] - bt * m[6];
-            let dsdv = m[1] - bs * m[7];
-            let dtdv = m[4] - bt * m[7];
-            let (ru, rv) = (dsdu * dsdu + dtdu * dtdu, dsdv * dsdv + dtdv * dtdv);
-            // Both finite: a plain comparison instead of f64::max's NaN handling.
-            let rho2 = ((if ru > rv { ru } else { rv }) * (inv * inv)) as f32;
-            if rho2 <= 1.0 {
-                texture.bilinear0::<REPEAT>(bs, bt)
-            } else {
-                texture.trilinear::<REPEAT>(bs, bt, 0.5 * fast_log2(rho2))
-            }
-        } else {
-            texture.bilinear0::<REPEAT>(bs, bt)
-        };
-    }
-}
-
-/// `log2 x` for `x > 0` to within 0.005 (exponent plus a quadratic in the mantissa), enough
-/// for a level of detail and four times cheaper than libm's.
-#[inline(always)]
-fn fast_log2(x: f32) -> f32 {
-    let bits = x.to_bits();
-    let exponent = ((bits >> 23) & 0xff) as f32 - 127.0;
-    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000); // mantissa in [1, 2)
-                                                                // Quadratic through (1, 0), (2, 1) closest to log2 on [1, 2].
-    exponent + (m - 1.0) * (1.346_607 - 0.346_607 * (m - 1.0))
-}
-
 #[cfg(test)]
 mod tests {
-    use super::fast_log2;
+    use std::sync::Arc;
+
+    use nalgebra::{Isometry3, Vector3};
+
+    use super::*;
+    use crate::render::{benchmark_scene, Patch, Texture};
+
+    /// The straightforward renderer of the same filter, a pixel at a time: the nearest hit by
+    /// the exact test, `(s, t)` by two divisions, the footprint from the four Jacobian
+    /// entries, `λ = log2 ρ` by libm, and [`Texture::sample_trilinear`] (or the bilinear
+    /// sample). Gray levels before rounding.
+    fn reference(renderer: &mut Renderer, scene: &Scene, w_m_c: &Isometry3<f64>) -> Vec<f64> {
+        renderer.render(scene, w_m_c, 0.0).unwrap();
+        let (w, h) = (renderer.image.width(), renderer.image.height());
+        let trilinear = renderer.settings.filter == TextureFilter::Trilinear;
+        let mut out = vec![renderer.settings.background; w * h];
+        let views = &mut renderer.views;
+        for v in 0..h {
+            let vf = v as f64;
+            for view in views.iter_mut() {
+                let m = view.m;
+                view.row = [m[1] * vf + m[2], m[4] * vf + m[5], m[7] * vf + m[8]];
+            }
+            for u in 0..w {
+                let uf = u as f64;
+                let q_of = |view: &PatchView| view.m[6] * uf + view.m[7] * vf + view.m[8];
+                let Some(view) =
+                    views.iter().filter(|view| view.hits(u)).fold(None, |best: Option<&PatchView>, view| {
+                        match best {
+                            Some(b) if q_of(b) >= q_of(view) => Some(b),
+                            _ => Some(view),
+                        }
+                    })
+                else {
+                    continue;
+                };
+                let m = &view.m;
+                let q = q_of(view);
+                let s = (m[0] * uf + m[1] * vf + m[2]) / q;
+                let t = (m[3] * uf + m[4] * vf + m[5]) / q;
+                let texture = scene.patches()[view.patch].texture();
+                let value = if trilinear {
+                    let (dsdu, dtdu) = ((m[0] - s * m[6]) / q, (m[3] - t * m[6]) / q);
+                    let (dsdv, dtdv) = ((m[1] - s * m[7]) / q, (m[4] - t * m[7]) / q);
+                    let rho = dsdu.hypot(dtdu).max(dsdv.hypot(dtdv));
+                    texture.sample_trilinear(s, t, rho.log2() as f32, view.addressing)
+                } else {
+                    texture.sample_bilinear(0, s, t, view.addressing)
+                };
+                out[v * w + u] = f64::from(value);
+            }
+        }
+        out
+    }
+
+    /// Largest and mean absolute difference, in gray levels, between the rendered image and
+    /// the reference (rounded like the renderer).
+    fn compare(
+        settings: RenderSettings,
+        cam: CameraIntrinsics,
+        scene: &Scene,
+        w_m_c: &Isometry3<f64>,
+    ) -> (u8, f64) {
+        let mut renderer = Renderer::new(cam, settings).unwrap();
+        let expected = reference(&mut renderer, scene, w_m_c);
+        renderer.render(scene, w_m_c, 0.0).unwrap();
+        let diffs: Vec<u8> = renderer
+            .image()
+            .as_slice()
+            .iter()
+            .zip(&expected)
+            .map(|(&p, &e)| p.abs_diff((e + 0.5).clamp(0.0, 255.0) as u8))
+            .collect();
+        let mean = diffs.iter().map(|&d| f64::from(d)).sum::<f64>() / diffs.len() as f64;
+        (diffs.iter().copied().max().unwrap(), mean)
+    }
 
     #[test]
-    fn fast_log2_is_close() {
-        let mut worst: f32 = 0.0;
-        let mut x = 1e-3f32;
-        while x < 1e6 {
-            worst = worst.max((fast_log2(x) - x.log2()).abs());
-            x *= 1.013;
+    fn block_sampler_matches_the_per_pixel_reference() {
+        let settings = RenderSettings { background: 128.0, ..RenderSettings::default() };
+        let bench = benchmark_scene().unwrap();
+        let bench_pose = Isometry3::new(Vector3::new(0.01, 0.0, 0.0), Vector3::new(0.0, 0.02, 0.0));
+        // A non-square, non-power-of-two texture on a plane seen at a grazing angle up to its
+        // horizon (every level of detail, repeat far from the origin), rolled so that the
+        // footprint's v-derivative matters, and a clamped rectangle across it.
+        let odd = GrayImageF32::from_fn(100, 37, |u, v| ((u * 7 + v * 13) % 41) as f32 * 6.0 + 3.3);
+        let odd = Arc::new(Texture::from_f32(odd).unwrap());
+        let noise = Arc::new(Texture::noise(5, 64, 1.0, 60.0).unwrap());
+        let mut grazing = Scene::new();
+        let floor = Isometry3::new(Vector3::new(0.3, 0.0, 3.0), Vector3::new(1.35, 0.0, 0.0));
+        grazing.push(Patch::infinite_plane(odd.clone(), 0.2, 0.3, floor).unwrap());
+        let card = Isometry3::new(Vector3::new(-0.1, 0.05, 1.5), Vector3::new(0.3, -0.9, 0.2));
+        grazing.push(Patch::rectangle(noise, 0.5, 0.4, card).unwrap());
+        let rolled = Isometry3::new(Vector3::new(0.0, 0.0, 0.0), Vector3::new(0.05, 0.1, 0.4));
+        let cases = [
+            (settings, CameraIntrinsics::centred(300.0, 256, 256).unwrap(), &bench, bench_pose),
+            (settings, CameraIntrinsics::centred(600.0, 640, 480).unwrap(), &bench, bench_pose),
+            (settings, CameraIntrinsics::centred(250.0, 200, 150).unwrap(), &grazing, rolled),
+            (
+                RenderSettings { filter: TextureFilter::Bilinear, ..settings },
+                CameraIntrinsics::centred(250.0, 200, 150).unwrap(),
+                &grazing,
+                rolled,
+            ),
+        ];
+        for (k, (settings, cam, scene, pose)) in cases.into_iter().enumerate() {
+            let (max, mean) = compare(settings, cam, scene, &pose);
+            println!("case {k}: max {max}, mean {mean:.4} gray levels");
+            assert!(max <= 1, "case {k}: max difference {max}");
+            // Off by one level at most one pixel in 20 (the level of detail's fast log2 and
+            // the f32 coordinates move a few roundings across a half level).
+            assert!(mean < 0.05, "case {k}: mean difference {mean}");
         }
-        assert!(worst < 0.01, "worst {worst}");
     }
 }

@@ -279,10 +279,9 @@ impl Texture {
         }
     }
 
-    /// [`Texture::sample_trilinear`] with the addressing fixed at compile time (`REPEAT`),
-    /// inlined into the renderer's loops.
+    /// [`Texture::sample_trilinear`] with the addressing fixed at compile time (`REPEAT`).
     #[inline(always)]
-    pub(crate) fn trilinear<const REPEAT: bool>(&self, s: f64, t: f64, lod: f32) -> f32 {
+    fn trilinear<const REPEAT: bool>(&self, s: f64, t: f64, lod: f32) -> f32 {
         let addressing = if REPEAT { Addressing::Repeat } else { Addressing::Clamp };
         let max = self.max_lod;
         let lod = if lod > 0.0 {
@@ -309,13 +308,39 @@ impl Texture {
             a + frac * (b - a)
         }
     }
+}
 
-    /// [`Texture::sample_bilinear`] with the addressing fixed at compile time (`REPEAT`).
-    #[inline(always)]
-    pub(crate) fn bilinear0<const REPEAT: bool>(&self, s: f64, t: f64) -> f32 {
-        let addressing = if REPEAT { Addressing::Repeat } else { Addressing::Clamp };
-        let (s, t) = self.shifted(s, t, addressing);
-        self.padded[usize::from(REPEAT)][0].bilinear(s, t)
+/// One padded mipmap level as the block sampler of [`super::span`] reads it.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LevelView<'a> {
+    /// Row-major texels with the border of [`PaddedLevel`]: texel `(x, y)` at
+    /// `(y + 1) stride + x + 1`.
+    pub data: &'a [f32],
+    /// Columns of `data`, `W_l + 3`.
+    pub stride: usize,
+    /// `(W_l, H_l)` as floats.
+    pub size: (f32, f32),
+}
+
+impl Texture {
+    /// Padded level `level` (the last if past it) for the addressing `REPEAT`.
+    #[inline]
+    pub(crate) fn level_view<const REPEAT: bool>(&self, level: usize) -> LevelView<'_> {
+        let levels = &self.padded[usize::from(REPEAT)];
+        let l = &levels[level.min(levels.len() - 1)];
+        LevelView { data: &l.data, stride: l.stride as usize, size: (l.size.0 as f32, l.size.1 as f32) }
+    }
+
+    /// `(W, H)` and `(1 / W, 1 / H)` of level 0.
+    #[inline]
+    pub(crate) fn size_and_inverse(&self) -> ((f64, f64), (f64, f64)) {
+        (self.size, self.inverse_size)
+    }
+
+    /// The last level's index, `level_count - 1`, as a float.
+    #[inline]
+    pub(crate) fn max_lod(&self) -> f32 {
+        self.max_lod
     }
 }
 

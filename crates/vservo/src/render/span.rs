@@ -1,0 +1,419 @@
+//! Texture sampling of a row span (the pixels of one image row that one patch wins), in
+//! blocks of [`BLOCK`] pixels.
+//!
+//! Each block goes through short loops over fixed-size arrays, which the compiler
+//! vectorises (SSE2 baseline: 2 `f64` or 4 `f32` lanes), with only the texel reads scalar:
+//!
+//! 1. **geometry** (`f64`): `(a0, a1, a2) = M (u, v, 1)`, `s = a0 / a2`, `t = a1 / a2`
+//!    (one division a pixel, exact as in [`super::renderer`]), wrapped (repeat) or clamped,
+//!    and the level of detail `λ = ½ log2 ρ²` from the exact ray-differential footprint `ρ`;
+//! 2. **runs of one level pair**: consecutive pixels with the same `⌊λ⌋` (the footprint
+//!    varies slowly along a row, so runs are long) share their mipmap levels, so the level
+//!    scales are constants of the loops below;
+//! 3. per run and level (`f32`): the level coordinates, the texel index of the 2×2
+//!    neighbourhood and the bilinear weights, then a scalar **gather** of the four texels
+//!    into arrays, then the bilinear (and trilinear) **interpolation**, vectorised.
+//!
+//! The arithmetic is that of [`Texture::sample_trilinear`] (same interpolation formulas and
+//! level coordinates; the fractions are `f32` instead of 16.16 fixed point, and level
+//! coordinates are `f32` after wrapping, i.e. to `2^-24 W` texel), so a pixel differs from
+//! the per-pixel reference by far less than a gray level (checked by the renderer's tests).
+
+use super::texture::{LevelView, Texture};
+
+/// Pixels a block: enough that the per-block overhead is small, small enough that the
+/// block's arrays stay in L1.
+const BLOCK: usize = 64;
+
+/// `1.5 · 2^52`: `(x + ROUND_MAGIC) - ROUND_MAGIC` is `x` rounded to an integer (`|x| < 2^51`).
+const ROUND_MAGIC: f64 = 1.5 * (1u64 << 52) as f64;
+
+/// `1.5 · 2^23`: `x + ROUND_MAGIC_F32` is `x` rounded to an integer for `|x| < 2^22`, and
+/// its bit pattern minus this constant's is that integer (a vectorisable float-to-int).
+const ROUND_MAGIC_F32: f32 = 12_582_912.0;
+
+/// Samples the texture for the pixels `u0..u0 + out.len()` of the row whose homography
+/// terms are `row = M (0, v, 1)` (all of them see the patch), specialised to the
+/// addressing (`REPEAT`) and the filter (`TRILINEAR`; otherwise bilinear on level 0).
+#[inline(never)]
+pub(super) fn sample_span<const REPEAT: bool, const TRILINEAR: bool>(
+    m: &[f64; 9],
+    row: [f64; 3],
+    texture: &Texture,
+    u0: usize,
+    out: &mut [f32],
+    scratch: &mut SpanScratch,
+) {
+    let max_lod = texture.max_lod();
+    let level0 = texture.level_view::<REPEAT>(0);
+    let (_, (inv_w, inv_h)) = texture.size_and_inverse();
+    // Normalised coordinates x = (s + 1/2) / W, y = (t + 1/2) / H: the rows of M scaled
+    // so that x = (x0 + x1 u) / (q0 + q1 u), likewise y.
+    let [r0, r1, r2] = row;
+    let x_row = ((r0 + 0.5 * r2) * inv_w, (m[0] + 0.5 * m[6]) * inv_w);
+    let y_row = ((r1 + 0.5 * r2) * inv_h, (m[3] + 0.5 * m[6]) * inv_h);
+    for (b, chunk) in out.chunks_mut(BLOCK).enumerate() {
+        let n = chunk.len();
+        let start = (u0 + b * BLOCK) as f64;
+        if !TRILINEAR {
+            let q = (r2 + m[6] * start, m[6]);
+            let x = (x_row.0 + x_row.1 * start, x_row.1);
+            let y = (y_row.0 + y_row.1 * start, y_row.1);
+            exact_coordinates::<REPEAT>([x, y, q], &mut scratch.geometry, n);
+            bilinear(&level0, &scratch.geometry, 0, chunk, &mut scratch.sample);
+            continue;
+        }
+        let homography = Homography::new::<REPEAT>(x_row, y_row, (r2, m[6]), start);
+        let footprint = Footprint::new(m, row, start);
+        coordinates_and_level_of_detail::<REPEAT>(&homography, &footprint, max_lod, &mut scratch.geometry, n);
+        let key = &scratch.geometry.key;
+        let mut a = 0;
+        while a < n {
+            let level = key[a];
+            let e = a + run_length(&key[a..n], level);
+            let out = &mut chunk[a..e];
+            if level < 0.0 {
+                bilinear(&level0, &scratch.geometry, a, out, &mut scratch.sample);
+            } else if level >= max_lod {
+                let view = texture.level_view::<REPEAT>(level as usize);
+                bilinear(&view, &scratch.geometry, a, out, &mut scratch.sample);
+            } else {
+                let lower = texture.level_view::<REPEAT>(level as usize);
+                let upper = texture.level_view::<REPEAT>(level as usize + 1);
+                let (g, w, first) = (&scratch.geometry, &mut scratch.sample, &mut scratch.lower);
+                trilinear([lower, upper], level, g, a, out, w, first);
+            }
+            a = e;
+        }
+    }
+}
+
+/// How many leading elements of `values` equal `value`; 16 at a time without branches
+/// first (the usual case is a whole block or row of one value).
+#[inline(always)]
+pub(super) fn run_length<T: Copy + PartialEq>(values: &[T], value: T) -> usize {
+    let mut n = 0;
+    for chunk in values.chunks_exact(16) {
+        if chunk.iter().fold(true, |all, &x| all & (x == value)) {
+            n += 16;
+        } else {
+            break;
+        }
+    }
+    n + values[n..].iter().take_while(|&&x| x == value).count()
+}
+
+/// Per-pixel arrays of one block, kept by the renderer (not zeroed a block or a span).
+#[derive(Debug, Clone)]
+pub(super) struct SpanScratch {
+    geometry: Geometry,
+    sample: SampleScratch,
+    /// The lower level's samples of a trilinear run.
+    lower: [f32; BLOCK],
+}
+
+impl Default for SpanScratch {
+    fn default() -> Self {
+        Self {
+            geometry: Geometry { x: [0.0; BLOCK], y: [0.0; BLOCK], lod: [0.0; BLOCK], key: [0.0; BLOCK] },
+            sample: SampleScratch {
+                index: [0; BLOCK],
+                ws: [0.0; BLOCK],
+                wt: [0.0; BLOCK],
+                top: [[0.0; 2]; BLOCK],
+                bottom: [[0.0; 2]; BLOCK],
+            },
+            lower: [0.0; BLOCK],
+        }
+    }
+}
+
+/// Steps 1 and 2 of a block: normalised coordinates, level of detail and run key.
+#[derive(Debug, Clone)]
+struct Geometry {
+    x: [f32; BLOCK],
+    y: [f32; BLOCK],
+    lod: [f32; BLOCK],
+    key: [f32; BLOCK],
+}
+
+/// Step 3's arrays.
+#[derive(Debug, Clone)]
+struct SampleScratch {
+    index: [u32; BLOCK],
+    ws: [f32; BLOCK],
+    wt: [f32; BLOCK],
+    top: [[f32; 2]; BLOCK],
+    bottom: [[f32; 2]; BLOCK],
+}
+
+/// The normalised coordinates of a block's pixels as affine ratios in the pixel count `u`
+/// from the block's first pixel, in `f32`: `x - n = (x0 - n q0 + (x1 - n q1) u) / (q0 + q1 u)`
+/// with the integer `n` (repeat addressing) taken out in `f64` first.
+///
+/// Taking out the whole periods of the block's first pixel, `x0 - n q0`, before going to
+/// `f32` keeps `x` small, so the `f32` ratio is accurate to a few `1e-7` (relative) of the
+/// numerator's terms. A block that spans `P ≥ 1` periods has a footprint of about
+/// `P W / 64` texels, so it samples a level of about `64 / P` texels a period, where the
+/// error of a few `1e-7 P` periods is about `1e-5` texel; a block within one or two periods
+/// (magnified or mildly minified, the usual case) is off by a few `1e-7 W` texels of level 0
+/// (`0.002` texel for the largest texture, [`super::texture::MAX_SIZE`]).
+struct Homography {
+    x: (f32, f32),
+    y: (f32, f32),
+    q: (f32, f32),
+}
+
+impl Homography {
+    fn new<const REPEAT: bool>(x: (f64, f64), y: (f64, f64), q: (f64, f64), start: f64) -> Self {
+        let q0 = q.0 + q.1 * start;
+        let (x0, y0) = (x.0 + x.1 * start, y.0 + y.1 * start);
+        let (x0, y0) = if REPEAT {
+            // Whole periods at the first pixel (0 if that is not finite: then the block is at
+            // the horizon, minified to the mean).
+            let whole = |v: f64| {
+                let n = (v / q0).round();
+                if n.is_finite() {
+                    n
+                } else {
+                    0.0
+                }
+            };
+            let (nx, ny) = (whole(x0), whole(y0));
+            ((x0 - nx * q0, x.1 - nx * q.1), (y0 - ny * q0, y.1 - ny * q.1))
+        } else {
+            ((x0, x.1), (y0, y.1))
+        };
+        let f = |(a, b): (f64, f64)| (a as f32, b as f32);
+        Self { x: f(x0), y: f(y0), q: f((q0, q.1)) }
+    }
+
+    /// `(x, y, 1 / a2)` of pixel `u` of the block, `x` and `y` reduced to `[0, 1]` (repeat).
+    #[inline(always)]
+    fn at<const REPEAT: bool>(&self, u: f32) -> (f32, f32, f32) {
+        let inv = 1.0 / (self.q.0 + self.q.1 * u);
+        let x = (self.x.0 + self.x.1 * u) * inv;
+        let y = (self.y.0 + self.y.1 * u) * inv;
+        if REPEAT {
+            (fraction(x), fraction(y), inv)
+        } else {
+            (x, y, inv)
+        }
+    }
+}
+
+/// `x - ⌊x⌋` for `|x| < 2^22` (rounding by [`ROUND_MAGIC_F32`], then one step down if that
+/// rounded up); anything beyond, or not finite, comes out anywhere or NaN, which the clamp of
+/// [`texel_indices`] brings back into the texture (only near the horizon of an infinite
+/// plane, where the texture is minified to its mean anyway).
+#[inline(always)]
+fn fraction(x: f32) -> f32 {
+    let r = (x + ROUND_MAGIC_F32) - ROUND_MAGIC_F32;
+    let r = if r > x { r - 1.0 } else { r };
+    x - r
+}
+
+/// Step 1 of a bilinear-only block: the coordinates of its `n` pixels from the affine
+/// numerators and denominator `[x, y, q]` (`(value at the first pixel, step)`) in `f64`, the
+/// whole periods taken out pixel by pixel (rounding by [`ROUND_MAGIC`]), as exact as the
+/// per-pixel path: without mipmaps a minified texture aliases, and the aliasing pattern
+/// depends on every bit of the coordinates (the reason the bilinear filter exists is to
+/// show that pattern).
+#[inline(always)]
+fn exact_coordinates<const REPEAT: bool>([x, y, q]: [(f64, f64); 3], g: &mut Geometry, n: usize) {
+    let n = n.min(BLOCK);
+    for k in 0..n {
+        // An i32 counter: its conversion to f64 vectorises, a usize's does not on SSE2.
+        let u = f64::from(k as i32);
+        let inv = 1.0 / (q.0 + q.1 * u);
+        let xk = (x.0 + x.1 * u) * inv;
+        let yk = (y.0 + y.1 * u) * inv;
+        let (xk, yk) = if REPEAT {
+            (xk - ((xk + ROUND_MAGIC) - ROUND_MAGIC), yk - ((yk + ROUND_MAGIC) - ROUND_MAGIC))
+        } else {
+            (xk, yk)
+        };
+        let (xk, yk) = (xk as f32, yk as f32);
+        g.x[k] = if REPEAT && xk < 0.0 { xk + 1.0 } else { xk };
+        g.y[k] = if REPEAT && yk < 0.0 { yk + 1.0 } else { yk };
+    }
+}
+
+/// The squared footprint's numerators along a row, from the block's first pixel (`u` counts
+/// pixels from there): `ρ² = max(nu, |cv + dv u|²) / a2⁴`.
+///
+/// With `(a0, a1, a2) = M (u, v, 1)`, `∂s/∂u = (M00 a2 - M20 a0) / a2²`, whose numerator
+/// `M00 r2 - M20 r0` (`r = M (0, v, 1)`) is the same for the whole row; likewise for `t`.
+/// `∂s/∂v = (M01 a2 - M21 a0) / a2²` has the numerator `M01 r2 - M21 r0 + (M01 M20 - M21 M00) u`,
+/// linear in `u`. So the footprint costs a few multiplications a pixel (in `f32`: relative
+/// error about 1e-7 of the terms, far below the 0.005 of [`fast_log2`]).
+struct Footprint {
+    nu: f32,
+    cv: (f32, f32),
+    dv: (f32, f32),
+}
+
+impl Footprint {
+    fn new(m: &[f64; 9], [r0, r1, r2]: [f64; 3], start: f64) -> Self {
+        let dsu = m[0] * r2 - m[6] * r0;
+        let dtu = m[3] * r2 - m[6] * r1;
+        let dv = (m[1] * m[6] - m[7] * m[0], m[4] * m[6] - m[7] * m[3]);
+        let cv = (m[1] * r2 - m[7] * r0 + dv.0 * start, m[4] * r2 - m[7] * r1 + dv.1 * start);
+        Self {
+            nu: (dsu * dsu + dtu * dtu) as f32,
+            cv: (cv.0 as f32, cv.1 as f32),
+            dv: (dv.0 as f32, dv.1 as f32),
+        }
+    }
+}
+
+/// Steps 1 and 2 of a trilinear block: the coordinates, the level of detail
+/// `λ = ½ log2 ρ²` ([`fast_log2`], within 0.005 of a level) clamped to `[0, max_lod]`, and
+/// the key of each pixel: `-1` when magnified (`λ = 0`: level 0 alone, exactly bilinear),
+/// else `⌊λ⌋` (levels `⌊λ⌋` and `⌊λ⌋ + 1`, or the last level alone at `max_lod`), as a
+/// float. `⌊λ⌋ = round(λ - 1/2)`: a tie may give `λ - 1` with the blend weight 1, the same
+/// sample.
+#[inline(always)]
+fn coordinates_and_level_of_detail<const REPEAT: bool>(
+    h: &Homography,
+    f: &Footprint,
+    max_lod: f32,
+    g: &mut Geometry,
+    n: usize,
+) {
+    const MAGIC: f32 = ROUND_MAGIC_F32;
+    let n = n.min(BLOCK);
+    for k in 0..n {
+        let u = k as i32 as f32;
+        let (x, y, inv) = h.at::<REPEAT>(u);
+        g.x[k] = x;
+        g.y[k] = y;
+        let (vs, vt) = (f.cv.0 + f.dv.0 * u, f.cv.1 + f.dv.1 * u);
+        let nv = vs * vs + vt * vt;
+        let inv2 = inv * inv;
+        let rho2 = (if nv > f.nu { nv } else { f.nu }) * inv2 * inv2;
+        let lod = clamp32(0.5 * fast_log2(rho2), 0.0, max_lod);
+        g.lod[k] = lod;
+        g.key[k] = if lod > 0.0 { ((lod - 0.5) + MAGIC) - MAGIC } else { -1.0 };
+    }
+}
+
+/// Texel indices and bilinear weights of one level for normalised coordinates `x`, `y`.
+///
+/// The level coordinate is `s_l = x W_l - 1/2` (texel centres at integers); the
+/// neighbourhood's top-left texel is `⌊s_l⌋`, clamped to `[-1, W_l]` (only rounding, clamp
+/// addressing's edges or a non-finite coordinate from a ray at the horizon get there; NaN
+/// goes to -1), which the level's border makes a valid 2×2 read. `⌊s_l⌋ = round(s_l - 1/2)`
+/// (a tie rounds down or up: the weight is then 1 or 0, the same sample).
+#[inline(always)]
+fn texel_indices(level: &LevelView, x: &[f32], y: &[f32], index: &mut [u32], ws: &mut [f32], wt: &mut [f32]) {
+    let (wl, hl) = level.size;
+    let stride = level.stride as i32;
+    let magic_bits = ROUND_MAGIC_F32.to_bits() as i32;
+    let n = x.len().min(y.len()).min(index.len()).min(ws.len()).min(wt.len());
+    for k in 0..n {
+        let zs = clamp32(x[k] * wl - 1.0, -1.0, wl);
+        let zt = clamp32(y[k] * hl - 1.0, -1.0, hl);
+        let (rs, rt) = (zs + ROUND_MAGIC_F32, zt + ROUND_MAGIC_F32);
+        let (i, j) = (rs.to_bits() as i32 - magic_bits, rt.to_bits() as i32 - magic_bits);
+        ws[k] = (zs - (rs - ROUND_MAGIC_F32)) + 0.5;
+        wt[k] = (zt - (rt - ROUND_MAGIC_F32)) + 0.5;
+        // Texel (i, j) of the level is at (j + 1) stride + i + 1 in the padded data.
+        index[k] = ((j + 1) * stride + i + 1) as u32;
+    }
+}
+
+/// The 2×2 texels at `index` (top-left) of `level`: the top and bottom pairs, each pair
+/// adjacent in memory (one 64-bit read and write).
+#[inline(always)]
+fn gather(level: &LevelView, index: &[u32], top: &mut [[f32; 2]; BLOCK], bottom: &mut [[f32; 2]; BLOCK]) {
+    let stride = level.stride;
+    for ((&i, top), bottom) in index.iter().zip(top.iter_mut()).zip(bottom.iter_mut()) {
+        let i = i as usize;
+        let texels = &level.data[i..i + stride + 2];
+        *top = [texels[0], texels[1]];
+        *bottom = [texels[stride], texels[stride + 1]];
+    }
+}
+
+/// `T = top + b (bottom - top)`, `top = T00 + a (T01 - T00)`, `bottom = T10 + a (T11 - T10)`.
+#[inline(always)]
+fn interpolate(top: &[[f32; 2]; BLOCK], bottom: &[[f32; 2]; BLOCK], ws: &[f32], wt: &[f32], out: &mut [f32]) {
+    let n = out.len().min(ws.len()).min(wt.len()).min(BLOCK);
+    for k in 0..n {
+        let [t0, t1] = top[k];
+        let [b0, b1] = bottom[k];
+        let upper = t0 + ws[k] * (t1 - t0);
+        let lower = b0 + ws[k] * (b1 - b0);
+        out[k] = upper + wt[k] * (lower - upper);
+    }
+}
+
+/// Bilinear samples of one level for the pixels `a..a + out.len()` of the block.
+#[inline(always)]
+fn bilinear(level: &LevelView, g: &Geometry, a: usize, out: &mut [f32], w: &mut SampleScratch) {
+    let n = out.len().min(BLOCK - a.min(BLOCK));
+    let (x, y) = (&g.x[a..a + n], &g.y[a..a + n]);
+    texel_indices(level, x, y, &mut w.index[..n], &mut w.ws[..n], &mut w.wt[..n]);
+    gather(level, &w.index[..n], &mut w.top, &mut w.bottom);
+    interpolate(&w.top, &w.bottom, &w.ws[..n], &w.wt[..n], &mut out[..n]);
+}
+
+/// Trilinear samples: bilinear on the levels `l0` and `l0 + 1`, blended by
+/// the fraction `λ - l0`, for the pixels `a..a + out.len()` of the block.
+#[inline(always)]
+fn trilinear(
+    [lower, upper]: [LevelView; 2],
+    l0: f32,
+    g: &Geometry,
+    a: usize,
+    out: &mut [f32],
+    w: &mut SampleScratch,
+    first: &mut [f32; BLOCK],
+) {
+    let n = out.len().min(BLOCK - a.min(BLOCK));
+    bilinear(&lower, g, a, &mut first[..n], w);
+    bilinear(&upper, g, a, &mut out[..n], w);
+    for ((out, &low), &l) in out[..n].iter_mut().zip(&first[..n]).zip(&g.lod[a..a + n]) {
+        *out = low + (l - l0) * (*out - low);
+    }
+}
+
+/// `x` clamped to `[lo, hi]` by comparisons (NaN gives `lo`; vectorises to min/max).
+#[inline(always)]
+fn clamp32(x: f32, lo: f32, hi: f32) -> f32 {
+    let x = if x > lo { x } else { lo };
+    if x < hi {
+        x
+    } else {
+        hi
+    }
+}
+
+/// `log2 x` for `x > 0` to within 0.005 (exponent plus a quadratic in the mantissa), enough
+/// for a level of detail and four times cheaper than libm's. Bit operations only, so it
+/// vectorises; `0` gives about -127, `+∞` and NaN about 128 (clamped by the caller).
+#[inline(always)]
+pub(super) fn fast_log2(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let exponent = ((bits >> 23) & 0xff) as i32 as f32 - 127.0;
+    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000) - 1.0; // mantissa - 1 in [0, 1)
+                                                                      // Quadratic through (0, 0), (1, 1) closest to log2(1 + m) on [0, 1].
+    exponent + m * (1.346_607 - 0.346_607 * m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_log2_is_close() {
+        let mut worst: f32 = 0.0;
+        let mut x = 1e-3f32;
+        while x < 1e6 {
+            worst = worst.max((fast_log2(x) - x.log2()).abs());
+            x *= 1.013;
+        }
+        assert!(worst < 0.01, "worst {worst}");
+    }
+}
