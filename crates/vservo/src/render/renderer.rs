@@ -52,7 +52,7 @@ use crate::error::{finite, Error, Result};
 use crate::image::{GrayImage, GrayImageF32, Image};
 
 use super::scene::{check_pose, Extent, Scene};
-use super::span::{sample_span, SpanScratch};
+use super::span::{run_length, sample_span, SpanScratch};
 use super::texture::Addressing;
 
 /// How textures are filtered.
@@ -149,8 +149,8 @@ pub struct Renderer {
 }
 
 impl Renderer {
-    /// A renderer for a camera and settings. Refuses a background outside 0-255 and a
-    /// negative or non-finite noise level.
+    /// A renderer for a camera and settings. Refuses a background outside 0-255, a
+    /// negative or non-finite noise level, and an image wider than `2^31 - 1` pixels.
     pub fn new(intrinsics: CameraIntrinsics, settings: RenderSettings) -> Result<Self> {
         let bg = finite("background gray level", settings.background)?;
         if !(0.0..=255.0).contains(&bg) {
@@ -166,6 +166,14 @@ impl Renderer {
                 name: "noise sigma",
                 value: sigma,
                 allowed: ">= 0 gray levels",
+            });
+        }
+        // The pixel loops count columns in i32 (vectorisable conversions).
+        if intrinsics.width() > MAX_WIDTH {
+            return Err(Error::SizeMismatch {
+                what: "rendered image width",
+                expected: format!("at most {MAX_WIDTH} pixels"),
+                got: intrinsics.width().to_string(),
             });
         }
         let (w, h) = (intrinsics.width() as usize, intrinsics.height() as usize);
@@ -320,26 +328,35 @@ impl Renderer {
             let vf = v as f64;
             best_q.fill(0.0);
             winner.fill(NO_PATCH);
+            // Bounds of the pixels some earlier patch covers on this row: outside them the
+            // patch wins without a comparison (most pixels, when patches barely overlap).
+            let mut claimed: Option<(usize, usize)> = None;
             for (index, view) in views.iter_mut().enumerate() {
                 let m = &view.m;
                 view.row = [m[1] * vf + m[2], m[4] * vf + m[5], m[7] * vf + m[8]];
                 let (lo, hi) = view.row_interval(w);
-                let (r2, m6) = (view.row[2], view.m[6]);
-                // The nearest hit (largest q = 1 / Z) wins; ties go to the earlier patch.
-                let mut uf = lo as f64 - 1.0;
-                for (bq, win) in best_q[lo..hi].iter_mut().zip(&mut winner[lo..hi]) {
-                    uf += 1.0;
-                    let q = r2 + m6 * uf;
-                    if q > *bq {
-                        *bq = q;
-                        *win = index as u32;
+                if lo >= hi {
+                    continue;
+                }
+                let depth_row = (view.row[2], view.m[6]);
+                let index = index as u32;
+                match claimed {
+                    None => {
+                        claim(depth_row, index, lo..hi, best_q, winner);
+                        claimed = Some((lo, hi));
+                    }
+                    Some((a, b)) => {
+                        claim(depth_row, index, lo..hi.min(a).max(lo), best_q, winner);
+                        claim(depth_row, index, lo.max(b).min(hi)..hi, best_q, winner);
+                        contest(depth_row, index, lo.max(a)..hi.min(b), best_q, winner);
+                        claimed = Some((a.min(lo), b.max(hi)));
                     }
                 }
             }
             let mut u = 0;
             while u < w {
                 let index = winner[u];
-                let end = u + winner[u..].iter().take_while(|&&x| x == index).count();
+                let end = u + run_length(&winner[u..], index);
                 if index == NO_PATCH {
                     value[u..end].fill(background);
                 } else {
@@ -379,17 +396,72 @@ impl Renderer {
             if sigma > 0.0 {
                 for (out, &x) in out_row.iter_mut().zip(value.iter()) {
                     let n: f32 = StandardNormal.sample(rng);
-                    *out = (x + sigma * n + 0.5).clamp(0.0, 255.0) as u8;
+                    *out = to_gray(x + sigma * n);
                 }
             } else {
                 for (out, &x) in out_row.iter_mut().zip(value.iter()) {
-                    *out = (x + 0.5).clamp(0.0, 255.0) as u8;
+                    *out = to_gray(x);
                 }
             }
         }
         FrameInfo { covered_pixels: covered }
     }
 }
+
+/// The pixels `range` of the row, which no earlier patch covers, go to patch `index`, at
+/// `q = 1 / Z = r2 + m6 u` (`(r2, m6)` = `depth_row`).
+#[inline]
+fn claim(
+    (r2, m6): (f64, f64),
+    index: u32,
+    range: std::ops::Range<usize>,
+    best_q: &mut [f64],
+    winner: &mut [u32],
+) {
+    let (lo, hi) = (range.start, range.end.max(range.start));
+    // An i32 column (w <= MAX_WIDTH): its conversion vectorises.
+    for (u, bq) in (lo..hi).zip(&mut best_q[lo..hi]) {
+        *bq = r2 + m6 * f64::from(u as i32);
+    }
+    winner[lo..hi].fill(index);
+}
+
+/// The pixels `range` go to patch `index` where it is nearer (larger `q = 1 / Z`) than
+/// the winner so far; ties stay with the earlier patch.
+#[inline]
+fn contest(
+    (r2, m6): (f64, f64),
+    index: u32,
+    range: std::ops::Range<usize>,
+    best_q: &mut [f64],
+    winner: &mut [u32],
+) {
+    let (lo, hi) = (range.start, range.end.max(range.start));
+    for (u, (bq, win)) in (lo..hi).zip(best_q[lo..hi].iter_mut().zip(&mut winner[lo..hi])) {
+        let q = r2 + m6 * f64::from(u as i32);
+        if q > *bq {
+            *bq = q;
+            *win = index;
+        }
+    }
+}
+
+/// `x` rounded half up and clamped to 0-255 (NaN gives 0): `⌊x + 1/2⌋`, the float-to-int
+/// conversion done by adding `1.5 · 2^23` (the integer lands in the low mantissa bits) so
+/// that the loop vectorises, then one down where that rounded up.
+#[inline(always)]
+fn to_gray(x: f32) -> u8 {
+    const MAGIC: f32 = 12_582_912.0;
+    let y = x + 0.5;
+    let y = if y > 0.0 { y } else { 0.0 };
+    let y = if y < 255.0 { y } else { 255.0 };
+    let r = y + MAGIC;
+    let nearest = r.to_bits().wrapping_sub(MAGIC.to_bits()) as i32;
+    (nearest - i32::from(r - MAGIC > y)) as u8
+}
+
+/// Widest image [`Renderer::new`] accepts (columns are counted in `i32`).
+const MAX_WIDTH: u32 = i32::MAX as u32;
 
 /// `winner` of a pixel no patch covers.
 const NO_PATCH: u32 = u32::MAX;
@@ -565,6 +637,19 @@ mod tests {
             .collect();
         let mean = diffs.iter().map(|&d| f64::from(d)).sum::<f64>() / diffs.len() as f64;
         (diffs.iter().copied().max().unwrap(), mean)
+    }
+
+    #[test]
+    fn gray_conversion_rounds_half_up_and_clamps() {
+        let mut x = -3.0f32;
+        while x < 260.0 {
+            assert_eq!(to_gray(x), (x + 0.5).clamp(0.0, 255.0) as u8, "{x}");
+            x += 0.125 + 1e-4;
+        }
+        for x in [-0.5, 0.5, 1.5, 2.5, 127.5, 254.5, 254.49998, 255.0, 1e30, f32::INFINITY] {
+            assert_eq!(to_gray(x), (x + 0.5).clamp(0.0, 255.0) as u8, "{x}");
+        }
+        assert_eq!((to_gray(f32::NAN), to_gray(f32::NEG_INFINITY)), (0, 0));
     }
 
     #[test]

@@ -23,7 +23,7 @@ use super::texture::{LevelView, Texture};
 
 /// Pixels a block: enough that the per-block overhead is small, small enough that the
 /// block's arrays stay in L1.
-const BLOCK: usize = 64;
+const BLOCK: usize = 128;
 
 /// `1.5 · 2^52`: `(x + ROUND_MAGIC) - ROUND_MAGIC` is `x` rounded to an integer (`|x| < 2^51`).
 const ROUND_MAGIC: f64 = 1.5 * (1u64 << 52) as f64;
@@ -154,7 +154,7 @@ struct SampleScratch {
 /// Taking out the whole periods of the block's first pixel, `x0 - n q0`, before going to
 /// `f32` keeps `x` small, so the `f32` ratio is accurate to a few `1e-7` (relative) of the
 /// numerator's terms. A block that spans `P ≥ 1` periods has a footprint of about
-/// `P W / 64` texels, so it samples a level of about `64 / P` texels a period, where the
+/// `P W / BLOCK` texels, so it samples a level of about `BLOCK / P` texels a period, where the
 /// error of a few `1e-7 P` periods is about `1e-5` texel; a block within one or two periods
 /// (magnified or mildly minified, the usual case) is off by a few `1e-7 W` texels of level 0
 /// (`0.002` texel for the largest texture, [`super::texture::MAX_SIZE`]).
@@ -325,14 +325,28 @@ fn texel_indices(level: &LevelView, x: &[f32], y: &[f32], index: &mut [u32], ws:
 
 /// The 2×2 texels at `index` (top-left) of `level`: the top and bottom pairs, each pair
 /// adjacent in memory (one 64-bit read and write).
+///
+/// # Safety
+///
+/// Every index must satisfy `index + stride + 2 <= level.data.len()`, which
+/// [`texel_indices`] guarantees for the same level (its clamp).
 #[inline(always)]
-fn gather(level: &LevelView, index: &[u32], top: &mut [[f32; 2]; BLOCK], bottom: &mut [[f32; 2]; BLOCK]) {
+unsafe fn gather(
+    level: &LevelView,
+    index: &[u32],
+    top: &mut [[f32; 2]; BLOCK],
+    bottom: &mut [[f32; 2]; BLOCK],
+) {
     let stride = level.stride;
+    let data = level.data;
     for ((&i, top), bottom) in index.iter().zip(top.iter_mut()).zip(bottom.iter_mut()) {
         let i = i as usize;
-        let texels = &level.data[i..i + stride + 2];
-        *top = [texels[0], texels[1]];
-        *bottom = [texels[stride], texels[stride + 1]];
+        debug_assert!(i + stride + 2 <= data.len());
+        // SAFETY: i + stride + 1 < data.len() by the caller's contract.
+        unsafe {
+            *top = [*data.get_unchecked(i), *data.get_unchecked(i + 1)];
+            *bottom = [*data.get_unchecked(i + stride), *data.get_unchecked(i + stride + 1)];
+        }
     }
 }
 
@@ -355,7 +369,10 @@ fn bilinear(level: &LevelView, g: &Geometry, a: usize, out: &mut [f32], w: &mut 
     let n = out.len().min(BLOCK - a.min(BLOCK));
     let (x, y) = (&g.x[a..a + n], &g.y[a..a + n]);
     texel_indices(level, x, y, &mut w.index[..n], &mut w.ws[..n], &mut w.wt[..n]);
-    gather(level, &w.index[..n], &mut w.top, &mut w.bottom);
+    // SAFETY: texel_indices clamps the top-left texel to [-1, W_l] × [-1, H_l] (NaN to
+    // -1), so index + stride + 1 <= (H_l + 2) stride + W_l + 2 < (H_l + 3) stride, the
+    // length of a padded level (`PaddedLevel::new`).
+    unsafe { gather(level, &w.index[..n], &mut w.top, &mut w.bottom) };
     interpolate(&w.top, &w.bottom, &w.ws[..n], &w.wt[..n], &mut out[..n]);
 }
 
