@@ -420,8 +420,8 @@ fn claim(
 ) {
     let (lo, hi) = (range.start, range.end.max(range.start));
     // An i32 column (w <= MAX_WIDTH): its conversion vectorises.
-    for (u, bq) in (lo..hi).zip(&mut best_q[lo..hi]) {
-        *bq = r2 + m6 * f64::from(u as i32);
+    for (u, bq) in (lo as i32..).zip(&mut best_q[lo..hi]) {
+        *bq = r2 + m6 * f64::from(u);
     }
     winner[lo..hi].fill(index);
 }

@@ -80,8 +80,8 @@ pub(super) fn sample_span<const REPEAT: bool, const TRILINEAR: bool>(
             } else {
                 let lower = texture.level_view::<REPEAT>(level as usize);
                 let upper = texture.level_view::<REPEAT>(level as usize + 1);
-                let (g, w, first) = (&scratch.geometry, &mut scratch.sample, &mut scratch.lower);
-                trilinear([lower, upper], level, g, a, out, w, first);
+                let (g, w0, w1) = (&scratch.geometry, &mut scratch.sample, &mut scratch.upper);
+                trilinear([lower, upper], level, g, a, out, w0, w1);
             }
             a = e;
         }
@@ -108,22 +108,16 @@ pub(super) fn run_length<T: Copy + PartialEq>(values: &[T], value: T) -> usize {
 pub(super) struct SpanScratch {
     geometry: Geometry,
     sample: SampleScratch,
-    /// The lower level's samples of a trilinear run.
-    lower: [f32; BLOCK],
+    /// The upper level's arrays of a trilinear run.
+    upper: SampleScratch,
 }
 
 impl Default for SpanScratch {
     fn default() -> Self {
         Self {
             geometry: Geometry { x: [0.0; BLOCK], y: [0.0; BLOCK], lod: [0.0; BLOCK], key: [0.0; BLOCK] },
-            sample: SampleScratch {
-                index: [0; BLOCK],
-                ws: [0.0; BLOCK],
-                wt: [0.0; BLOCK],
-                top: [[0.0; 2]; BLOCK],
-                bottom: [[0.0; 2]; BLOCK],
-            },
-            lower: [0.0; BLOCK],
+            sample: SampleScratch::new(),
+            upper: SampleScratch::new(),
         }
     }
 }
@@ -145,6 +139,29 @@ struct SampleScratch {
     wt: [f32; BLOCK],
     top: [[f32; 2]; BLOCK],
     bottom: [[f32; 2]; BLOCK],
+}
+
+impl SampleScratch {
+    fn new() -> Self {
+        Self {
+            index: [0; BLOCK],
+            ws: [0.0; BLOCK],
+            wt: [0.0; BLOCK],
+            top: [[0.0; 2]; BLOCK],
+            bottom: [[0.0; 2]; BLOCK],
+        }
+    }
+
+    /// Pixel `k`'s bilinear sample from its gathered texels and weights (`k < BLOCK`):
+    /// `T = top + b (bottom - top)`, `top = T00 + a (T01 - T00)`, `bottom = T10 + a (T11 - T10)`.
+    #[inline(always)]
+    fn interpolate(&self, k: usize) -> f32 {
+        let [t0, t1] = self.top[k];
+        let [b0, b1] = self.bottom[k];
+        let upper = t0 + self.ws[k] * (t1 - t0);
+        let lower = b0 + self.ws[k] * (b1 - b0);
+        upper + self.wt[k] * (lower - upper)
+    }
 }
 
 /// The normalised coordinates of a block's pixels as affine ratios in the pixel count `u`
@@ -202,15 +219,14 @@ impl Homography {
     }
 }
 
-/// `x - ⌊x⌋` for `|x| < 2^22` (rounding by [`ROUND_MAGIC_F32`], then one step down if that
-/// rounded up); anything beyond, or not finite, comes out anywhere or NaN, which the clamp of
-/// [`texel_indices`] brings back into the texture (only near the horizon of an infinite
-/// plane, where the texture is minified to its mean anyway).
+/// `x - ⌊x⌋` for `|x| < 2^22`, with `⌊x⌋ = round(x - 1/2)` by [`ROUND_MAGIC_F32`] (an
+/// integer `x` may come out as 1 instead of 0: the same sample, the level's border
+/// repeating the texture). Anything beyond, or not finite, comes out anywhere or NaN, which
+/// the clamp of [`texel_indices`] brings back into the texture (only near the horizon of an
+/// infinite plane, where the texture is minified to its mean anyway).
 #[inline(always)]
 fn fraction(x: f32) -> f32 {
-    let r = (x + ROUND_MAGIC_F32) - ROUND_MAGIC_F32;
-    let r = if r > x { r - 1.0 } else { r };
-    x - r
+    x - (((x - 0.5) + ROUND_MAGIC_F32) - ROUND_MAGIC_F32)
 }
 
 /// Step 1 of a bilinear-only block: the coordinates of its `n` pixels from the affine
@@ -307,19 +323,51 @@ fn coordinates_and_level_of_detail<const REPEAT: bool>(
 /// (a tie rounds down or up: the weight is then 1 or 0, the same sample).
 #[inline(always)]
 fn texel_indices(level: &LevelView, x: &[f32], y: &[f32], index: &mut [u32], ws: &mut [f32], wt: &mut [f32]) {
+    if level.data.len() <= SMALL_LEVEL {
+        texel_indices_for::<true>(level, x, y, index, ws, wt);
+    } else {
+        texel_indices_for::<false>(level, x, y, index, ws, wt);
+    }
+}
+
+/// Padded levels of at most this many texels (`2^22`, up to about 2045 × 2045) get their
+/// texel indices in `f32`, exact for integers below `2^24`, and converted by
+/// [`ROUND_MAGIC_F32`] (exact below `2^22`): SSE2 has no packed 32-bit integer product.
+const SMALL_LEVEL: usize = 1 << 22;
+
+/// [`texel_indices`], the index in `f32` if `SMALL` (levels up to [`SMALL_LEVEL`]).
+#[inline(always)]
+fn texel_indices_for<const SMALL: bool>(
+    level: &LevelView,
+    x: &[f32],
+    y: &[f32],
+    index: &mut [u32],
+    ws: &mut [f32],
+    wt: &mut [f32],
+) {
     let (wl, hl) = level.size;
     let stride = level.stride as i32;
+    // Exact: stride <= MAX_SIZE + 3.
+    let stride_f = stride as f32;
     let magic_bits = ROUND_MAGIC_F32.to_bits() as i32;
     let n = x.len().min(y.len()).min(index.len()).min(ws.len()).min(wt.len());
     for k in 0..n {
         let zs = clamp32(x[k] * wl - 1.0, -1.0, wl);
         let zt = clamp32(y[k] * hl - 1.0, -1.0, hl);
         let (rs, rt) = (zs + ROUND_MAGIC_F32, zt + ROUND_MAGIC_F32);
-        let (i, j) = (rs.to_bits() as i32 - magic_bits, rt.to_bits() as i32 - magic_bits);
-        ws[k] = (zs - (rs - ROUND_MAGIC_F32)) + 0.5;
-        wt[k] = (zt - (rt - ROUND_MAGIC_F32)) + 0.5;
+        // ⌊s_l⌋ and ⌊t_l⌋ as floats (exact integers).
+        let (i_f, j_f) = (rs - ROUND_MAGIC_F32, rt - ROUND_MAGIC_F32);
+        ws[k] = (zs - i_f) + 0.5;
+        wt[k] = (zt - j_f) + 0.5;
         // Texel (i, j) of the level is at (j + 1) stride + i + 1 in the padded data.
-        index[k] = ((j + 1) * stride + i + 1) as u32;
+        index[k] = if SMALL {
+            // Every term is an integer below the level's size, 2^22: exact.
+            let f = j_f * stride_f + (i_f + (stride_f + 1.0));
+            ((f + ROUND_MAGIC_F32).to_bits() as i32 - magic_bits) as u32
+        } else {
+            let (i, j) = (rs.to_bits() as i32 - magic_bits, rt.to_bits() as i32 - magic_bits);
+            ((j + 1) * stride + i + 1) as u32
+        };
     }
 }
 
@@ -350,19 +398,6 @@ unsafe fn gather(
     }
 }
 
-/// `T = top + b (bottom - top)`, `top = T00 + a (T01 - T00)`, `bottom = T10 + a (T11 - T10)`.
-#[inline(always)]
-fn interpolate(top: &[[f32; 2]; BLOCK], bottom: &[[f32; 2]; BLOCK], ws: &[f32], wt: &[f32], out: &mut [f32]) {
-    let n = out.len().min(ws.len()).min(wt.len()).min(BLOCK);
-    for k in 0..n {
-        let [t0, t1] = top[k];
-        let [b0, b1] = bottom[k];
-        let upper = t0 + ws[k] * (t1 - t0);
-        let lower = b0 + ws[k] * (b1 - b0);
-        out[k] = upper + wt[k] * (lower - upper);
-    }
-}
-
 /// Bilinear samples of one level for the pixels `a..a + out.len()` of the block.
 #[inline(always)]
 fn bilinear(level: &LevelView, g: &Geometry, a: usize, out: &mut [f32], w: &mut SampleScratch) {
@@ -373,11 +408,15 @@ fn bilinear(level: &LevelView, g: &Geometry, a: usize, out: &mut [f32], w: &mut 
     // -1), so index + stride + 1 <= (H_l + 2) stride + W_l + 2 < (H_l + 3) stride, the
     // length of a padded level (`PaddedLevel::new`).
     unsafe { gather(level, &w.index[..n], &mut w.top, &mut w.bottom) };
-    interpolate(&w.top, &w.bottom, &w.ws[..n], &w.wt[..n], &mut out[..n]);
+    for (k, out) in out[..n].iter_mut().enumerate().take(BLOCK) {
+        *out = w.interpolate(k);
+    }
 }
 
-/// Trilinear samples: bilinear on the levels `l0` and `l0 + 1`, blended by
-/// the fraction `λ - l0`, for the pixels `a..a + out.len()` of the block.
+/// Trilinear samples: bilinear on the levels `l0` and `l0 + 1`, blended by the fraction
+/// `λ - l0`, for the pixels `a..a + out.len()` of the block (one interpolation loop for
+/// both levels and the blend).
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn trilinear(
     [lower, upper]: [LevelView; 2],
@@ -385,14 +424,21 @@ fn trilinear(
     g: &Geometry,
     a: usize,
     out: &mut [f32],
-    w: &mut SampleScratch,
-    first: &mut [f32; BLOCK],
+    w0: &mut SampleScratch,
+    w1: &mut SampleScratch,
 ) {
     let n = out.len().min(BLOCK - a.min(BLOCK));
-    bilinear(&lower, g, a, &mut first[..n], w);
-    bilinear(&upper, g, a, &mut out[..n], w);
-    for ((out, &low), &l) in out[..n].iter_mut().zip(&first[..n]).zip(&g.lod[a..a + n]) {
-        *out = low + (l - l0) * (*out - low);
+    let (x, y, lod) = (&g.x[a..a + n], &g.y[a..a + n], &g.lod[a..a + n]);
+    for (level, w) in [(&lower, &mut *w0), (&upper, &mut *w1)] {
+        texel_indices(level, x, y, &mut w.index[..n], &mut w.ws[..n], &mut w.wt[..n]);
+        // SAFETY: as in `bilinear`.
+        unsafe { gather(level, &w.index[..n], &mut w.top, &mut w.bottom) };
+    }
+    let (w0, w1) = (&*w0, &*w1);
+    for (k, (out, &l)) in out[..n].iter_mut().zip(lod).enumerate().take(BLOCK) {
+        let low = w0.interpolate(k);
+        let high = w1.interpolate(k);
+        *out = low + (l - l0) * (high - low);
     }
 }
 
@@ -422,6 +468,28 @@ pub(super) fn fast_log2(x: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn float_texel_indices_equal_the_integer_ones() {
+        let texture =
+            Texture::from_f32(crate::image::GrayImageF32::from_fn(37, 23, |u, v| (u + v) as f32)).unwrap();
+        let mut specials = vec![f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -1e30, 1e30, 0.0, 1.0];
+        specials.extend((0..400).map(|k| -0.2 + 1.4 * k as f32 / 400.0));
+        let n = specials.len().min(BLOCK);
+        for shift in [0, 37, 101] {
+            let x: Vec<f32> = (0..n).map(|k| specials[(k + shift) % specials.len()]).collect();
+            let y: Vec<f32> = (0..n).map(|k| specials[(k * 7 + shift) % specials.len()]).collect();
+            for l in 0..texture.level_count() {
+                let level = texture.level_view::<true>(l);
+                let mut a = ([0u32; BLOCK], [0f32; BLOCK], [0f32; BLOCK]);
+                let mut b = a;
+                texel_indices_for::<true>(&level, &x, &y, &mut a.0[..n], &mut a.1[..n], &mut a.2[..n]);
+                texel_indices_for::<false>(&level, &x, &y, &mut b.0[..n], &mut b.1[..n], &mut b.2[..n]);
+                assert_eq!(a.0, b.0, "level {l}");
+                assert!(a.0[..n].iter().all(|&i| i as usize + level.stride + 2 <= level.data.len()));
+            }
+        }
+    }
 
     #[test]
     fn fast_log2_is_close() {
