@@ -65,6 +65,11 @@ pub(super) fn sample_span<const REPEAT: bool, const TRILINEAR: bool>(
         }
         let homography = Homography::new::<REPEAT>(x_row, y_row, (r2, m[6]), start);
         let footprint = Footprint::new(m, row, start);
+        if footprint.magnified(r2 + m[6] * start, m[6], n) {
+            coordinates::<REPEAT>(&homography, &mut scratch.geometry, n);
+            bilinear(&level0, &scratch.geometry, 0, chunk, &mut scratch.sample);
+            continue;
+        }
         coordinates_and_level_of_detail::<REPEAT>(&homography, &footprint, max_lod, &mut scratch.geometry, n);
         let key = &scratch.geometry.key;
         let mut a = 0;
@@ -255,6 +260,17 @@ fn exact_coordinates<const REPEAT: bool>([x, y, q]: [(f64, f64); 3], g: &mut Geo
     }
 }
 
+/// Step 1 of a magnified block: the coordinates of its `n` pixels.
+#[inline(always)]
+fn coordinates<const REPEAT: bool>(h: &Homography, g: &mut Geometry, n: usize) {
+    let n = n.min(BLOCK);
+    for k in 0..n {
+        let (x, y, _) = h.at::<REPEAT>(k as i32 as f32);
+        g.x[k] = x;
+        g.y[k] = y;
+    }
+}
+
 /// The squared footprint's numerators along a row, from the block's first pixel (`u` counts
 /// pixels from there): `ρ² = max(nu, |cv + dv u|²) / a2⁴`.
 ///
@@ -280,6 +296,26 @@ impl Footprint {
             cv: (cv.0 as f32, cv.1 as f32),
             dv: (dv.0 as f32, dv.1 as f32),
         }
+    }
+
+    /// Whether every pixel `0..n` of the block is magnified (`ρ² ≤ 1`, so `λ = 0`: level 0
+    /// alone), from `a2 = q0 + q1 u`: `|cv + dv u|²` is convex and `a2` (positive on the
+    /// block) affine, so `ρ² ≤ max(nu, |cv|², |cv + dv (n-1)|²) / min(a2(0), a2(n-1))⁴`.
+    /// The bound is taken below 0.99 to stay clear of the `f32` rounding of the per-pixel
+    /// path, which then gives the same samples ([`fast_log2`] is at most 0 up to 1).
+    fn magnified(&self, q0: f64, q1: f64, n: usize) -> bool {
+        let last = n.saturating_sub(1) as f64;
+        let nv = |u: f64| {
+            let (a, b) = (
+                f64::from(self.cv.0) + f64::from(self.dv.0) * u,
+                f64::from(self.cv.1) + f64::from(self.dv.1) * u,
+            );
+            a * a + b * b
+        };
+        let q = q0.min(q0 + q1 * last);
+        let bound = f64::from(self.nu).max(nv(0.0)).max(nv(last)) / (q * q * q * q);
+        // NaN (a2 = 0 at the horizon, or overflow) is not magnified.
+        bound <= 0.99
     }
 }
 
@@ -468,6 +504,36 @@ pub(super) fn fast_log2(x: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_block_found_magnified_has_level_of_detail_zero_at_every_pixel() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (mut magnified, mut not) = (0, 0);
+        for _ in 0..2000 {
+            let m: [f64; 9] =
+                std::array::from_fn(|_| rng.gen_range(-1.0..1.0) * 10f64.powf(rng.gen_range(-2.0..0.5)));
+            let row: [f64; 3] =
+                [rng.gen_range(-50.0..50.0), rng.gen_range(-50.0..50.0), rng.gen_range(0.5..3.0)];
+            let m = [m[0], m[1], m[2], m[3], m[4], m[5], m[6] * 1e-3, m[7] * 1e-3, m[8]];
+            let start = rng.gen_range(0.0..500.0);
+            let f = Footprint::new(&m, row, start);
+            let (q0, q1) = (row[2] + m[6] * start, m[6]);
+            if (0..BLOCK).any(|u| q0 + q1 * u as f64 <= 0.0) {
+                continue;
+            }
+            let h = Homography::new::<true>((0.0, 0.0), (0.0, 0.0), (row[2], m[6]), start);
+            let mut g = Geometry { x: [0.0; BLOCK], y: [0.0; BLOCK], lod: [0.0; BLOCK], key: [0.0; BLOCK] };
+            coordinates_and_level_of_detail::<true>(&h, &f, 8.0, &mut g, BLOCK);
+            if f.magnified(q0, q1, BLOCK) {
+                magnified += 1;
+                assert!(g.lod.iter().all(|&l| l == 0.0) && g.key.iter().all(|&k| k == -1.0));
+            } else {
+                not += 1;
+            }
+        }
+        assert!(magnified > 100 && not > 100, "{magnified} magnified, {not} not");
+    }
 
     #[test]
     fn float_texel_indices_equal_the_integer_ones() {
