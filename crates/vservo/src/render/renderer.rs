@@ -41,6 +41,19 @@
 //!
 //! The silhouette of a rectangle is point-sampled (no edge antialiasing): a pixel belongs
 //! to the patch its centre's ray hits.
+//!
+//! # Speed
+//!
+//! The formulas above are evaluated for every pixel, but by runs: each row's pixels won by
+//! one patch are sampled in blocks of 128 pixels through loops the compiler vectorises
+//! (`super::span`): texture coordinates in `f32` after taking out whole texture periods
+//! in `f64`, the footprint from numerators that are constant or linear along a row,
+//! `λ` by a bit-level `log2` (within 0.005 of a level), the mipmap levels shared by a run of
+//! pixels with one `⌊λ⌋`, and only the texel reads scalar. A pixel differs from the
+//! per-pixel evaluation (libm `log2`, [`super::Texture::sample_trilinear`]) by at most one
+//! gray level, a few pixels in a thousand (a test checks it). The bench scene
+//! ([`super::benchmark_scene`]) renders at about 85 instructions a pixel at 256×256
+//! (trilinear throughout) and 56 at 640×480 (mostly magnified).
 
 use nalgebra::{Isometry3, Matrix3};
 use rand::SeedableRng;
@@ -311,9 +324,10 @@ impl Renderer {
     }
 
     /// The pixel loop, a row at a time: each patch's interval of hit pixels from its
-    /// homography (once a row, not a hit test a pixel), the nearest patch per pixel, then
-    /// each run of pixels won by one patch sampled by a loop specialised to its addressing
-    /// and filter, and last noise and the 8-bit conversion.
+    /// homography (once a row, not a hit test a pixel), the nearest patch per pixel (a
+    /// comparison only where an earlier patch's interval overlaps), then each run of pixels
+    /// won by one patch sampled by [`sample_span`], specialised to its addressing and
+    /// filter, and last noise and the 8-bit conversion.
     fn fill(&mut self, scene: &Scene) -> FrameInfo {
         let Self { settings, image, depth, labels, views, rng, scratch, .. } = self;
         let (w, h) = (image.width(), image.height());

@@ -191,12 +191,13 @@ impl Homography {
         let q0 = q.0 + q.1 * start;
         let (x0, y0) = (x.0 + x.1 * start, y.0 + y.1 * start);
         let (x0, y0) = if REPEAT {
-            // Whole periods at the first pixel (0 if that is not finite: then the block is at
-            // the horizon, minified to the mean).
+            // Whole periods at the first pixel (0 if that is huge or not finite: then the block
+            // is at the horizon, minified to the mean).
+            // (By ROUND_MAGIC: f64::round is a libm call on SSE2.)
             let whole = |v: f64| {
-                let n = (v / q0).round();
-                if n.is_finite() {
-                    n
+                let ratio = v / q0;
+                if ratio.abs() < 1e15 {
+                    (ratio + ROUND_MAGIC) - ROUND_MAGIC
                 } else {
                     0.0
                 }
