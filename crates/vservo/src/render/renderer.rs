@@ -45,15 +45,16 @@
 //! # Speed
 //!
 //! The formulas above are evaluated for every pixel, but by runs: each row's pixels won by
-//! one patch are sampled in blocks of 128 pixels through loops the compiler vectorises
+//! one patch are sampled in blocks of 256 pixels through loops the compiler vectorises
 //! (`super::span`): texture coordinates in `f32` after taking out whole texture periods
 //! in `f64`, the footprint from numerators that are constant or linear along a row,
 //! `λ` by a bit-level `log2` (within 0.005 of a level), the mipmap levels shared by a run of
 //! pixels with one `⌊λ⌋`, and only the texel reads scalar. A pixel differs from the
 //! per-pixel evaluation (libm `log2`, [`super::Texture::sample_trilinear`]) by at most one
 //! gray level, a few pixels in a thousand (a test checks it). The bench scene
-//! ([`super::benchmark_scene`]) renders at about 85 instructions a pixel at 256×256
-//! (trilinear throughout) and 56 at 640×480 (mostly magnified).
+//! ([`super::benchmark_scene`]) renders at about 83 instructions a pixel at 256×256
+//! (trilinear throughout) and 55 at 640×480 (mostly magnified), against 275 and 170 for
+//! the per-pixel loop this replaced.
 
 use nalgebra::{Isometry3, Matrix3};
 use rand::SeedableRng;

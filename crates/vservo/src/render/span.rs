@@ -21,9 +21,10 @@
 
 use super::texture::{LevelView, Texture};
 
-/// Pixels a block: enough that the per-block overhead is small, small enough that the
-/// block's arrays stay in L1.
-const BLOCK: usize = 128;
+/// Pixels a block: enough that the per-block overhead is small (a 256-pixel row is one
+/// block; 128 costs 1.3 more instructions a pixel on the bench scene), small enough that
+/// the block's arrays (about 18 KB) stay in L1.
+const BLOCK: usize = 256;
 
 /// `1.5 · 2^52`: `(x + ROUND_MAGIC) - ROUND_MAGIC` is `x` rounded to an integer (`|x| < 2^51`).
 const ROUND_MAGIC: f64 = 1.5 * (1u64 << 52) as f64;
