@@ -337,33 +337,33 @@ impl Renderer {
         let trilinear = settings.filter == TextureFilter::Trilinear;
         let patches = scene.patches();
         scratch.resize(w);
-        let RowScratch { best_q, winner, value, span } = scratch;
+        let RowScratch { winner, value, span } = scratch;
         let mut covered = 0;
         for v in 0..h {
             let vf = v as f64;
-            best_q.fill(0.0);
             winner.fill(NO_PATCH);
             // Bounds of the pixels some earlier patch covers on this row: outside them the
             // patch wins without a comparison (most pixels, when patches barely overlap).
             let mut claimed: Option<(usize, usize)> = None;
-            for (index, view) in views.iter_mut().enumerate() {
+            for index in 0..views.len() {
+                let (earlier, rest) = views.split_at_mut(index);
+                let view = &mut rest[0];
                 let m = &view.m;
                 view.row = [m[1] * vf + m[2], m[4] * vf + m[5], m[7] * vf + m[8]];
                 let (lo, hi) = view.row_interval(w);
                 if lo >= hi {
                     continue;
                 }
-                let depth_row = (view.row[2], view.m[6]);
                 let index = index as u32;
                 match claimed {
                     None => {
-                        claim(depth_row, index, lo..hi, best_q, winner);
+                        winner[lo..hi].fill(index);
                         claimed = Some((lo, hi));
                     }
                     Some((a, b)) => {
-                        claim(depth_row, index, lo..hi.min(a).max(lo), best_q, winner);
-                        claim(depth_row, index, lo.max(b).min(hi)..hi, best_q, winner);
-                        contest(depth_row, index, lo.max(a)..hi.min(b), best_q, winner);
+                        winner[lo..hi.min(a).max(lo)].fill(index);
+                        winner[lo.max(b).min(hi)..hi].fill(index);
+                        contest(view, index, lo.max(a)..hi.min(b), earlier, winner);
                         claimed = Some((a.min(lo), b.max(hi)));
                     }
                 }
@@ -398,8 +398,11 @@ impl Renderer {
                 u = end;
             }
             if let Some(d) = depth.as_mut() {
-                for ((d, &q), &win) in d.row_mut(v).iter_mut().zip(best_q.iter()).zip(winner.iter()) {
-                    *d = if win == NO_PATCH { f32::INFINITY } else { (1.0 / q) as f32 };
+                for (u, (d, &win)) in (0..).zip(d.row_mut(v).iter_mut().zip(winner.iter())) {
+                    *d = match views.get(win as usize) {
+                        Some(view) => (1.0 / view.inverse_depth(u)) as f32,
+                        None => f32::INFINITY,
+                    };
                 }
             }
             if let Some(l) = labels.as_mut() {
@@ -423,39 +426,21 @@ impl Renderer {
     }
 }
 
-/// The pixels `range` of the row, which no earlier patch covers, go to patch `index`, at
-/// `q = 1 / Z = r2 + m6 u` (`(r2, m6)` = `depth_row`).
-#[inline]
-fn claim(
-    (r2, m6): (f64, f64),
-    index: u32,
-    range: std::ops::Range<usize>,
-    best_q: &mut [f64],
-    winner: &mut [u32],
-) {
-    let (lo, hi) = (range.start, range.end.max(range.start));
-    // An i32 column (w <= MAX_WIDTH): its conversion vectorises.
-    for (u, bq) in (lo as i32..).zip(&mut best_q[lo..hi]) {
-        *bq = r2 + m6 * f64::from(u);
-    }
-    winner[lo..hi].fill(index);
-}
-
-/// The pixels `range` go to patch `index` where it is nearer (larger `q = 1 / Z`) than
-/// the winner so far; ties stay with the earlier patch.
+/// The pixels `range` of the current row go to `view` (index `index`) where it is nearer
+/// (larger `q = 1 / Z`) than the winner so far among `earlier` views; ties stay with the
+/// earlier patch.
 #[inline]
 fn contest(
-    (r2, m6): (f64, f64),
+    view: &PatchView,
     index: u32,
     range: std::ops::Range<usize>,
-    best_q: &mut [f64],
+    earlier: &[PatchView],
     winner: &mut [u32],
 ) {
     let (lo, hi) = (range.start, range.end.max(range.start));
-    for (u, (bq, win)) in (lo..hi).zip(best_q[lo..hi].iter_mut().zip(&mut winner[lo..hi])) {
-        let q = r2 + m6 * f64::from(u as i32);
-        if q > *bq {
-            *bq = q;
+    for (u, win) in (lo as i32..).zip(&mut winner[lo..hi]) {
+        let best = earlier.get(*win as usize).map_or(0.0, |e| e.inverse_depth(u));
+        if view.inverse_depth(u) > best {
             *win = index;
         }
     }
@@ -484,8 +469,6 @@ const NO_PATCH: u32 = u32::MAX;
 /// Row buffers of [`Renderer::fill`], kept between frames.
 #[derive(Debug, Clone, Default)]
 struct RowScratch {
-    /// Largest `a2 = 1 / Z` so far per pixel (0: none).
-    best_q: Vec<f64>,
     /// Index in `views` of the nearest patch per pixel, [`NO_PATCH`] if none.
     winner: Vec<u32>,
     /// Gray level per pixel before noise and rounding.
@@ -496,13 +479,19 @@ struct RowScratch {
 
 impl RowScratch {
     fn resize(&mut self, w: usize) {
-        self.best_q.resize(w, 0.0);
         self.winner.resize(w, NO_PATCH);
         self.value.resize(w, 0.0);
     }
 }
 
 impl PatchView {
+    /// `q = a2 = 1 / Z` at column `u` of the current row (an i32 column, w <= MAX_WIDTH: its
+    /// conversion vectorises).
+    #[inline(always)]
+    fn inverse_depth(&self, u: i32) -> f64 {
+        self.row[2] + self.m[6] * f64::from(u)
+    }
+
     /// Whether pixel `u` of the current row sees this patch (`a2 > 0` and, for a rectangle,
     /// `(s, t)` inside it): the exact per-pixel test that [`PatchView::row_interval`] solves.
     #[inline]
@@ -588,11 +577,17 @@ mod tests {
     /// the exact test, `(s, t)` by two divisions, the footprint from the four Jacobian
     /// entries, `λ = log2 ρ` by libm, and [`Texture::sample_trilinear`] (or the bilinear
     /// sample). Gray levels before rounding.
-    fn reference(renderer: &mut Renderer, scene: &Scene, w_m_c: &Isometry3<f64>) -> Vec<f64> {
+    fn reference(
+        renderer: &mut Renderer,
+        scene: &Scene,
+        w_m_c: &Isometry3<f64>,
+    ) -> (Vec<f64>, Vec<f32>, Vec<u16>) {
         renderer.render(scene, w_m_c, 0.0).unwrap();
         let (w, h) = (renderer.image.width(), renderer.image.height());
         let trilinear = renderer.settings.filter == TextureFilter::Trilinear;
         let mut out = vec![renderer.settings.background; w * h];
+        let mut depth = vec![f32::INFINITY; w * h];
+        let mut labels = vec![0u16; w * h];
         let views = &mut renderer.views;
         for v in 0..h {
             let vf = v as f64;
@@ -602,7 +597,7 @@ mod tests {
             }
             for u in 0..w {
                 let uf = u as f64;
-                let q_of = |view: &PatchView| view.m[6] * uf + view.m[7] * vf + view.m[8];
+                let q_of = |view: &PatchView| view.row[2] + view.m[6] * uf;
                 let Some(view) =
                     views.iter().filter(|view| view.hits(u)).fold(None, |best: Option<&PatchView>, view| {
                         match best {
@@ -627,9 +622,11 @@ mod tests {
                     texture.sample_bilinear(0, s, t, view.addressing)
                 };
                 out[v * w + u] = f64::from(value);
+                depth[v * w + u] = (1.0 / q) as f32;
+                labels[v * w + u] = view.patch as u16 + 1;
             }
         }
-        out
+        (out, depth, labels)
     }
 
     /// Largest and mean absolute difference, in gray levels, between the rendered image and
@@ -640,9 +637,15 @@ mod tests {
         scene: &Scene,
         w_m_c: &Isometry3<f64>,
     ) -> (u8, f64) {
+        let settings = RenderSettings { depth: true, labels: true, ..settings };
         let mut renderer = Renderer::new(cam, settings).unwrap();
-        let expected = reference(&mut renderer, scene, w_m_c);
+        let (expected, depth, labels) = reference(&mut renderer, scene, w_m_c);
         renderer.render(scene, w_m_c, 0.0).unwrap();
+        // Depth and labels: the same numbers, not only close.
+        assert_eq!(renderer.labels().unwrap().as_slice(), &labels[..]);
+        assert_eq!(renderer.depth().unwrap().as_slice(), &depth[..]);
+        // Every case shows both patches, so the nearest-patch choice is exercised.
+        assert!(labels.contains(&1) && labels.contains(&2));
         let diffs: Vec<u8> = renderer
             .image()
             .as_slice()
