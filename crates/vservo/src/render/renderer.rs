@@ -52,9 +52,10 @@
 //! pixels with one `⌊λ⌋`, and only the texel reads scalar. A pixel differs from the
 //! per-pixel evaluation (libm `log2`, [`super::Texture::sample_trilinear`]) by at most one
 //! gray level, a few pixels in a thousand (a test checks it). The bench scene
-//! ([`super::benchmark_scene`]) renders at about 83 instructions a pixel at 256×256
-//! (trilinear throughout) and 55 at 640×480 (mostly magnified), against 275 and 170 for
-//! the per-pixel loop this replaced.
+//! ([`super::benchmark_scene`]) renders at about 79 instructions a pixel at 256×256
+//! (trilinear throughout) and 44 at 640×480 (mostly magnified), against 275 and 170 for
+//! the per-pixel loop this replaced; the texel reads (8 a trilinear pixel) and their
+//! interpolation are about half of it.
 
 use nalgebra::{Isometry3, Matrix3};
 use rand::SeedableRng;
