@@ -2,22 +2,26 @@
 //! blocks of [`BLOCK`] pixels.
 //!
 //! Each block goes through short loops over fixed-size arrays, which the compiler
-//! vectorises (SSE2 baseline: 2 `f64` or 4 `f32` lanes), with only the texel reads scalar:
+//! vectorises (SSE2 baseline: 4 `f32` lanes), with only the texel reads scalar:
 //!
-//! 1. **geometry** (`f64`): `(a0, a1, a2) = M (u, v, 1)`, `s = a0 / a2`, `t = a1 / a2`
-//!    (one division a pixel, exact as in [`super::renderer`]), wrapped (repeat) or clamped,
-//!    and the level of detail `λ = ½ log2 ρ²` from the exact ray-differential footprint `ρ`;
+//! 1. **geometry** (`f32`, see [`Homography`]): normalised texture coordinates
+//!    `x = (s + 1/2) / W = (x0 + x1 u) / (q0 + q1 u)` (one division a pixel), the whole
+//!    texture periods of the block's first pixel taken out in `f64` first so that `f32` is
+//!    accurate, reduced to `[0, 1]` (repeat); and the level of detail `λ = ½ log2 ρ²` from
+//!    the exact ray-differential footprint ([`Footprint`]: numerators constant or linear
+//!    along a row), unless a bound shows the whole block magnified;
 //! 2. **runs of one level pair**: consecutive pixels with the same `⌊λ⌋` (the footprint
 //!    varies slowly along a row, so runs are long) share their mipmap levels, so the level
-//!    scales are constants of the loops below;
-//! 3. per run and level (`f32`): the level coordinates, the texel index of the 2×2
-//!    neighbourhood and the bilinear weights, then a scalar **gather** of the four texels
-//!    into arrays, then the bilinear (and trilinear) **interpolation**, vectorised.
+//!    sizes are constants of the loops below;
+//! 3. per run and level: the texel index of the 2×2 neighbourhood and the bilinear weights,
+//!    a scalar **gather** of the two texel pairs, then the bilinear and trilinear
+//!    **interpolation**, vectorised.
 //!
-//! The arithmetic is that of [`Texture::sample_trilinear`] (same interpolation formulas and
-//! level coordinates; the fractions are `f32` instead of 16.16 fixed point, and level
-//! coordinates are `f32` after wrapping, i.e. to `2^-24 W` texel), so a pixel differs from
-//! the per-pixel reference by far less than a gray level (checked by the renderer's tests).
+//! The interpolation formulas and level coordinates are those of
+//! [`Texture::sample_trilinear`]; the weights are `f32` instead of 16.16 fixed point and
+//! the coordinates `f32` (see [`Homography`] for their error), so a pixel differs from the
+//! per-pixel reference by at most one gray level (checked by the renderer's tests). The
+//! bilinear-only filter keeps `f64` coordinates ([`exact_coordinates`]).
 
 use super::texture::{LevelView, Texture};
 
