@@ -32,15 +32,21 @@ fn main() {
     let c1 = cpu_seconds();
     let mut est = MotionEstimator::new(MotionConfig::new(kind)).unwrap();
     let mut passes = 0;
+    // The fastest run's wall time too: on a shared machine some runs go untouched by other
+    // processes, and the minimum is what the code costs.
+    let mut fastest = f64::INFINITY;
     for _ in 0..n {
+        let t = std::time::Instant::now();
         passes = est.estimate(&i1, &i2, None, None).unwrap().passes();
+        fastest = fastest.min(t.elapsed().as_secs_f64());
     }
     let c2 = cpu_seconds();
     println!(
-        "{w}x{h} {}: pyramid {:.3} ms, estimate {:.3} ms CPU ({} passes, {n} runs)",
+        "{w}x{h} {}: pyramid {:.3} ms, estimate {:.3} ms CPU, fastest {:.3} ms wall ({} passes, {n} runs)",
         kind.name(),
         (c1 - c0) * 1e3 / n as f64,
         (c2 - c1) * 1e3 / n as f64,
+        fastest * 1e3,
         passes
     );
 }

@@ -171,6 +171,8 @@ struct RowScratch {
     valid: Vec<f32>,
     weight: Vec<f32>,
     x: Vec<f32>,
+    /// `u - xc` in level pixels (not normalised), for the displaced positions.
+    xs: Vec<f32>,
     fx: Vec<f32>,
     fy: Vec<f32>,
     index: Vec<u32>,
@@ -208,6 +210,7 @@ pub struct MotionEstimator {
     sample: Vec<f32>,
     search: Vec<(i32, i32, f32)>,
     weights: GrayImageF32,
+    isa: Isa,
 }
 
 /// What one level-0 coordinate system needs: origin and normalisation at a level.
@@ -245,6 +248,7 @@ impl MotionEstimator {
             sample: Vec::with_capacity(2 * SCALE_SAMPLE),
             search: Vec::new(),
             weights: GrayImageF32::new(0, 0),
+            isa: Isa::detect(),
         })
     }
 
@@ -392,6 +396,18 @@ impl MotionEstimator {
         support: Option<&GrayImage>,
         warm_start: Option<&MotionModel>,
     ) -> Result<MotionEstimate> {
+        let result = self.run_levels(support, warm_start);
+        if result.is_err() {
+            self.weights.as_mut_slice().fill(0.0);
+        }
+        result
+    }
+
+    fn run_levels(
+        &mut self,
+        support: Option<&GrayImage>,
+        warm_start: Option<&MotionModel>,
+    ) -> Result<MotionEstimate> {
         if let Some(m) = warm_start {
             if !m.is_finite() {
                 return Err(Error::InvalidParameter {
@@ -408,10 +424,10 @@ impl MotionEstimator {
         // Coarsest level with enough support for the model.
         let coarsest = (0..levels).rev().find(|&l| self.supports[l].count >= needed).unwrap_or(0);
         let (w0, h0) = self.pyramid1.level_dimensions(0).unwrap_or((0, 0));
+        // Every level-0 pass writes every row of the weight map, so it is not cleared here
+        // (that would be one more write of the image); a failed estimate clears it.
         if self.weights.dimensions() != (w0, h0) {
             self.weights = GrayImageF32::new(w0, h0);
-        } else {
-            self.weights.as_mut_slice().fill(0.0);
         }
 
         // θ at the current level, about the level's origin.
@@ -622,10 +638,11 @@ impl MotionEstimator {
             inv_cutoff2: (1.0 / (cutoff * cutoff)) as f32,
         };
         self.sample.clear();
+        let (row, sample) = (&mut self.row, &mut self.sample);
         match stage {
-            MotionModelKind::Constant => fused_pass::<0>(&input, &mut self.row, &mut self.sample, weights),
-            MotionModelKind::Affine => fused_pass::<2>(&input, &mut self.row, &mut self.sample, weights),
-            MotionModelKind::Quadratic => fused_pass::<4>(&input, &mut self.row, &mut self.sample, weights),
+            MotionModelKind::Constant => dispatch_pass::<0>(self.isa, &input, row, sample, weights),
+            MotionModelKind::Affine => dispatch_pass::<2>(self.isa, &input, row, sample, weights),
+            MotionModelKind::Quadratic => dispatch_pass::<4>(self.isa, &input, row, sample, weights),
         }
     }
 }
@@ -637,6 +654,59 @@ fn lesser(a: MotionModelKind, b: MotionModelKind) -> MotionModelKind {
     } else {
         b
     }
+}
+
+/// The instruction set the fused pass is compiled for: the same Rust code, built a second
+/// time with AVX2 and FMA enabled (8 lanes in one register, 16 of them, fused multiply-adds)
+/// and chosen at run time when the processor has them; baseline x86-64 (SSE2) otherwise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Isa {
+    /// Whatever the compile target guarantees (SSE2 on x86-64).
+    Baseline,
+    /// AVX2 + FMA (x86-64 only, detected at run time).
+    Avx2Fma,
+}
+
+impl Isa {
+    /// The best instruction set this processor has.
+    pub(crate) fn detect() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                return Isa::Avx2Fma;
+            }
+        }
+        Isa::Baseline
+    }
+}
+
+/// The fused pass for the instruction set `isa` (which must have been detected).
+fn dispatch_pass<const P: usize>(
+    isa: Isa,
+    input: &PassInput<'_>,
+    row: &mut RowScratch,
+    sample: &mut Vec<f32>,
+    weights: Option<&mut [f32]>,
+) -> PassSums {
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Isa::Avx2Fma` is only ever produced by `Isa::detect` on a processor that
+        // has both features.
+        Isa::Avx2Fma => unsafe { fused_pass_avx2::<P>(input, row, sample, weights) },
+        _ => fused_pass::<P, false>(input, row, sample, weights),
+    }
+}
+
+/// [`fused_pass`] compiled with AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn fused_pass_avx2<const P: usize>(
+    input: &PassInput<'_>,
+    row: &mut RowScratch,
+    sample: &mut Vec<f32>,
+    weights: Option<&mut [f32]>,
+) -> PassSums {
+    fused_pass::<P, true>(input, row, sample, weights)
 }
 
 struct PassInput<'a> {
@@ -661,7 +731,7 @@ struct PassInput<'a> {
 /// with the row's powers of `y`, so no precision is lost over the image.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn fused_pass<const P: usize>(
+fn fused_pass<const P: usize, const AVX2: bool>(
     input: &PassInput<'_>,
     row: &mut RowScratch,
     sample: &mut Vec<f32>,
@@ -675,11 +745,15 @@ fn fused_pass<const P: usize>(
     }
     row.ones.resize(w, 1);
     row.fx.resize(w, 0.0);
+    row.xs.resize(w, 0.0);
     row.fy.resize(w, 0.0);
     row.index.resize(w, 0);
     let [ox, oy] = input.origin;
     for (i, x) in row.x.iter_mut().enumerate() {
         *x = (i as f32 - ox) * input.inv_half_size;
+    }
+    for (i, x) in row.xs.iter_mut().enumerate() {
+        *x = i as f32 - ox;
     }
     let [c1, c2, a1, a2, a3, a4, q1, q2] = input.theta;
     let stride = ((w * h) as f64 / SCALE_SAMPLE as f64).sqrt().floor().max(1.0) as usize;
@@ -697,13 +771,12 @@ fn fused_pass<const P: usize>(
         // (a) Displaced positions, vectorised: integer corner, fractions, validity.
         let (wi, hi, vi) = (w as i32, h as i32, v as i32);
         let positions = row.index.iter_mut().zip(&mut row.fx).zip(&mut row.fy).zip(&mut row.valid);
-        for (i, ((((index, fxo), fyo), valid), &mk)) in positions.zip(mask_row).enumerate() {
-            let x = i as f32 - ox;
+        let columns = row.xs.iter().zip(mask_row);
+        for (i, ((((index, fxo), fyo), valid), (&x, &mk))) in positions.zip(columns).enumerate() {
             let dx = ax + x * (bx + q1 * x);
             let dy = cy + x * dyx;
-            // floor by truncation of a positive number (no libm call on baseline x86-64).
-            let tu = (dx + FLOOR_OFFSET) as i32 - FLOOR_OFFSET as i32;
-            let tv = (dy + FLOOR_OFFSET) as i32 - FLOOR_OFFSET as i32;
+            let tu = floor_to_int(dx);
+            let tv = floor_to_int(dy);
             let iu = i as i32 + tu;
             let iv = vi + tv;
             let ok = (mk != 0) & (iu >= 0) & (iv >= 0) & (iu + 1 < wi) & (iv + 1 < hi);
@@ -714,15 +787,26 @@ fn fused_pass<const P: usize>(
         }
         // (b) The gather: bilinear sample of I2 and the residual (invalid pixels read pixel
         // 0 and are zeroed).
-        let samples = row.residual.iter_mut().zip(&row.index).zip(&row.fx).zip(&row.fy);
-        for ((((res, &k), &fx), &fy), (&m, &i1)) in samples.zip(row.valid.iter().zip(img1_row)) {
-            let k = k as usize;
-            let top = &img2[k..k + 2];
-            let bottom = &img2[k + w..k + w + 2];
-            let t = top[0] + fx * (top[1] - top[0]);
-            let b = bottom[0] + fx * (bottom[1] - bottom[0]);
-            *res = m * (t + fy * (b - t) + input.zeta - i1);
+        let rows = GatherRow {
+            image2: img2,
+            width: w,
+            index: &row.index,
+            fx: &row.fx,
+            fy: &row.fy,
+            valid: &row.valid,
+            image1: img1_row,
+            zeta: input.zeta,
+        };
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            // SAFETY: `AVX2` is true only in `fused_pass_avx2`, called only when the
+            // processor has AVX2 (see `dispatch_pass`).
+            unsafe { gather_residuals_avx2(&rows, &mut row.residual) };
+        } else {
+            gather_residuals(&rows, &mut row.residual);
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        gather_residuals(&rows, &mut row.residual);
         gradient_row(img1, w, h, v, &mut row.gx, &mut row.gy);
 
         let mut acc = [[0.0f32; LANES]; ACCUMULATORS];
@@ -798,10 +882,106 @@ fn fused_pass<const P: usize>(
     sums
 }
 
+/// `floor(d)` for a displacement `d` in pixels, branch-free and vectorisable; values under
+/// -4095 (or NaN) give -4095 and values over 10⁷ give 10⁷, far outside any image, where
+/// the pixel drops out.
+#[inline(always)]
+#[allow(clippy::manual_clamp)] // `clamp` keeps NaN, which the conversion must not see
+fn floor_to_int(d: f32) -> i32 {
+    // `max`/`min` return the other operand for NaN, so the sum lies in [1, 10⁷ + 4096]: a
+    // positive finite number whose truncation is its floor.
+    let t = d.max(1.0 - FLOOR_OFFSET).min(1.0e7) + FLOOR_OFFSET;
+    // SAFETY: `t` is finite and in [1, 10⁷ + 4096], inside i32's range.
+    (unsafe { t.to_int_unchecked::<i32>() }) - FLOOR_OFFSET as i32
+}
+
+/// One row's inputs to the gather: image 2 (`width` wide), per pixel the index of the
+/// top-left sample and the bilinear fractions, validity (1 or 0; invalid pixels have index
+/// 0), the row of image 1 and `ζ`. Every index satisfies `index + width + 1 < image2.len()`.
+struct GatherRow<'a> {
+    image2: &'a [f32],
+    width: usize,
+    index: &'a [u32],
+    fx: &'a [f32],
+    fy: &'a [f32],
+    valid: &'a [f32],
+    image1: &'a [f32],
+    zeta: f32,
+}
+
+/// Residuals `e = valid · (I2(p + w(p)) + ζ - I1(p))` of a row, bilinear samples of `I2`.
+#[inline(always)]
+fn gather_residuals(g: &GatherRow<'_>, residual: &mut [f32]) {
+    let w = g.width;
+    // Clamping the index (a no-op for valid input) lets the compiler drop the bounds checks.
+    let last = g.image2.len().saturating_sub(w + 2);
+    let samples = residual.iter_mut().zip(g.index).zip(g.fx).zip(g.fy);
+    for ((((res, &k), &fx), &fy), (&m, &i1)) in samples.zip(g.valid.iter().zip(g.image1)) {
+        let k = (k as usize).min(last);
+        let top = &g.image2[k..k + 2];
+        let bottom = &g.image2[k + w..k + w + 2];
+        let t = top[0] + fx * (top[1] - top[0]);
+        let b = bottom[0] + fx * (bottom[1] - bottom[0]);
+        *res = m * (t + fy * (b - t) + g.zeta - i1);
+    }
+}
+
+/// [`gather_residuals`] with AVX2's gather instructions, 8 pixels at a time (the tail by
+/// the scalar code). Agrees with it to rounding (FMA).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn gather_residuals_avx2(g: &GatherRow<'_>, residual: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let w = g.width;
+    let n = residual.len().min(g.index.len());
+    assert!(g.fx.len() >= n && g.fy.len() >= n && g.valid.len() >= n && g.image1.len() >= n);
+    // The gathers read image2[k], [k + 1], [k + w], [k + w + 1]: in bounds by the
+    // invariant of `GatherRow`, checked here for the largest index of the row.
+    let max_index = g.index[..n].iter().copied().max().unwrap_or(0) as usize;
+    assert!(max_index + w + 1 < g.image2.len() && g.image2.len() < i32::MAX as usize);
+    let chunks = n / 8;
+    let base = g.image2.as_ptr();
+    let (one, stride) = (_mm256_set1_epi32(1), _mm256_set1_epi32(w as i32));
+    let zeta = _mm256_set1_ps(g.zeta);
+    for c in 0..chunks {
+        let o = c * 8;
+        // SAFETY: o + 8 <= n, within every row slice (asserted above); the gathered
+        // indices are in bounds (asserted above).
+        let k = _mm256_loadu_si256(g.index.as_ptr().add(o) as *const __m256i);
+        let k1 = _mm256_add_epi32(k, one);
+        let kw = _mm256_add_epi32(k, stride);
+        let kw1 = _mm256_add_epi32(kw, one);
+        let p00 = _mm256_i32gather_ps::<4>(base, k);
+        let p01 = _mm256_i32gather_ps::<4>(base, k1);
+        let p10 = _mm256_i32gather_ps::<4>(base, kw);
+        let p11 = _mm256_i32gather_ps::<4>(base, kw1);
+        let fx = _mm256_loadu_ps(g.fx.as_ptr().add(o));
+        let fy = _mm256_loadu_ps(g.fy.as_ptr().add(o));
+        let t = _mm256_fmadd_ps(fx, _mm256_sub_ps(p01, p00), p00);
+        let b = _mm256_fmadd_ps(fx, _mm256_sub_ps(p11, p10), p10);
+        let s = _mm256_fmadd_ps(fy, _mm256_sub_ps(b, t), t);
+        let i1 = _mm256_loadu_ps(g.image1.as_ptr().add(o));
+        let m = _mm256_loadu_ps(g.valid.as_ptr().add(o));
+        let e = _mm256_mul_ps(m, _mm256_sub_ps(_mm256_add_ps(s, zeta), i1));
+        _mm256_storeu_ps(residual.as_mut_ptr().add(o), e);
+    }
+    let tail = chunks * 8;
+    let rest = GatherRow {
+        index: &g.index[tail..n],
+        fx: &g.fx[tail..n],
+        fy: &g.fy[tail..n],
+        valid: &g.valid[tail..n],
+        image1: &g.image1[tail..n],
+        ..*g
+    };
+    gather_residuals(&rest, &mut residual[tail..n]);
+}
+
 /// Row `v` of the gradient of `img` (`w × h`, both at least 8): the 5-tap central
 /// difference `(8 (I[+1] - I[-1]) - (I[+2] - I[-2])) / 12` (4th-order exact, so Gauss-Newton
 /// steps do not overshoot on fine texture as with the 3-tap one, whose response falls to
 /// 76% at 0.2 cycle/px), 3-tap and then one-sided nearer the borders.
+#[inline(always)]
 fn gradient_row(img: &[f32], w: usize, h: usize, v: usize, gx: &mut [f32], gy: &mut [f32]) {
     let row = |k: usize| &img[k * w..(k + 1) * w];
     let r = row(v);
@@ -1050,6 +1230,89 @@ mod tests {
             assert!(gx.iter().all(|&g| (g - 3.0).abs() < 1e-5), "{gx:?}");
             assert!(gy.iter().all(|&g| (g + 2.0).abs() < 1e-5), "{gy:?}");
         }
+    }
+
+    /// The AVX2 build of the fused pass (where the processor has it) and the baseline one
+    /// give the same estimate and weights up to rounding, on a width that leaves a tail.
+    #[test]
+    fn instruction_sets_agree() {
+        let detected = Isa::detect();
+        if detected == Isa::Baseline {
+            eprintln!("note: no AVX2 + FMA on this processor, only the baseline path runs");
+        }
+        let (i1, i2) = crate::motion::synthetic::similarity_pair(203, 157, true);
+        for kind in [MotionModelKind::Constant, MotionModelKind::Affine, MotionModelKind::Quadratic] {
+            let run = |isa| {
+                let mut e = MotionEstimator::new(MotionConfig::new(kind)).unwrap();
+                e.isa = isa;
+                let estimate = e.estimate(&i1, &i2, None, None).unwrap();
+                (estimate, e.weights().clone())
+            };
+            let (a, wa) = run(Isa::Baseline);
+            let (b, wb) = run(detected);
+            assert_eq!(a.passes(), b.passes(), "{kind:?}");
+            for (u, v) in [(0.0, 0.0), (202.0, 0.0), (0.0, 156.0), (202.0, 156.0)] {
+                let (ax, ay) = a.model().displacement(u, v);
+                let (bx, by) = b.model().displacement(u, v);
+                assert!((ax - bx).hypot(ay - by) < 1e-4, "{kind:?} at ({u}, {v}): {ax} {ay} vs {bx} {by}");
+            }
+            let diff =
+                wa.as_slice().iter().zip(wb.as_slice()).map(|(p, q)| (p - q).abs()).fold(0.0, f32::max);
+            assert!(diff < 1e-3, "{kind:?}: weights differ by {diff}");
+        }
+    }
+
+    /// Both gathers give the same residuals (to FMA rounding) on random positions.
+    #[test]
+    fn gathers_agree() {
+        use rand::{Rng, SeedableRng};
+        let (w, h, n) = (37, 11, 29);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        let image2: Vec<f32> = (0..w * h).map(|_| rng.gen_range(0.0..255.0)).collect();
+        let image1: Vec<f32> = (0..n).map(|_| rng.gen_range(0.0..255.0)).collect();
+        let valid: Vec<f32> = (0..n).map(|i| if i % 7 == 3 { 0.0 } else { 1.0 }).collect();
+        let index: Vec<u32> = (0..n)
+            .map(|i| if valid[i] > 0.0 { rng.gen_range(0..((h - 1) * w - 1)) as u32 } else { 0 })
+            .collect();
+        let fx: Vec<f32> = (0..n).map(|_| rng.gen_range(0.0..1.0)).collect();
+        let fy: Vec<f32> = (0..n).map(|_| rng.gen_range(0.0..1.0)).collect();
+        let g = GatherRow {
+            image2: &image2,
+            width: w,
+            index: &index,
+            fx: &fx,
+            fy: &fy,
+            valid: &valid,
+            image1: &image1,
+            zeta: 3.5,
+        };
+        let mut plain = vec![0.0; n];
+        gather_residuals(&g, &mut plain);
+        // Known answer for one valid pixel.
+        let (k, a, b) = (index[0] as usize, fx[0], fy[0]);
+        let t = image2[k] * (1.0 - a) + image2[k + 1] * a;
+        let d = image2[k + w] * (1.0 - a) + image2[k + w + 1] * a;
+        assert!((plain[0] - (t * (1.0 - b) + d * b + 3.5 - image1[0])).abs() < 1e-3);
+        assert_eq!(plain[3], 0.0);
+        #[cfg(target_arch = "x86_64")]
+        if Isa::detect() == Isa::Avx2Fma {
+            let mut fast = vec![0.0; n];
+            // SAFETY: AVX2 and FMA were detected.
+            unsafe { gather_residuals_avx2(&g, &mut fast) };
+            for (p, q) in plain.iter().zip(&fast) {
+                assert!((p - q).abs() < 1e-3, "{p} vs {q}");
+            }
+        }
+    }
+
+    #[test]
+    fn floor_of_displacements() {
+        for (d, f) in [(0.0, 0), (0.5, 0), (-0.5, -1), (-1.0, -1), (2.999, 2), (-4000.2, -4001)] {
+            assert_eq!(floor_to_int(d), f, "{d}");
+        }
+        assert_eq!(floor_to_int(f32::NAN), -4095);
+        assert_eq!(floor_to_int(-1e9), -4095);
+        assert_eq!(floor_to_int(1e9), 10_000_000);
     }
 
     #[test]
