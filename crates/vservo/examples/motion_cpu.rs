@@ -26,8 +26,11 @@ fn main() {
     let (i1, i2) = similarity_pair(w, h, kind != MotionModelKind::Constant);
     let mut p = Pyramid::new();
     let c0 = cpu_seconds();
+    let mut fastest_pyramid = f64::INFINITY;
     for _ in 0..n {
+        let t = std::time::Instant::now();
         p.build(&i1, DEFAULT_LEVELS).unwrap();
+        fastest_pyramid = fastest_pyramid.min(t.elapsed().as_secs_f64());
     }
     let c1 = cpu_seconds();
     let mut est = MotionEstimator::new(MotionConfig::new(kind)).unwrap();
@@ -42,9 +45,10 @@ fn main() {
     }
     let c2 = cpu_seconds();
     println!(
-        "{w}x{h} {}: pyramid {:.3} ms, estimate {:.3} ms CPU, fastest {:.3} ms wall ({} passes, {n} runs)",
+        "{w}x{h} {}: pyramid {:.3} ms CPU ({:.3} ms fastest wall), estimate {:.3} ms CPU, fastest {:.3} ms wall ({} passes, {n} runs)",
         kind.name(),
         (c1 - c0) * 1e3 / n as f64,
+        fastest_pyramid * 1e3,
         (c2 - c1) * 1e3 / n as f64,
         fastest * 1e3,
         passes

@@ -1027,9 +1027,9 @@ fn accumulate_lanes<const P: usize>(
     let half = P / 2;
     let mut wt = [0.0f32; LANES];
     for l in 0..LANES {
-        let t = e[l] * e[l] * inv_c2;
-        let r = 1.0 - t;
-        wt[l] = if t < 1.0 { r * r * m[l] } else { 0.0 };
+        // (1 - t)² for t < 1, else 0, without a branch (so the lanes vectorise).
+        let r = (1.0 - e[l] * e[l] * inv_c2).max(0.0);
+        wt[l] = r * r * m[l];
     }
     let mut wgx = [0.0f32; LANES];
     let mut wgy = [0.0f32; LANES];

@@ -4,6 +4,7 @@
 
 use crate::error::{Error, Result};
 use crate::image::{GrayImage, GrayImageF32};
+use crate::motion::estimator::Isa;
 
 /// Level 0's smoothing: a Gaussian of variance 1, radius 3 (`exp(-k²/2)`, normalised).
 const GAUSS_1: [f32; 7] = {
@@ -30,6 +31,7 @@ impl PyramidSource for GrayImage {
     fn dimensions(&self) -> (usize, usize) {
         GrayImage::dimensions(self)
     }
+    #[inline(always)]
     fn row_f32(&self, v: usize, out: &mut [f32]) {
         for (o, &p) in out.iter_mut().zip(self.row(v)) {
             *o = f32::from(p);
@@ -41,6 +43,7 @@ impl PyramidSource for GrayImageF32 {
     fn dimensions(&self) -> (usize, usize) {
         GrayImageF32::dimensions(self)
     }
+    #[inline(always)]
     fn row_f32(&self, v: usize, out: &mut [f32]) {
         out.copy_from_slice(self.row(v));
     }
@@ -74,6 +77,9 @@ pub struct Pyramid {
     count: usize,
     row_in: Vec<f32>,
     scratch: Vec<f32>,
+    row_in2: Vec<f32>,
+    even: Vec<f32>,
+    odd: Vec<f32>,
 }
 
 impl Pyramid {
@@ -111,23 +117,54 @@ impl Pyramid {
             self.levels.resize_with(count, Level::default);
         }
         self.count = count;
-        self.build_level0(image);
-        for l in 1..count {
-            let (lower, upper) = self.levels.split_at_mut(l);
-            reduce(&lower[l - 1], &mut upper[0], &mut self.row_in);
+        match Isa::detect() {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `detect` found AVX2 and FMA on this processor.
+            Isa::Avx2Fma => unsafe { self.build_levels_avx2(image) },
+            _ => self.build_levels(image),
         }
         Ok(())
     }
 
+    /// [`build_levels`](Self::build_levels) compiled with AVX2 and FMA (8-lane filters).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn build_levels_avx2(&mut self, image: &impl PyramidSource) {
+        self.build_levels(image)
+    }
+
+    #[inline(always)]
+    fn build_levels(&mut self, image: &impl PyramidSource) {
+        let count = self.count;
+        self.build_level0(image);
+        for l in 2..count {
+            let (lower, upper) = self.levels.split_at_mut(l);
+            let (lower, upper) = (&lower[l - 1], &mut upper[0]);
+            resize_reduced(lower, upper);
+            for v2 in 0..upper.height {
+                reduce_row(lower, upper, v2, &mut self.row_in, &mut self.even, &mut self.odd);
+            }
+        }
+    }
+
+    /// Level 0 and, interleaved with it, level 1: each row of level 1 is made as soon as the
+    /// level-0 rows it needs exist, while they are still in cache.
+    #[inline(always)]
     fn build_level0(&mut self, image: &impl PyramidSource) {
         let (w, h) = image.dimensions();
-        let level = &mut self.levels[0];
+        let (level, upper) = self.levels.split_at_mut(1);
+        let level = &mut level[0];
         level.width = w;
         level.height = h;
         level.image.resize(w * h, 0.0);
-        // The horizontal pass goes into a ring of RING rows (cache-resident at any width)
-        // rather than a full-size scratch image, so each source row is read once and only
-        // the output is written to memory; the vertical pass then takes its 7 rows from it.
+        let mut next = upper.first_mut().filter(|_| self.count > 1);
+        if let Some(up) = next.as_deref_mut() {
+            resize_reduced(level, up);
+        }
+        let mut reduced = 0; // level-1 rows made so far
+                             // The horizontal pass goes into a ring of RING rows (cache-resident at any width)
+                             // rather than a full-size scratch image, so each source row is read once and only
+                             // the output is written to memory; the vertical pass then takes its 7 rows from it.
         const RING: usize = 8;
         let r = GAUSS_1.len() / 2;
         self.scratch.resize(RING * w, 0.0);
@@ -142,6 +179,13 @@ impl Pyramid {
             }
             let out = &mut level.image[v * w..(v + 1) * w];
             filter_column_ring(&self.scratch, w, h, v, RING, &GAUSS_1, out);
+            if let Some(up) = next.as_deref_mut() {
+                // Level-1 row v2 reads level-0 rows up to 2 v2 + 2 (clamped).
+                while reduced < up.height && (2 * reduced + 2).min(h - 1) <= v {
+                    reduce_row(level, up, reduced, &mut self.row_in2, &mut self.even, &mut self.odd);
+                    reduced += 1;
+                }
+            }
         }
     }
 
@@ -168,6 +212,7 @@ impl Pyramid {
 
 /// `out[u] = Σ_j k[j] src[clamp(u + j - r)]` for a symmetric kernel: one vectorisable
 /// pass over the interior (`k[r] s[u] + Σ_d k[r+d] (s[u-d] + s[u+d])`), clamped borders.
+#[inline(always)]
 fn filter_row<const K: usize>(src: &[f32], out: &mut [f32], k: &[f32; K]) {
     let n = src.len();
     let r = K / 2;
@@ -179,15 +224,24 @@ fn filter_row<const K: usize>(src: &[f32], out: &mut [f32], k: &[f32; K]) {
         return;
     }
     let m = n - 2 * r;
-    let c = &src[r..r + m];
     let interior = &mut out[r..n - r];
-    for (u, o) in interior.iter_mut().enumerate() {
-        *o = k[r] * c[u];
-    }
-    for d in 1..=r {
-        let (lo, hi) = (&src[r - d..r - d + m], &src[r + d..r + d + m]);
-        for ((o, &a), &b) in interior.iter_mut().zip(lo).zip(hi) {
-            *o += k[r + d] * (a + b);
+    if K == 7 {
+        // One pass over the row instead of one per tap pair (same sums, same order).
+        let s = |d: usize| &src[d..d + m];
+        let taps = s(0).iter().zip(s(1)).zip(s(2)).zip(s(3)).zip(s(4)).zip(s(5)).zip(s(6));
+        for (o, ((((((&a3, &a2), &a1), &c), &b1), &b2), &b3)) in interior.iter_mut().zip(taps) {
+            *o = k[r] * c + k[r + 1] * (a1 + b1) + k[r + 2] * (a2 + b2) + k[r + 3] * (a3 + b3);
+        }
+    } else {
+        let c = &src[r..r + m];
+        for (u, o) in interior.iter_mut().enumerate() {
+            *o = k[r] * c[u];
+        }
+        for d in 1..=r {
+            let (lo, hi) = (&src[r - d..r - d + m], &src[r + d..r + d + m]);
+            for ((o, &a), &b) in interior.iter_mut().zip(lo).zip(hi) {
+                *o += k[r + d] * (a + b);
+            }
         }
     }
     for u in (0..r).chain(n - r..n) {
@@ -195,37 +249,9 @@ fn filter_row<const K: usize>(src: &[f32], out: &mut [f32], k: &[f32; K]) {
     }
 }
 
-/// Row `v` of the vertical filtering of `src` (`w × h`) into `out`: a weighted sum of rows
-/// (symmetric kernel, clamped rows), one streaming pass per tap pair.
-fn filter_column_into<const K: usize>(
-    src: &[f32],
-    w: usize,
-    h: usize,
-    v: usize,
-    k: &[f32; K],
-    out: &mut [f32],
-) {
-    let r = K / 2;
-    let row = |j: isize| {
-        let j = (v as isize + j).clamp(0, h as isize - 1) as usize;
-        &src[j * w..(j + 1) * w]
-    };
-    for (o, &c) in out.iter_mut().zip(row(0)) {
-        *o = k[r] * c;
-    }
-    for d in 1..=r {
-        let (lo, hi) = (row(-(d as isize)), row(d as isize));
-        for ((o, &a), &b) in out.iter_mut().zip(lo).zip(hi) {
-            *o += k[r + d] * (a + b);
-        }
-    }
-}
-
-/// Level `l + 1` from level `l`: 5-tap filter and even-pixel subsampling. Vertical first,
-/// on the even rows only (streaming rows), then horizontal at the even columns only.
 /// Row `v` of the vertical filter `k` over the rows of a ring buffer (source row `j` in
-/// slot `j % ring`, borders replicated): the same sums, in the same order, as
-/// [`filter_column_into`] over the whole image.
+/// slot `j % ring`, borders replicated): a weighted sum of rows (symmetric kernel).
+#[inline(always)]
 fn filter_column_ring<const K: usize>(
     ring_rows: &[f32],
     w: usize,
@@ -240,6 +266,14 @@ fn filter_column_ring<const K: usize>(
         let slot = (v as isize + j).clamp(0, h as isize - 1) as usize % ring;
         &ring_rows[slot * w..(slot + 1) * w]
     };
+    if K == 7 {
+        // One pass over the output row (same sums, same order).
+        let taps = row(-3).iter().zip(row(-2)).zip(row(-1)).zip(row(0)).zip(row(1)).zip(row(2)).zip(row(3));
+        for (o, ((((((&a3, &a2), &a1), &c), &b1), &b2), &b3)) in out.iter_mut().zip(taps) {
+            *o = k[r] * c + k[r + 1] * (a1 + b1) + k[r + 2] * (a2 + b2) + k[r + 3] * (a3 + b3);
+        }
+        return;
+    }
     for (o, &c) in out.iter_mut().zip(row(0)) {
         *o = k[r] * c;
     }
@@ -251,28 +285,56 @@ fn filter_column_ring<const K: usize>(
     }
 }
 
-fn reduce(lower: &Level, upper: &mut Level, row: &mut Vec<f32>) {
+/// Sizes `upper` for the halving of `lower`.
+fn resize_reduced(lower: &Level, upper: &mut Level) {
+    upper.width = lower.width.div_ceil(2);
+    upper.height = lower.height.div_ceil(2);
+    upper.image.resize(upper.width * upper.height, 0.0);
+}
+
+/// Row `v2` of level `l + 1` from level `l`: the 5-tap filter vertically on level-`l` rows
+/// `2 v2 - 2 … 2 v2 + 2` (replicated at the borders), then horizontally at the even columns
+/// only. The filtered row is split into its even and odd columns (with one replicated
+/// column on each side) so the horizontal sums run over contiguous, vectorisable arrays.
+#[inline(always)]
+fn reduce_row(
+    lower: &Level,
+    upper: &mut Level,
+    v2: usize,
+    row: &mut Vec<f32>,
+    even: &mut Vec<f32>,
+    odd: &mut Vec<f32>,
+) {
     let (w, h) = (lower.width, lower.height);
-    let (w2, h2) = (w.div_ceil(2), h.div_ceil(2));
-    upper.width = w2;
-    upper.height = h2;
-    upper.image.resize(w2 * h2, 0.0);
-    row.resize(w + 4, 0.0);
+    let w2 = upper.width;
+    row.resize(w, 0.0);
     let k = REDUCE;
-    for v2 in 0..h2 {
-        // Vertical pass into the padded row buffer (2 replicated pixels on each side).
-        filter_column_into(&lower.image, w, h, 2 * v2, &REDUCE, &mut row[2..w + 2]);
-        let (first, last) = (row[2], row[w + 1]);
-        row[0] = first;
-        row[1] = first;
-        row[w + 2] = last;
-        row[w + 3] = last;
-        let out = &mut upper.image[v2 * w2..(v2 + 1) * w2];
-        // Output u reads padded positions 2u .. 2u + 4.
-        for (u, o) in out.iter_mut().enumerate() {
-            let s = &row[2 * u..2 * u + 5];
-            *o = k[2] * s[2] + k[1] * (s[1] + s[3]) + k[0] * (s[0] + s[4]);
-        }
+    let src = |j: isize| {
+        let j = (2 * v2 as isize + j).clamp(0, h as isize - 1) as usize;
+        &lower.image[j * w..(j + 1) * w]
+    };
+    let taps = src(-2).iter().zip(src(-1)).zip(src(0)).zip(src(1)).zip(src(2));
+    for (o, ((((&a2, &a1), &c), &b1), &b2)) in row.iter_mut().zip(taps) {
+        *o = k[2] * c + k[3] * (a1 + b1) + k[4] * (a2 + b2);
+    }
+    // even[j] = row[2 (j - 1)], odd[j] = row[2 (j - 1) + 1], columns clamped to the row.
+    even.resize(w2 + 2, 0.0);
+    odd.resize(w2 + 2, 0.0);
+    let (first, last) = (row[0], row[w - 1]);
+    even[0] = first;
+    odd[0] = first;
+    for (j, pair) in row.chunks(2).enumerate() {
+        even[j + 1] = pair[0];
+        odd[j + 1] = if pair.len() > 1 { pair[1] } else { last };
+    }
+    even[w2 + 1] = last;
+    odd[w2 + 1] = last;
+    // Output u reads columns 2u - 2 … 2u + 2: even[u], odd[u], even[u + 1], odd[u + 1],
+    // even[u + 2].
+    let out = &mut upper.image[v2 * w2..(v2 + 1) * w2];
+    let cols = even.iter().zip(&odd[..]).zip(&even[1..]).zip(&odd[1..]).zip(&even[2..]);
+    for (o, ((((&s0, &s1), &s2), &s3), &s4)) in out.iter_mut().zip(cols) {
+        *o = k[2] * s2 + k[1] * (s1 + s3) + k[0] * (s0 + s4);
     }
 }
 
@@ -296,6 +358,59 @@ mod tests {
         p.build(&c, 5).unwrap();
         for l in 0..p.level_count() {
             assert!(p.level(l).image.iter().all(|&x| (x - 77.0).abs() < 1e-3));
+        }
+    }
+
+    /// Straightforward separable filtering with clamped indices, one whole image at a time.
+    fn reference_filter(img: &[f32], w: usize, h: usize, k: &[f32]) -> Vec<f32> {
+        let r = (k.len() / 2) as isize;
+        let at = |u: isize, v: isize, src: &[f32]| {
+            src[v.clamp(0, h as isize - 1) as usize * w + u.clamp(0, w as isize - 1) as usize]
+        };
+        let horizontal: Vec<f32> = (0..w * h)
+            .map(|i| {
+                (0..k.len())
+                    .map(|j| k[j] * at((i % w) as isize + j as isize - r, (i / w) as isize, img))
+                    .sum()
+            })
+            .collect();
+        (0..w * h)
+            .map(|i| {
+                (0..k.len())
+                    .map(|j| k[j] * at((i % w) as isize, (i / w) as isize + j as isize - r, &horizontal))
+                    .sum()
+            })
+            .collect()
+    }
+
+    /// Every level against the plain definition (Gaussian, then 5-tap filter and even-pixel
+    /// subsampling), on odd and even sizes, both instruction sets when the processor has AVX2.
+    #[test]
+    fn levels_match_the_definition() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for (w, h) in [(37, 29), (64, 40)] {
+            let img = GrayImageF32::from_fn(w, h, |_, _| rng.gen_range(0.0..255.0));
+            let mut expected = reference_filter(img.as_slice(), w, h, &GAUSS_1);
+            let mut p = Pyramid::new();
+            p.build(&img, 3).unwrap();
+            let mut plain = Pyramid::new();
+            plain.count = p.count;
+            plain.levels.resize_with(p.count, Level::default);
+            plain.build_levels(&img);
+            let (mut lw, mut lh) = (w, h);
+            for l in 0..p.level_count() {
+                for pyramid in [&p, &plain] {
+                    let got = &pyramid.level(l).image;
+                    assert_eq!(got.len(), expected.len());
+                    let err = got.iter().zip(&expected).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+                    assert!(err < 1e-3, "{w}x{h} level {l}: {err}");
+                }
+                let filtered = reference_filter(&expected, lw, lh, &REDUCE);
+                let (w2, h2) = (lw.div_ceil(2), lh.div_ceil(2));
+                expected = (0..w2 * h2).map(|i| filtered[(i / w2) * 2 * lw + (i % w2) * 2]).collect();
+                (lw, lh) = (w2, h2);
+            }
         }
     }
 
