@@ -24,8 +24,9 @@ const PIXELS_PER_PARAMETER: usize = 5;
 /// Lanes of the f32 accumulators (two SSE registers per accumulator on baseline x86-64).
 const LANES: usize = 8;
 /// Accumulators: 3 gradient pairs × 5 powers of x, 2 gradient-one pairs × 3, one-one,
-/// 2 gradient-residual pairs × 3, one-residual, valid count, count of weights over 0.2.
-const ACCUMULATORS: usize = 31;
+/// 2 gradient-residual pairs × 3, one-residual (the gradient-one pairs and the one-residual
+/// only with `ζ`).
+const ACCUMULATORS: usize = 29;
 /// Moment channels: gx gx, gx gy, gy gy, gx 1, gy 1, 1 1, gx e, gy e, 1 e.
 const CHANNELS: usize = 9;
 /// Added before truncating a displacement to an integer, so truncation is a floor (for
@@ -636,6 +637,7 @@ impl MotionEstimator {
             inv_half_size: (1.0 / frame.half_size) as f32,
             zeta: zeta as f32,
             inv_cutoff2: (1.0 / (cutoff * cutoff)) as f32,
+            illumination: self.config.illumination,
         };
         self.sample.clear();
         let (row, sample) = (&mut self.row, &mut self.sample);
@@ -688,25 +690,29 @@ fn dispatch_pass<const P: usize>(
     sample: &mut Vec<f32>,
     weights: Option<&mut [f32]>,
 ) -> PassSums {
-    match isa {
+    match (isa, input.illumination) {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2Fma` is only ever produced by `Isa::detect` on a processor that
         // has both features.
-        Isa::Avx2Fma => unsafe { fused_pass_avx2::<P>(input, row, sample, weights) },
-        _ => fused_pass::<P, false>(input, row, sample, weights),
+        (Isa::Avx2Fma, true) => unsafe { fused_pass_avx2::<P, true>(input, row, sample, weights) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        (Isa::Avx2Fma, false) => unsafe { fused_pass_avx2::<P, false>(input, row, sample, weights) },
+        (_, true) => fused_pass::<P, false, true>(input, row, sample, weights),
+        (_, false) => fused_pass::<P, false, false>(input, row, sample, weights),
     }
 }
 
 /// [`fused_pass`] compiled with AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn fused_pass_avx2<const P: usize>(
+unsafe fn fused_pass_avx2<const P: usize, const ILLUMINATION: bool>(
     input: &PassInput<'_>,
     row: &mut RowScratch,
     sample: &mut Vec<f32>,
     weights: Option<&mut [f32]>,
 ) -> PassSums {
-    fused_pass::<P, true>(input, row, sample, weights)
+    fused_pass::<P, true, ILLUMINATION>(input, row, sample, weights)
 }
 
 struct PassInput<'a> {
@@ -718,6 +724,8 @@ struct PassInput<'a> {
     inv_half_size: f32,
     zeta: f32,
     inv_cutoff2: f32,
+    /// Whether `ζ` is estimated (its moments are accumulated).
+    illumination: bool,
 }
 
 /// The fused pass for a model whose normal equations need powers of `x` up to `P` (0
@@ -731,7 +739,7 @@ struct PassInput<'a> {
 /// with the row's powers of `y`, so no precision is lost over the image.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn fused_pass<const P: usize, const AVX2: bool>(
+fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool>(
     input: &PassInput<'_>,
     row: &mut RowScratch,
     sample: &mut Vec<f32>,
@@ -772,6 +780,7 @@ fn fused_pass<const P: usize, const AVX2: bool>(
         let (wi, hi, vi) = (w as i32, h as i32, v as i32);
         let positions = row.index.iter_mut().zip(&mut row.fx).zip(&mut row.fy).zip(&mut row.valid);
         let columns = row.xs.iter().zip(mask_row);
+        let mut valid_count = 0u32;
         for (i, ((((index, fxo), fyo), valid), (&x, &mk))) in positions.zip(columns).enumerate() {
             let dx = ax + x * (bx + q1 * x);
             let dy = cy + x * dyx;
@@ -784,7 +793,9 @@ fn fused_pass<const P: usize, const AVX2: bool>(
             *fyo = dy - tv as f32;
             *index = if ok { (iv * wi + iu) as u32 } else { 0 };
             *valid = if ok { 1.0 } else { 0.0 };
+            valid_count += u32::from(ok);
         }
+        sums.valid += f64::from(valid_count);
         // (b) The gather: bilinear sample of I2 and the residual (invalid pixels read pixel
         // 0 and are zeroed).
         let rows = GatherRow {
@@ -819,7 +830,7 @@ fn fused_pass<const P: usize, const AVX2: bool>(
             let gx: &[f32; LANES] = row.gx[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
             let gy: &[f32; LANES] = row.gy[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
             let xs: &[f32; LANES] = row.x[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
-            let wt = accumulate_lanes::<P>(&mut acc, e, m, gx, gy, xs, inv_c2);
+            let wt = accumulate_lanes::<P, ILLUMINATION>(&mut acc, e, m, gx, gy, xs, inv_c2);
             row.weight[r].copy_from_slice(&wt);
         }
         // The tail, one pixel at a time in lane 0 of the same accumulators.
@@ -829,7 +840,7 @@ fn fused_pass<const P: usize, const AVX2: bool>(
                 l[0] = a[i];
                 l
             };
-            let wt = accumulate_lanes::<P>(
+            let wt = accumulate_lanes::<P, ILLUMINATION>(
                 &mut acc,
                 &one(&row.residual),
                 &one(&row.valid),
@@ -842,6 +853,8 @@ fn fused_pass<const P: usize, const AVX2: bool>(
         }
         if let Some(wm) = weights.as_deref_mut() {
             wm[v * w..(v + 1) * w].copy_from_slice(&row.weight);
+            // Only the recorded (level-0) passes need the count of weights over 0.2.
+            sums.high += row.weight.iter().map(|&x| u32::from(x > 0.2)).sum::<u32>() as f64;
         }
         if v % stride == 0 {
             let offset = (v / stride) % stride;
@@ -876,8 +889,6 @@ fn fused_pass<const P: usize, const AVX2: bool>(
         let base2 = base + 4 * (half + 1) + 1;
         add(5, 0, total(&acc[base + 2 * (half + 1)]));
         add(8, 0, total(&acc[base2]));
-        sums.valid += total(&acc[base2 + 1]);
-        sums.high += total(&acc[base2 + 2]);
     }
     sums
 }
@@ -942,19 +953,37 @@ unsafe fn gather_residuals_avx2(g: &GatherRow<'_>, residual: &mut [f32]) {
     let chunks = n / 8;
     let base = g.image2.as_ptr();
     let (one, stride) = (_mm256_set1_epi32(1), _mm256_set1_epi32(w as i32));
+    let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     let zeta = _mm256_set1_ps(g.zeta);
     for c in 0..chunks {
         let o = c * 8;
         // SAFETY: o + 8 <= n, within every row slice (asserted above); the gathered
         // indices are in bounds (asserted above).
         let k = _mm256_loadu_si256(g.index.as_ptr().add(o) as *const __m256i);
-        let k1 = _mm256_add_epi32(k, one);
-        let kw = _mm256_add_epi32(k, stride);
-        let kw1 = _mm256_add_epi32(kw, one);
-        let p00 = _mm256_i32gather_ps::<4>(base, k);
-        let p01 = _mm256_i32gather_ps::<4>(base, k1);
-        let p10 = _mm256_i32gather_ps::<4>(base, kw);
-        let p11 = _mm256_i32gather_ps::<4>(base, kw1);
+        // Under a smooth motion the 8 samples are usually 8 neighbouring pixels (same
+        // integer displacement): then 4 plain loads replace the 4 gathers.
+        let k0 = *g.index.get_unchecked(o) as usize;
+        let run = _mm256_add_epi32(_mm256_set1_epi32(k0 as i32), lanes);
+        let (p00, p01, p10, p11) = if _mm256_movemask_epi8(_mm256_cmpeq_epi32(k, run)) == -1 {
+            // The 8 indices are k0 … k0 + 7, all in bounds (asserted above).
+            let p = base.add(k0);
+            (
+                _mm256_loadu_ps(p),
+                _mm256_loadu_ps(p.add(1)),
+                _mm256_loadu_ps(p.add(w)),
+                _mm256_loadu_ps(p.add(w + 1)),
+            )
+        } else {
+            let k1 = _mm256_add_epi32(k, one);
+            let kw = _mm256_add_epi32(k, stride);
+            let kw1 = _mm256_add_epi32(kw, one);
+            (
+                _mm256_i32gather_ps::<4>(base, k),
+                _mm256_i32gather_ps::<4>(base, k1),
+                _mm256_i32gather_ps::<4>(base, kw),
+                _mm256_i32gather_ps::<4>(base, kw1),
+            )
+        };
         let fx = _mm256_loadu_ps(g.fx.as_ptr().add(o));
         let fy = _mm256_loadu_ps(g.fy.as_ptr().add(o));
         let t = _mm256_fmadd_ps(fx, _mm256_sub_ps(p01, p00), p00);
@@ -1015,7 +1044,7 @@ fn gradient_row(img: &[f32], w: usize, h: usize, v: usize, gx: &mut [f32], gy: &
 /// into vector instructions (`f32` lanes; the row sums go to `f64`). Returns the weights.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lane-indexed loops are what vectorises
-fn accumulate_lanes<const P: usize>(
+fn accumulate_lanes<const P: usize, const ILLUMINATION: bool>(
     acc: &mut [[f32; LANES]; ACCUMULATORS],
     e: &[f32; LANES],
     m: &[f32; LANES],
@@ -1069,7 +1098,9 @@ fn accumulate_lanes<const P: usize>(
             let s1 = base + k * (half + 1) + a;
             let s2 = base + 2 * (half + 1) + 1 + k * (half + 1) + a;
             for l in 0..LANES {
-                acc[s1][l] += ones[l] * xp[a][l];
+                if ILLUMINATION {
+                    acc[s1][l] += ones[l] * xp[a][l];
+                }
                 acc[s2][l] += rk[l] * xp[a][l];
             }
         }
@@ -1077,9 +1108,9 @@ fn accumulate_lanes<const P: usize>(
     let base2 = base + 4 * (half + 1) + 1;
     for l in 0..LANES {
         acc[base + 2 * (half + 1)][l] += wt[l];
-        acc[base2][l] += wt[l] * e[l];
-        acc[base2 + 1][l] += m[l];
-        acc[base2 + 2][l] += if wt[l] > 0.2 { 1.0 } else { 0.0 };
+        if ILLUMINATION {
+            acc[base2][l] += wt[l] * e[l];
+        }
     }
     wt
 }
@@ -1270,9 +1301,15 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
         let image2: Vec<f32> = (0..w * h).map(|_| rng.gen_range(0.0..255.0)).collect();
         let image1: Vec<f32> = (0..n).map(|_| rng.gen_range(0.0..255.0)).collect();
-        let valid: Vec<f32> = (0..n).map(|i| if i % 7 == 3 { 0.0 } else { 1.0 }).collect();
+        // Pixels 0..16 sample neighbouring pixels (the gathers' fast path), the others random
+        // ones, some invalid.
+        let valid: Vec<f32> = (0..n).map(|i| if i % 7 == 3 && i >= 16 { 0.0 } else { 1.0 }).collect();
         let index: Vec<u32> = (0..n)
-            .map(|i| if valid[i] > 0.0 { rng.gen_range(0..((h - 1) * w - 1)) as u32 } else { 0 })
+            .map(|i| match i {
+                0..16 => (40 + i) as u32,
+                _ if valid[i] > 0.0 => rng.gen_range(0..((h - 1) * w - 1)) as u32,
+                _ => 0,
+            })
             .collect();
         let fx: Vec<f32> = (0..n).map(|_| rng.gen_range(0.0..1.0)).collect();
         let fy: Vec<f32> = (0..n).map(|_| rng.gen_range(0.0..1.0)).collect();
@@ -1293,7 +1330,7 @@ mod tests {
         let t = image2[k] * (1.0 - a) + image2[k + 1] * a;
         let d = image2[k + w] * (1.0 - a) + image2[k + w + 1] * a;
         assert!((plain[0] - (t * (1.0 - b) + d * b + 3.5 - image1[0])).abs() < 1e-3);
-        assert_eq!(plain[3], 0.0);
+        assert_eq!(plain[24], 0.0);
         #[cfg(target_arch = "x86_64")]
         if Isa::detect() == Isa::Avx2Fma {
             let mut fast = vec![0.0; n];

@@ -323,9 +323,14 @@ fn reduce_row(
     let (first, last) = (row[0], row[w - 1]);
     even[0] = first;
     odd[0] = first;
-    for (j, pair) in row.chunks(2).enumerate() {
-        even[j + 1] = pair[0];
-        odd[j + 1] = if pair.len() > 1 { pair[1] } else { last };
+    let pairs = row.chunks_exact(2);
+    if let [single] = pairs.remainder() {
+        even[w2] = *single;
+        odd[w2] = last;
+    }
+    for ((e, o), pair) in even[1..].iter_mut().zip(&mut odd[1..]).zip(pairs) {
+        *e = pair[0];
+        *o = pair[1];
     }
     even[w2 + 1] = last;
     odd[w2 + 1] = last;
