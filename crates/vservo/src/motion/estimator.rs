@@ -830,7 +830,7 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool>(
             let gx: &[f32; LANES] = row.gx[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
             let gy: &[f32; LANES] = row.gy[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
             let xs: &[f32; LANES] = row.x[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
-            let wt = accumulate_lanes::<P, ILLUMINATION>(&mut acc, e, m, gx, gy, xs, inv_c2);
+            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2>(&mut acc, e, m, gx, gy, xs, inv_c2);
             row.weight[r].copy_from_slice(&wt);
         }
         // The tail, one pixel at a time in lane 0 of the same accumulators.
@@ -840,7 +840,7 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool>(
                 l[0] = a[i];
                 l
             };
-            let wt = accumulate_lanes::<P, ILLUMINATION>(
+            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2>(
                 &mut acc,
                 &one(&row.residual),
                 &one(&row.valid),
@@ -1044,7 +1044,7 @@ fn gradient_row(img: &[f32], w: usize, h: usize, v: usize, gx: &mut [f32], gy: &
 /// into vector instructions (`f32` lanes; the row sums go to `f64`). Returns the weights.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lane-indexed loops are what vectorises
-fn accumulate_lanes<const P: usize, const ILLUMINATION: bool>(
+fn accumulate_lanes<const P: usize, const ILLUMINATION: bool, const FMA: bool>(
     acc: &mut [[f32; LANES]; ACCUMULATORS],
     e: &[f32; LANES],
     m: &[f32; LANES],
@@ -1083,7 +1083,7 @@ fn accumulate_lanes<const P: usize, const ILLUMINATION: bool>(
         for a in 0..=P {
             let slot = &mut acc[k * (P + 1) + a];
             for l in 0..LANES {
-                slot[l] += pk[l] * xp[a][l];
+                slot[l] = madd::<FMA>(pk[l], xp[a][l], slot[l]);
             }
         }
     }
@@ -1099,9 +1099,9 @@ fn accumulate_lanes<const P: usize, const ILLUMINATION: bool>(
             let s2 = base + 2 * (half + 1) + 1 + k * (half + 1) + a;
             for l in 0..LANES {
                 if ILLUMINATION {
-                    acc[s1][l] += ones[l] * xp[a][l];
+                    acc[s1][l] = madd::<FMA>(ones[l], xp[a][l], acc[s1][l]);
                 }
-                acc[s2][l] += rk[l] * xp[a][l];
+                acc[s2][l] = madd::<FMA>(rk[l], xp[a][l], acc[s2][l]);
             }
         }
     }
@@ -1113,6 +1113,17 @@ fn accumulate_lanes<const P: usize, const ILLUMINATION: bool>(
         }
     }
     wt
+}
+
+/// `a b + c`, fused (one rounding, one instruction) when `FMA` (only in code compiled with
+/// the FMA feature: elsewhere `mul_add` is a slow library call).
+#[inline(always)]
+fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+    if FMA {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
+    }
 }
 
 /// Basis of each parameter in normalised coordinates: terms `(channel, x power, y power)`
