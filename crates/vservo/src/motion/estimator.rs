@@ -21,7 +21,8 @@ const SEARCH_RADIUS: isize = 4;
 const COARSE_TOLERANCE: f64 = 0.05;
 /// Support pixels needed per estimated parameter.
 const PIXELS_PER_PARAMETER: usize = 5;
-/// Lanes of the f32 accumulators (two SSE registers per accumulator on baseline x86-64).
+/// Lanes of the f32 accumulators (two SSE registers per accumulator on baseline x86-64, one
+/// AVX2 register); 16 (one AVX-512 register) in the AVX-512 build.
 const LANES: usize = 8;
 /// Accumulators: 3 gradient pairs × 5 powers of x, 2 gradient-one pairs × 3, one-one,
 /// 2 gradient-residual pairs × 3, one-residual (the gradient-one pairs and the one-residual
@@ -667,6 +668,8 @@ pub(crate) enum Isa {
     Baseline,
     /// AVX2 + FMA (x86-64 only, detected at run time).
     Avx2Fma,
+    /// AVX-512 (F, VL, BW, DQ) with AVX2 and FMA (x86-64 only, detected at run time).
+    Avx512,
 }
 
 impl Isa {
@@ -674,7 +677,15 @@ impl Isa {
     pub(crate) fn detect() -> Isa {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            let avx2 = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
+            let avx512 = std::is_x86_feature_detected!("avx512f")
+                && std::is_x86_feature_detected!("avx512vl")
+                && std::is_x86_feature_detected!("avx512bw")
+                && std::is_x86_feature_detected!("avx512dq");
+            if avx2 && avx512 {
+                return Isa::Avx512;
+            }
+            if avx2 {
                 return Isa::Avx2Fma;
             }
         }
@@ -698,8 +709,15 @@ fn dispatch_pass<const P: usize>(
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
         (Isa::Avx2Fma, false) => unsafe { fused_pass_avx2::<P, false>(input, row, sample, weights) },
-        (_, true) => fused_pass::<P, false, true>(input, row, sample, weights),
-        (_, false) => fused_pass::<P, false, false>(input, row, sample, weights),
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Isa::Avx512` is only ever produced by `Isa::detect` on a processor that
+        // has the features `fused_pass_avx512` enables.
+        (Isa::Avx512, true) => unsafe { fused_pass_avx512::<P, true>(input, row, sample, weights) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        (Isa::Avx512, false) => unsafe { fused_pass_avx512::<P, false>(input, row, sample, weights) },
+        (_, true) => fused_pass::<P, false, true, LANES>(input, row, sample, weights),
+        (_, false) => fused_pass::<P, false, false, LANES>(input, row, sample, weights),
     }
 }
 
@@ -712,7 +730,19 @@ unsafe fn fused_pass_avx2<const P: usize, const ILLUMINATION: bool>(
     sample: &mut Vec<f32>,
     weights: Option<&mut [f32]>,
 ) -> PassSums {
-    fused_pass::<P, true, ILLUMINATION>(input, row, sample, weights)
+    fused_pass::<P, true, ILLUMINATION, LANES>(input, row, sample, weights)
+}
+
+/// [`fused_pass`] compiled with AVX-512 (16 lanes, 32 registers: the accumulators fit).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma,avx512f,avx512vl,avx512bw,avx512dq")]
+unsafe fn fused_pass_avx512<const P: usize, const ILLUMINATION: bool>(
+    input: &PassInput<'_>,
+    row: &mut RowScratch,
+    sample: &mut Vec<f32>,
+    weights: Option<&mut [f32]>,
+) -> PassSums {
+    fused_pass::<P, true, ILLUMINATION, { 2 * LANES }>(input, row, sample, weights)
 }
 
 struct PassInput<'a> {
@@ -739,7 +769,7 @@ struct PassInput<'a> {
 /// with the row's powers of `y`, so no precision is lost over the image.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool>(
+fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const L: usize>(
     input: &PassInput<'_>,
     row: &mut RowScratch,
     sample: &mut Vec<f32>,
@@ -820,36 +850,37 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool>(
         gather_residuals(&rows, &mut row.residual);
         gradient_row(img1, w, h, v, &mut row.gx, &mut row.gy);
 
-        let mut acc = [[0.0f32; LANES]; ACCUMULATORS];
+        let mut acc = [[0.0f32; L]; ACCUMULATORS];
         let inv_c2 = input.inv_cutoff2;
-        let chunks = w / LANES;
+        let chunks = w / L;
         for c in 0..chunks {
-            let r = c * LANES..(c + 1) * LANES;
-            let e: &[f32; LANES] = row.residual[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
-            let m: &[f32; LANES] = row.valid[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
-            let gx: &[f32; LANES] = row.gx[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
-            let gy: &[f32; LANES] = row.gy[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
-            let xs: &[f32; LANES] = row.x[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
-            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2>(&mut acc, e, m, gx, gy, xs, inv_c2);
+            let r = c * L..(c + 1) * L;
+            let e: &[f32; L] = row.residual[r.clone()].try_into().unwrap_or(&[0.0; L]);
+            let m: &[f32; L] = row.valid[r.clone()].try_into().unwrap_or(&[0.0; L]);
+            let gx: &[f32; L] = row.gx[r.clone()].try_into().unwrap_or(&[0.0; L]);
+            let gy: &[f32; L] = row.gy[r.clone()].try_into().unwrap_or(&[0.0; L]);
+            let xs: &[f32; L] = row.x[r.clone()].try_into().unwrap_or(&[0.0; L]);
+            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L>(&mut acc, e, m, gx, gy, xs, inv_c2);
             row.weight[r].copy_from_slice(&wt);
         }
-        // The tail, one pixel at a time in lane 0 of the same accumulators.
-        for i in chunks * LANES..w {
-            let one = |a: &[f32]| {
-                let mut l = [0.0; LANES];
-                l[0] = a[i];
+        // The tail: one chunk whose lanes past the row's end are invalid (zero weight).
+        let tail = chunks * L;
+        if tail < w {
+            let lanes = |a: &[f32]| {
+                let mut l = [0.0; L];
+                l[..w - tail].copy_from_slice(&a[tail..w]);
                 l
             };
-            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2>(
+            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L>(
                 &mut acc,
-                &one(&row.residual),
-                &one(&row.valid),
-                &one(&row.gx),
-                &one(&row.gy),
-                &one(&row.x),
+                &lanes(&row.residual),
+                &lanes(&row.valid),
+                &lanes(&row.gx),
+                &lanes(&row.gy),
+                &lanes(&row.x),
                 inv_c2,
             );
-            row.weight[i] = wt[0];
+            row.weight[tail..w].copy_from_slice(&wt[..w - tail]);
         }
         if let Some(wm) = weights.as_deref_mut() {
             wm[v * w..(v + 1) * w].copy_from_slice(&row.weight);
@@ -868,7 +899,7 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool>(
         // Row sums to f64 moments with the row's powers of y.
         let yn = (y * input.inv_half_size) as f64;
         let yp = [1.0, yn, yn * yn, yn * yn * yn, yn * yn * yn * yn];
-        let total = |a: &[f32; LANES]| a.iter().map(|&v| f64::from(v)).sum::<f64>();
+        let total = |a: &[f32; L]| a.iter().map(|&v| f64::from(v)).sum::<f64>();
         let mut add = |channel: usize, xpow: usize, value: f64| {
             for (m, &y) in sums.moments[channel][xpow].iter_mut().zip(&yp) {
                 *m += value * y;
@@ -1039,42 +1070,42 @@ fn gradient_row(img: &[f32], w: usize, h: usize, v: usize, gx: &mut [f32], gy: &
     }
 }
 
-/// One chunk of `LANES` pixels: Tukey weights and the weighted products accumulated per
+/// One chunk of `L` pixels: Tukey weights and the weighted products accumulated per
 /// lane. Every statement is an elementwise loop over the lanes, which the compiler turns
 /// into vector instructions (`f32` lanes; the row sums go to `f64`). Returns the weights.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lane-indexed loops are what vectorises
-fn accumulate_lanes<const P: usize, const ILLUMINATION: bool, const FMA: bool>(
-    acc: &mut [[f32; LANES]; ACCUMULATORS],
-    e: &[f32; LANES],
-    m: &[f32; LANES],
-    gx: &[f32; LANES],
-    gy: &[f32; LANES],
-    x: &[f32; LANES],
+fn accumulate_lanes<const P: usize, const ILLUMINATION: bool, const FMA: bool, const L: usize>(
+    acc: &mut [[f32; L]; ACCUMULATORS],
+    e: &[f32; L],
+    m: &[f32; L],
+    gx: &[f32; L],
+    gy: &[f32; L],
+    x: &[f32; L],
     inv_c2: f32,
-) -> [f32; LANES] {
+) -> [f32; L] {
     let half = P / 2;
-    let mut wt = [0.0f32; LANES];
-    for l in 0..LANES {
+    let mut wt = [0.0f32; L];
+    for l in 0..L {
         // (1 - t)² for t < 1, else 0, without a branch (so the lanes vectorise).
         let r = (1.0 - e[l] * e[l] * inv_c2).max(0.0);
         wt[l] = r * r * m[l];
     }
-    let mut wgx = [0.0f32; LANES];
-    let mut wgy = [0.0f32; LANES];
-    for l in 0..LANES {
+    let mut wgx = [0.0f32; L];
+    let mut wgy = [0.0f32; L];
+    for l in 0..L {
         wgx[l] = wt[l] * gx[l];
         wgy[l] = wt[l] * gy[l];
     }
     // Powers of x, only those the model needs.
-    let mut xp = [[1.0f32; LANES]; 5];
+    let mut xp = [[1.0f32; L]; 5];
     for a in 1..=P {
-        for l in 0..LANES {
+        for l in 0..L {
             xp[a][l] = xp[a - 1][l] * x[l];
         }
     }
-    let mut pairs = [[0.0f32; LANES]; 3];
-    for l in 0..LANES {
+    let mut pairs = [[0.0f32; L]; 3];
+    for l in 0..L {
         pairs[0][l] = wgx[l] * gx[l];
         pairs[1][l] = wgx[l] * gy[l];
         pairs[2][l] = wgy[l] * gy[l];
@@ -1082,14 +1113,14 @@ fn accumulate_lanes<const P: usize, const ILLUMINATION: bool, const FMA: bool>(
     for (k, pk) in pairs.iter().enumerate() {
         for a in 0..=P {
             let slot = &mut acc[k * (P + 1) + a];
-            for l in 0..LANES {
+            for l in 0..L {
                 slot[l] = madd::<FMA>(pk[l], xp[a][l], slot[l]);
             }
         }
     }
     let base = 3 * (P + 1);
-    let mut res = [[0.0f32; LANES]; 2];
-    for l in 0..LANES {
+    let mut res = [[0.0f32; L]; 2];
+    for l in 0..L {
         res[0][l] = wgx[l] * e[l];
         res[1][l] = wgy[l] * e[l];
     }
@@ -1097,7 +1128,7 @@ fn accumulate_lanes<const P: usize, const ILLUMINATION: bool, const FMA: bool>(
         for a in 0..=half {
             let s1 = base + k * (half + 1) + a;
             let s2 = base + 2 * (half + 1) + 1 + k * (half + 1) + a;
-            for l in 0..LANES {
+            for l in 0..L {
                 if ILLUMINATION {
                     acc[s1][l] = madd::<FMA>(ones[l], xp[a][l], acc[s1][l]);
                 }
@@ -1106,7 +1137,7 @@ fn accumulate_lanes<const P: usize, const ILLUMINATION: bool, const FMA: bool>(
         }
     }
     let base2 = base + 4 * (half + 1) + 1;
-    for l in 0..LANES {
+    for l in 0..L {
         acc[base + 2 * (half + 1)][l] += wt[l];
         if ILLUMINATION {
             acc[base2][l] += wt[l] * e[l];
@@ -1291,16 +1322,25 @@ mod tests {
                 (estimate, e.weights().clone())
             };
             let (a, wa) = run(Isa::Baseline);
-            let (b, wb) = run(detected);
-            assert_eq!(a.passes(), b.passes(), "{kind:?}");
-            for (u, v) in [(0.0, 0.0), (202.0, 0.0), (0.0, 156.0), (202.0, 156.0)] {
-                let (ax, ay) = a.model().displacement(u, v);
-                let (bx, by) = b.model().displacement(u, v);
-                assert!((ax - bx).hypot(ay - by) < 1e-4, "{kind:?} at ({u}, {v}): {ax} {ay} vs {bx} {by}");
+            // Every build this processor can run (AVX-512 implies AVX2 + FMA here).
+            let builds = match detected {
+                Isa::Baseline => vec![],
+                Isa::Avx2Fma => vec![Isa::Avx2Fma],
+                Isa::Avx512 => vec![Isa::Avx2Fma, Isa::Avx512],
+            };
+            for isa in builds {
+                let (b, wb) = run(isa);
+                assert_eq!(a.passes(), b.passes(), "{kind:?} {isa:?}");
+                for (u, v) in [(0.0, 0.0), (202.0, 0.0), (0.0, 156.0), (202.0, 156.0)] {
+                    let (ax, ay) = a.model().displacement(u, v);
+                    let (bx, by) = b.model().displacement(u, v);
+                    let d = (ax - bx).hypot(ay - by);
+                    assert!(d < 1e-4, "{kind:?} {isa:?} at ({u}, {v}): {ax} {ay} vs {bx} {by}");
+                }
+                let diff =
+                    wa.as_slice().iter().zip(wb.as_slice()).map(|(p, q)| (p - q).abs()).fold(0.0, f32::max);
+                assert!(diff < 1e-3, "{kind:?} {isa:?}: weights differ by {diff}");
             }
-            let diff =
-                wa.as_slice().iter().zip(wb.as_slice()).map(|(p, q)| (p - q).abs()).fold(0.0, f32::max);
-            assert!(diff < 1e-3, "{kind:?}: weights differ by {diff}");
         }
     }
 
@@ -1343,7 +1383,7 @@ mod tests {
         assert!((plain[0] - (t * (1.0 - b) + d * b + 3.5 - image1[0])).abs() < 1e-3);
         assert_eq!(plain[24], 0.0);
         #[cfg(target_arch = "x86_64")]
-        if Isa::detect() == Isa::Avx2Fma {
+        if Isa::detect() != Isa::Baseline {
             let mut fast = vec![0.0; n];
             // SAFETY: AVX2 and FMA were detected.
             unsafe { gather_residuals_avx2(&g, &mut fast) };

@@ -121,6 +121,9 @@ impl Pyramid {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `detect` found AVX2 and FMA on this processor.
             Isa::Avx2Fma => unsafe { self.build_levels_avx2(image) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `detect` found AVX-512 (F, VL, BW, DQ), AVX2 and FMA.
+            Isa::Avx512 => unsafe { self.build_levels_avx512(image) },
             _ => self.build_levels(image),
         }
         Ok(())
@@ -130,6 +133,13 @@ impl Pyramid {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn build_levels_avx2(&mut self, image: &impl PyramidSource) {
+        self.build_levels(image)
+    }
+
+    /// [`build_levels`](Self::build_levels) compiled with AVX-512 (16-lane filters).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,avx512f,avx512vl,avx512bw,avx512dq")]
+    unsafe fn build_levels_avx512(&mut self, image: &impl PyramidSource) {
         self.build_levels(image)
     }
 
