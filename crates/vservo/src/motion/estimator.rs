@@ -896,32 +896,54 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
             }
         }
 
-        // Row sums to f64 moments with the row's powers of y.
+        // Row sums to f64 moments with the row's powers of y, only those the normal
+        // equations read: total degree (x power + y power) up to P for the gradient pairs,
+        // P / 2 for the gradient-one and gradient-residual ones, 0 for the others.
         let yn = (y * input.inv_half_size) as f64;
         let yp = [1.0, yn, yn * yn, yn * yn * yn, yn * yn * yn * yn];
-        let total = |a: &[f32; L]| a.iter().map(|&v| f64::from(v)).sum::<f64>();
-        let mut add = |channel: usize, xpow: usize, value: f64| {
-            for (m, &y) in sums.moments[channel][xpow].iter_mut().zip(&yp) {
+        let mut add = |channel: usize, xpow: usize, degree: usize, lanes: &[f32; L]| {
+            let value = lane_total(lanes);
+            for (m, &y) in sums.moments[channel][xpow].iter_mut().zip(&yp).take(degree - xpow + 1) {
                 *m += value * y;
             }
         };
         for k in 0..3 {
             for a in 0..=P {
-                add(k, a, total(&acc[k * (P + 1) + a]));
+                add(k, a, P, &acc[k * (P + 1) + a]);
             }
         }
         let base = 3 * (P + 1);
         for k in 0..2 {
             for a in 0..=half {
-                add(3 + k, a, total(&acc[base + k * (half + 1) + a]));
-                add(6 + k, a, total(&acc[base + 2 * (half + 1) + 1 + k * (half + 1) + a]));
+                if ILLUMINATION {
+                    add(3 + k, a, half, &acc[base + k * (half + 1) + a]);
+                }
+                add(6 + k, a, half, &acc[base + 2 * (half + 1) + 1 + k * (half + 1) + a]);
             }
         }
         let base2 = base + 4 * (half + 1) + 1;
-        add(5, 0, total(&acc[base + 2 * (half + 1)]));
-        add(8, 0, total(&acc[base2]));
+        add(5, 0, 0, &acc[base + 2 * (half + 1)]);
+        if ILLUMINATION {
+            add(8, 0, 0, &acc[base2]);
+        }
     }
     sums
+}
+
+/// Sum of the lanes, pairwise in `f32` (vectorisable; each lane holds one row's partial
+/// sum, so the few extra roundings are negligible), then in `f64`.
+#[inline(always)]
+fn lane_total<const L: usize>(lanes: &[f32; L]) -> f64 {
+    const { assert!(L.is_power_of_two()) };
+    let mut v = *lanes;
+    let mut width = L;
+    while width > 2 {
+        width /= 2;
+        for i in 0..width {
+            v[i] += v[i + width];
+        }
+    }
+    v[..width].iter().map(|&x| f64::from(x)).sum()
 }
 
 /// `floor(d)` for a displacement `d` in pixels, branch-free and vectorisable; values under
