@@ -201,6 +201,11 @@ struct LevelSupport {
 ///
 /// For a sequence, [`estimate_next`](Self::estimate_next) reuses the previous image 2's
 /// pyramid as the new image 1's.
+///
+/// The fused pass and the pyramids run in the widest instruction set the processor has
+/// (AVX-512, AVX2 with FMA, or the compile target's baseline), chosen at run time; the
+/// results agree to rounding. The environment variable `VSERVO_SIMD=baseline` (or `avx2`)
+/// caps it, e.g. for valgrind, which does not decode every AVX2 instruction.
 #[derive(Debug, Clone)]
 pub struct MotionEstimator {
     config: MotionConfig,
@@ -659,10 +664,11 @@ fn lesser(a: MotionModelKind, b: MotionModelKind) -> MotionModelKind {
     }
 }
 
-/// The instruction set the fused pass is compiled for: the same Rust code, built a second
-/// time with AVX2 and FMA enabled (8 lanes in one register, 16 of them, fused multiply-adds)
-/// and chosen at run time when the processor has them; baseline x86-64 (SSE2) otherwise.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// The instruction set the fused pass and the pyramids are compiled for: the same Rust code,
+/// built again with AVX2 and FMA enabled (8 lanes in one register, 16 registers, fused
+/// multiply-adds) and with AVX-512 (16 lanes, 32 registers), the widest the processor has
+/// chosen at run time; baseline x86-64 (SSE2) otherwise. Ordered from narrowest to widest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub(crate) enum Isa {
     /// Whatever the compile target guarantees (SSE2 on x86-64).
     Baseline,
@@ -673,8 +679,23 @@ pub(crate) enum Isa {
 }
 
 impl Isa {
-    /// The best instruction set this processor has.
+    /// The widest instruction set this processor has, capped by the environment variable
+    /// `VSERVO_SIMD` (`baseline` or `avx2`) when it is set: for tools that cannot run every
+    /// instruction (valgrind 3.19 stops at some AVX2 ones) and for comparisons. Read once.
     pub(crate) fn detect() -> Isa {
+        static CHOSEN: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+        *CHOSEN.get_or_init(|| {
+            let cap = match std::env::var("VSERVO_SIMD").as_deref() {
+                Ok("baseline") => Isa::Baseline,
+                Ok("avx2") => Isa::Avx2Fma,
+                _ => Isa::Avx512,
+            };
+            Isa::processor().min(cap)
+        })
+    }
+
+    /// The widest instruction set this processor has.
+    fn processor() -> Isa {
         #[cfg(target_arch = "x86_64")]
         {
             let avx2 = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
