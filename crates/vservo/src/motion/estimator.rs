@@ -648,8 +648,12 @@ impl MotionEstimator {
         self.sample.clear();
         let (row, sample) = (&mut self.row, &mut self.sample);
         match stage {
-            MotionModelKind::Constant => dispatch_pass::<0>(self.isa, &input, row, sample, weights),
-            MotionModelKind::Affine => dispatch_pass::<2>(self.isa, &input, row, sample, weights),
+            // The constant stage runs the affine kernel: its moments are a superset, summed in
+            // the same order, and the compiler vectorises that kernel well, not the P = 0 one
+            // (measured 1.45x slower at 640x480).
+            MotionModelKind::Constant | MotionModelKind::Affine => {
+                dispatch_pass::<2>(self.isa, &input, row, sample, weights)
+            }
             MotionModelKind::Quadratic => dispatch_pass::<4>(self.isa, &input, row, sample, weights),
         }
     }
@@ -779,8 +783,8 @@ struct PassInput<'a> {
     illumination: bool,
 }
 
-/// The fused pass for a model whose normal equations need powers of `x` up to `P` (0
-/// constant, 2 affine, 4 quadratic). Per row: a scalar gather (bilinear sample of `I2` at
+/// The fused pass for a model whose normal equations need powers of `x` up to `P` (2
+/// constant and affine, 4 quadratic; 0 would do for constant). Per row: a gather (bilinear sample of `I2` at
 /// `p + w_θ(p)`) giving the residual `e = I2(p + w_θ(p)) + ζ - I1(p)` into L1-resident row
 /// buffers; the gradient, computed on the fly from `I1`'s rows (vectorised; `∇I1(p)` stands
 /// for `∇I2(p + w_θ(p))`, equal at the solution by brightness constancy, so the fixed point
