@@ -784,13 +784,16 @@ struct PassInput<'a> {
 }
 
 /// The fused pass for a model whose normal equations need powers of `x` up to `P` (2
-/// constant and affine, 4 quadratic; 0 would do for constant). Per row: a gather (bilinear sample of `I2` at
-/// `p + w_θ(p)`) giving the residual `e = I2(p + w_θ(p)) + ζ - I1(p)` into L1-resident row
-/// buffers; the gradient, computed on the fly from `I1`'s rows (vectorised; `∇I1(p)` stands
-/// for `∇I2(p + w_θ(p))`, equal at the solution by brightness constancy, so the fixed point
-/// is the same and no gradient image is stored or gathered); then a branch-free loop the
-/// compiler vectorises: Tukey weight `w = (1 - (e/c)²)²` for `|e| < c`, and the weighted
-/// products `w g_i g_j x^a` accumulated in `f32` lanes; each row's sums go to `f64` moments
+/// constant and affine, 4 quadratic; 0 would do for constant). Per row: the displaced
+/// positions (vectorised: integer corner, fractions, validity); the gather, bilinear samples
+/// of `I2` at `p + w_θ(p)` giving the residual `e = I2(p + w_θ(p)) + ζ - I1(p)` into
+/// L1-resident row buffers (AVX2 gathers, or plain loads for runs of neighbouring samples,
+/// when `AVX2`); the gradient, computed on the fly from `I1`'s rows (vectorised; `∇I1(p)`
+/// stands for `∇I2(p + w_θ(p))`, equal at the solution by brightness constancy, so the fixed
+/// point is the same and no gradient image is stored or gathered); then a branch-free loop
+/// the compiler vectorises: Tukey weight `w = (1 - (e/c)²)²` for `|e| < c`, and the weighted
+/// products `w g_i g_j x^a` accumulated in `L` `f32` lanes (fused multiply-adds when
+/// `AVX2`; the `ζ` moments only when `ILLUMINATION`); each row's sums go to `f64` moments
 /// with the row's powers of `y`, so no precision is lost over the image.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
@@ -865,8 +868,8 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
         };
         #[cfg(target_arch = "x86_64")]
         if AVX2 {
-            // SAFETY: `AVX2` is true only in `fused_pass_avx2`, called only when the
-            // processor has AVX2 (see `dispatch_pass`).
+            // SAFETY: `AVX2` is true only in `fused_pass_avx2` and `fused_pass_avx512`,
+            // called only when the processor has AVX2 and FMA (see `dispatch_pass`).
             unsafe { gather_residuals_avx2(&rows, &mut row.residual) };
         } else {
             gather_residuals(&rows, &mut row.residual);

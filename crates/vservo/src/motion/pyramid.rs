@@ -171,10 +171,11 @@ impl Pyramid {
         if let Some(up) = next.as_deref_mut() {
             resize_reduced(level, up);
         }
-        let mut reduced = 0; // level-1 rows made so far
-                             // The horizontal pass goes into a ring of RING rows (cache-resident at any width)
-                             // rather than a full-size scratch image, so each source row is read once and only
-                             // the output is written to memory; the vertical pass then takes its 7 rows from it.
+        // Level-1 rows made so far.
+        let mut reduced = 0;
+        // The horizontal pass goes into a ring of RING rows (cache-resident at any width)
+        // rather than a full-size scratch image, so each source row is read once and only
+        // the output is written to memory; the vertical pass then takes its 7 rows from it.
         const RING: usize = 8;
         let r = GAUSS_1.len() / 2;
         self.scratch.resize(RING * w, 0.0);
