@@ -21,11 +21,13 @@ const SEARCH_RADIUS: isize = 4;
 const COARSE_TOLERANCE: f64 = 0.05;
 /// Support pixels needed per estimated parameter.
 const PIXELS_PER_PARAMETER: usize = 5;
-/// Lanes of the f32 accumulators (two SSE registers per accumulator on baseline x86-64).
+/// Lanes of the f32 accumulators (two SSE registers per accumulator on baseline x86-64, one
+/// AVX2 register); 16 (one AVX-512 register) in the AVX-512 build.
 const LANES: usize = 8;
 /// Accumulators: 3 gradient pairs × 5 powers of x, 2 gradient-one pairs × 3, one-one,
-/// 2 gradient-residual pairs × 3, one-residual, valid count, count of weights over 0.2.
-const ACCUMULATORS: usize = 31;
+/// 2 gradient-residual pairs × 3, one-residual (the gradient-one pairs and the one-residual
+/// only with `ζ`).
+const ACCUMULATORS: usize = 29;
 /// Moment channels: gx gx, gx gy, gy gy, gx 1, gy 1, 1 1, gx e, gy e, 1 e.
 const CHANNELS: usize = 9;
 /// Added before truncating a displacement to an integer, so truncation is a floor (for
@@ -171,6 +173,8 @@ struct RowScratch {
     valid: Vec<f32>,
     weight: Vec<f32>,
     x: Vec<f32>,
+    /// `u - xc` in level pixels (not normalised), for the displaced positions.
+    xs: Vec<f32>,
     fx: Vec<f32>,
     fy: Vec<f32>,
     index: Vec<u32>,
@@ -197,6 +201,11 @@ struct LevelSupport {
 ///
 /// For a sequence, [`estimate_next`](Self::estimate_next) reuses the previous image 2's
 /// pyramid as the new image 1's.
+///
+/// The fused pass and the pyramids run in the widest instruction set the processor has
+/// (AVX-512, AVX2 with FMA, or the compile target's baseline), chosen at run time; the
+/// results agree to rounding. The environment variable `VSERVO_SIMD=baseline` (or `avx2`)
+/// caps it, e.g. for valgrind, which does not decode every AVX2 instruction.
 #[derive(Debug, Clone)]
 pub struct MotionEstimator {
     config: MotionConfig,
@@ -208,6 +217,7 @@ pub struct MotionEstimator {
     sample: Vec<f32>,
     search: Vec<(i32, i32, f32)>,
     weights: GrayImageF32,
+    isa: Isa,
 }
 
 /// What one level-0 coordinate system needs: origin and normalisation at a level.
@@ -245,6 +255,7 @@ impl MotionEstimator {
             sample: Vec::with_capacity(2 * SCALE_SAMPLE),
             search: Vec::new(),
             weights: GrayImageF32::new(0, 0),
+            isa: Isa::detect(),
         })
     }
 
@@ -392,6 +403,18 @@ impl MotionEstimator {
         support: Option<&GrayImage>,
         warm_start: Option<&MotionModel>,
     ) -> Result<MotionEstimate> {
+        let result = self.run_levels(support, warm_start);
+        if result.is_err() {
+            self.weights.as_mut_slice().fill(0.0);
+        }
+        result
+    }
+
+    fn run_levels(
+        &mut self,
+        support: Option<&GrayImage>,
+        warm_start: Option<&MotionModel>,
+    ) -> Result<MotionEstimate> {
         if let Some(m) = warm_start {
             if !m.is_finite() {
                 return Err(Error::InvalidParameter {
@@ -408,10 +431,10 @@ impl MotionEstimator {
         // Coarsest level with enough support for the model.
         let coarsest = (0..levels).rev().find(|&l| self.supports[l].count >= needed).unwrap_or(0);
         let (w0, h0) = self.pyramid1.level_dimensions(0).unwrap_or((0, 0));
+        // Every level-0 pass writes every row of the weight map, so it is not cleared here
+        // (that would be one more write of the image); a failed estimate clears it.
         if self.weights.dimensions() != (w0, h0) {
             self.weights = GrayImageF32::new(w0, h0);
-        } else {
-            self.weights.as_mut_slice().fill(0.0);
         }
 
         // θ at the current level, about the level's origin.
@@ -620,12 +643,18 @@ impl MotionEstimator {
             inv_half_size: (1.0 / frame.half_size) as f32,
             zeta: zeta as f32,
             inv_cutoff2: (1.0 / (cutoff * cutoff)) as f32,
+            illumination: self.config.illumination,
         };
         self.sample.clear();
+        let (row, sample) = (&mut self.row, &mut self.sample);
         match stage {
-            MotionModelKind::Constant => fused_pass::<0>(&input, &mut self.row, &mut self.sample, weights),
-            MotionModelKind::Affine => fused_pass::<2>(&input, &mut self.row, &mut self.sample, weights),
-            MotionModelKind::Quadratic => fused_pass::<4>(&input, &mut self.row, &mut self.sample, weights),
+            // The constant stage runs the affine kernel: its moments are a superset, summed in
+            // the same order, and the compiler vectorises that kernel well, not the P = 0 one
+            // (measured 1.45x slower at 640x480).
+            MotionModelKind::Constant | MotionModelKind::Affine => {
+                dispatch_pass::<2>(self.isa, &input, row, sample, weights)
+            }
+            MotionModelKind::Quadratic => dispatch_pass::<4>(self.isa, &input, row, sample, weights),
         }
     }
 }
@@ -639,6 +668,108 @@ fn lesser(a: MotionModelKind, b: MotionModelKind) -> MotionModelKind {
     }
 }
 
+/// The instruction set the fused pass and the pyramids are compiled for: the same Rust code,
+/// built again with AVX2 and FMA enabled (8 lanes in one register, 16 registers, fused
+/// multiply-adds) and with AVX-512 (16 lanes, 32 registers), the widest the processor has
+/// chosen at run time; baseline x86-64 (SSE2) otherwise. Ordered from narrowest to widest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub(crate) enum Isa {
+    /// Whatever the compile target guarantees (SSE2 on x86-64).
+    Baseline,
+    /// AVX2 + FMA (x86-64 only, detected at run time).
+    Avx2Fma,
+    /// AVX-512 (F, VL, BW, DQ) with AVX2 and FMA (x86-64 only, detected at run time).
+    Avx512,
+}
+
+impl Isa {
+    /// The widest instruction set this processor has, capped by the environment variable
+    /// `VSERVO_SIMD` (`baseline` or `avx2`) when it is set: for tools that cannot run every
+    /// instruction (valgrind 3.19 stops at some AVX2 ones) and for comparisons. Read once.
+    pub(crate) fn detect() -> Isa {
+        static CHOSEN: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+        *CHOSEN.get_or_init(|| {
+            let cap = match std::env::var("VSERVO_SIMD").as_deref() {
+                Ok("baseline") => Isa::Baseline,
+                Ok("avx2") => Isa::Avx2Fma,
+                _ => Isa::Avx512,
+            };
+            Isa::processor().min(cap)
+        })
+    }
+
+    /// The widest instruction set this processor has.
+    fn processor() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let avx2 = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
+            let avx512 = std::is_x86_feature_detected!("avx512f")
+                && std::is_x86_feature_detected!("avx512vl")
+                && std::is_x86_feature_detected!("avx512bw")
+                && std::is_x86_feature_detected!("avx512dq");
+            if avx2 && avx512 {
+                return Isa::Avx512;
+            }
+            if avx2 {
+                return Isa::Avx2Fma;
+            }
+        }
+        Isa::Baseline
+    }
+}
+
+/// The fused pass for the instruction set `isa` (which must have been detected).
+fn dispatch_pass<const P: usize>(
+    isa: Isa,
+    input: &PassInput<'_>,
+    row: &mut RowScratch,
+    sample: &mut Vec<f32>,
+    weights: Option<&mut [f32]>,
+) -> PassSums {
+    match (isa, input.illumination) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Isa::Avx2Fma` is only ever produced by `Isa::detect` on a processor that
+        // has both features.
+        (Isa::Avx2Fma, true) => unsafe { fused_pass_avx2::<P, true>(input, row, sample, weights) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        (Isa::Avx2Fma, false) => unsafe { fused_pass_avx2::<P, false>(input, row, sample, weights) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Isa::Avx512` is only ever produced by `Isa::detect` on a processor that
+        // has the features `fused_pass_avx512` enables.
+        (Isa::Avx512, true) => unsafe { fused_pass_avx512::<P, true>(input, row, sample, weights) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        (Isa::Avx512, false) => unsafe { fused_pass_avx512::<P, false>(input, row, sample, weights) },
+        (_, true) => fused_pass::<P, false, true, LANES>(input, row, sample, weights),
+        (_, false) => fused_pass::<P, false, false, LANES>(input, row, sample, weights),
+    }
+}
+
+/// [`fused_pass`] compiled with AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn fused_pass_avx2<const P: usize, const ILLUMINATION: bool>(
+    input: &PassInput<'_>,
+    row: &mut RowScratch,
+    sample: &mut Vec<f32>,
+    weights: Option<&mut [f32]>,
+) -> PassSums {
+    fused_pass::<P, true, ILLUMINATION, LANES>(input, row, sample, weights)
+}
+
+/// [`fused_pass`] compiled with AVX-512 (16 lanes, 32 registers: the accumulators fit).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma,avx512f,avx512vl,avx512bw,avx512dq")]
+unsafe fn fused_pass_avx512<const P: usize, const ILLUMINATION: bool>(
+    input: &PassInput<'_>,
+    row: &mut RowScratch,
+    sample: &mut Vec<f32>,
+    weights: Option<&mut [f32]>,
+) -> PassSums {
+    fused_pass::<P, true, ILLUMINATION, { 2 * LANES }>(input, row, sample, weights)
+}
+
 struct PassInput<'a> {
     image1: &'a Level,
     image2: &'a Level,
@@ -648,20 +779,25 @@ struct PassInput<'a> {
     inv_half_size: f32,
     zeta: f32,
     inv_cutoff2: f32,
+    /// Whether `ζ` is estimated (its moments are accumulated).
+    illumination: bool,
 }
 
-/// The fused pass for a model whose normal equations need powers of `x` up to `P` (0
-/// constant, 2 affine, 4 quadratic). Per row: a scalar gather (bilinear sample of `I2` at
-/// `p + w_θ(p)`) giving the residual `e = I2(p + w_θ(p)) + ζ - I1(p)` into L1-resident row
-/// buffers; the gradient, computed on the fly from `I1`'s rows (vectorised; `∇I1(p)` stands
-/// for `∇I2(p + w_θ(p))`, equal at the solution by brightness constancy, so the fixed point
-/// is the same and no gradient image is stored or gathered); then a branch-free loop the
-/// compiler vectorises: Tukey weight `w = (1 - (e/c)²)²` for `|e| < c`, and the weighted
-/// products `w g_i g_j x^a` accumulated in `f32` lanes; each row's sums go to `f64` moments
+/// The fused pass for a model whose normal equations need powers of `x` up to `P` (2
+/// constant and affine, 4 quadratic; 0 would do for constant). Per row: the displaced
+/// positions (vectorised: integer corner, fractions, validity); the gather, bilinear samples
+/// of `I2` at `p + w_θ(p)` giving the residual `e = I2(p + w_θ(p)) + ζ - I1(p)` into
+/// L1-resident row buffers (AVX2 gathers, or plain loads for runs of neighbouring samples,
+/// when `AVX2`); the gradient, computed on the fly from `I1`'s rows (vectorised; `∇I1(p)`
+/// stands for `∇I2(p + w_θ(p))`, equal at the solution by brightness constancy, so the fixed
+/// point is the same and no gradient image is stored or gathered); then a branch-free loop
+/// the compiler vectorises: Tukey weight `w = (1 - (e/c)²)²` for `|e| < c`, and the weighted
+/// products `w g_i g_j x^a` accumulated in `L` `f32` lanes (fused multiply-adds when
+/// `AVX2`; the `ζ` moments only when `ILLUMINATION`); each row's sums go to `f64` moments
 /// with the row's powers of `y`, so no precision is lost over the image.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn fused_pass<const P: usize>(
+fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const L: usize>(
     input: &PassInput<'_>,
     row: &mut RowScratch,
     sample: &mut Vec<f32>,
@@ -675,11 +811,15 @@ fn fused_pass<const P: usize>(
     }
     row.ones.resize(w, 1);
     row.fx.resize(w, 0.0);
+    row.xs.resize(w, 0.0);
     row.fy.resize(w, 0.0);
     row.index.resize(w, 0);
     let [ox, oy] = input.origin;
     for (i, x) in row.x.iter_mut().enumerate() {
         *x = (i as f32 - ox) * input.inv_half_size;
+    }
+    for (i, x) in row.xs.iter_mut().enumerate() {
+        *x = i as f32 - ox;
     }
     let [c1, c2, a1, a2, a3, a4, q1, q2] = input.theta;
     let stride = ((w * h) as f64 / SCALE_SAMPLE as f64).sqrt().floor().max(1.0) as usize;
@@ -697,13 +837,13 @@ fn fused_pass<const P: usize>(
         // (a) Displaced positions, vectorised: integer corner, fractions, validity.
         let (wi, hi, vi) = (w as i32, h as i32, v as i32);
         let positions = row.index.iter_mut().zip(&mut row.fx).zip(&mut row.fy).zip(&mut row.valid);
-        for (i, ((((index, fxo), fyo), valid), &mk)) in positions.zip(mask_row).enumerate() {
-            let x = i as f32 - ox;
+        let columns = row.xs.iter().zip(mask_row);
+        let mut valid_count = 0u32;
+        for (i, ((((index, fxo), fyo), valid), (&x, &mk))) in positions.zip(columns).enumerate() {
             let dx = ax + x * (bx + q1 * x);
             let dy = cy + x * dyx;
-            // floor by truncation of a positive number (no libm call on baseline x86-64).
-            let tu = (dx + FLOOR_OFFSET) as i32 - FLOOR_OFFSET as i32;
-            let tv = (dy + FLOOR_OFFSET) as i32 - FLOOR_OFFSET as i32;
+            let tu = floor_to_int(dx);
+            let tv = floor_to_int(dy);
             let iu = i as i32 + tu;
             let iv = vi + tv;
             let ok = (mk != 0) & (iu >= 0) & (iv >= 0) & (iu + 1 < wi) & (iv + 1 < hi);
@@ -711,53 +851,69 @@ fn fused_pass<const P: usize>(
             *fyo = dy - tv as f32;
             *index = if ok { (iv * wi + iu) as u32 } else { 0 };
             *valid = if ok { 1.0 } else { 0.0 };
+            valid_count += u32::from(ok);
         }
+        sums.valid += f64::from(valid_count);
         // (b) The gather: bilinear sample of I2 and the residual (invalid pixels read pixel
         // 0 and are zeroed).
-        let samples = row.residual.iter_mut().zip(&row.index).zip(&row.fx).zip(&row.fy);
-        for ((((res, &k), &fx), &fy), (&m, &i1)) in samples.zip(row.valid.iter().zip(img1_row)) {
-            let k = k as usize;
-            let top = &img2[k..k + 2];
-            let bottom = &img2[k + w..k + w + 2];
-            let t = top[0] + fx * (top[1] - top[0]);
-            let b = bottom[0] + fx * (bottom[1] - bottom[0]);
-            *res = m * (t + fy * (b - t) + input.zeta - i1);
+        let rows = GatherRow {
+            image2: img2,
+            width: w,
+            index: &row.index,
+            fx: &row.fx,
+            fy: &row.fy,
+            valid: &row.valid,
+            image1: img1_row,
+            zeta: input.zeta,
+        };
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            // SAFETY: `AVX2` is true only in `fused_pass_avx2` and `fused_pass_avx512`,
+            // called only when the processor has AVX2 and FMA (see `dispatch_pass`).
+            unsafe { gather_residuals_avx2(&rows, &mut row.residual) };
+        } else {
+            gather_residuals(&rows, &mut row.residual);
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        gather_residuals(&rows, &mut row.residual);
         gradient_row(img1, w, h, v, &mut row.gx, &mut row.gy);
 
-        let mut acc = [[0.0f32; LANES]; ACCUMULATORS];
+        let mut acc = [[0.0f32; L]; ACCUMULATORS];
         let inv_c2 = input.inv_cutoff2;
-        let chunks = w / LANES;
+        let chunks = w / L;
         for c in 0..chunks {
-            let r = c * LANES..(c + 1) * LANES;
-            let e: &[f32; LANES] = row.residual[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
-            let m: &[f32; LANES] = row.valid[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
-            let gx: &[f32; LANES] = row.gx[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
-            let gy: &[f32; LANES] = row.gy[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
-            let xs: &[f32; LANES] = row.x[r.clone()].try_into().unwrap_or(&[0.0; LANES]);
-            let wt = accumulate_lanes::<P>(&mut acc, e, m, gx, gy, xs, inv_c2);
+            let r = c * L..(c + 1) * L;
+            let e: &[f32; L] = row.residual[r.clone()].try_into().unwrap_or(&[0.0; L]);
+            let m: &[f32; L] = row.valid[r.clone()].try_into().unwrap_or(&[0.0; L]);
+            let gx: &[f32; L] = row.gx[r.clone()].try_into().unwrap_or(&[0.0; L]);
+            let gy: &[f32; L] = row.gy[r.clone()].try_into().unwrap_or(&[0.0; L]);
+            let xs: &[f32; L] = row.x[r.clone()].try_into().unwrap_or(&[0.0; L]);
+            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L>(&mut acc, e, m, gx, gy, xs, inv_c2);
             row.weight[r].copy_from_slice(&wt);
         }
-        // The tail, one pixel at a time in lane 0 of the same accumulators.
-        for i in chunks * LANES..w {
-            let one = |a: &[f32]| {
-                let mut l = [0.0; LANES];
-                l[0] = a[i];
+        // The tail: one chunk whose lanes past the row's end are invalid (zero weight).
+        let tail = chunks * L;
+        if tail < w {
+            let lanes = |a: &[f32]| {
+                let mut l = [0.0; L];
+                l[..w - tail].copy_from_slice(&a[tail..w]);
                 l
             };
-            let wt = accumulate_lanes::<P>(
+            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L>(
                 &mut acc,
-                &one(&row.residual),
-                &one(&row.valid),
-                &one(&row.gx),
-                &one(&row.gy),
-                &one(&row.x),
+                &lanes(&row.residual),
+                &lanes(&row.valid),
+                &lanes(&row.gx),
+                &lanes(&row.gy),
+                &lanes(&row.x),
                 inv_c2,
             );
-            row.weight[i] = wt[0];
+            row.weight[tail..w].copy_from_slice(&wt[..w - tail]);
         }
         if let Some(wm) = weights.as_deref_mut() {
             wm[v * w..(v + 1) * w].copy_from_slice(&row.weight);
+            // Only the recorded (level-0) passes need the count of weights over 0.2.
+            sums.high += row.weight.iter().map(|&x| u32::from(x > 0.2)).sum::<u32>() as f64;
         }
         if v % stride == 0 {
             let offset = (v / stride) % stride;
@@ -768,40 +924,174 @@ fn fused_pass<const P: usize>(
             }
         }
 
-        // Row sums to f64 moments with the row's powers of y.
+        // Row sums to f64 moments with the row's powers of y, only those the normal
+        // equations read: total degree (x power + y power) up to P for the gradient pairs,
+        // P / 2 for the gradient-one and gradient-residual ones, 0 for the others.
         let yn = (y * input.inv_half_size) as f64;
         let yp = [1.0, yn, yn * yn, yn * yn * yn, yn * yn * yn * yn];
-        let total = |a: &[f32; LANES]| a.iter().map(|&v| f64::from(v)).sum::<f64>();
-        let mut add = |channel: usize, xpow: usize, value: f64| {
-            for (m, &y) in sums.moments[channel][xpow].iter_mut().zip(&yp) {
+        let mut add = |channel: usize, xpow: usize, degree: usize, lanes: &[f32; L]| {
+            let value = lane_total(lanes);
+            for (m, &y) in sums.moments[channel][xpow].iter_mut().zip(&yp).take(degree - xpow + 1) {
                 *m += value * y;
             }
         };
         for k in 0..3 {
             for a in 0..=P {
-                add(k, a, total(&acc[k * (P + 1) + a]));
+                add(k, a, P, &acc[k * (P + 1) + a]);
             }
         }
         let base = 3 * (P + 1);
         for k in 0..2 {
             for a in 0..=half {
-                add(3 + k, a, total(&acc[base + k * (half + 1) + a]));
-                add(6 + k, a, total(&acc[base + 2 * (half + 1) + 1 + k * (half + 1) + a]));
+                if ILLUMINATION {
+                    add(3 + k, a, half, &acc[base + k * (half + 1) + a]);
+                }
+                add(6 + k, a, half, &acc[base + 2 * (half + 1) + 1 + k * (half + 1) + a]);
             }
         }
         let base2 = base + 4 * (half + 1) + 1;
-        add(5, 0, total(&acc[base + 2 * (half + 1)]));
-        add(8, 0, total(&acc[base2]));
-        sums.valid += total(&acc[base2 + 1]);
-        sums.high += total(&acc[base2 + 2]);
+        add(5, 0, 0, &acc[base + 2 * (half + 1)]);
+        if ILLUMINATION {
+            add(8, 0, 0, &acc[base2]);
+        }
     }
     sums
+}
+
+/// Sum of the lanes, pairwise in `f32` (vectorisable; each lane holds one row's partial
+/// sum, so the few extra roundings are negligible), then in `f64`.
+#[inline(always)]
+fn lane_total<const L: usize>(lanes: &[f32; L]) -> f64 {
+    const { assert!(L.is_power_of_two()) };
+    let mut v = *lanes;
+    let mut width = L;
+    while width > 2 {
+        width /= 2;
+        for i in 0..width {
+            v[i] += v[i + width];
+        }
+    }
+    v[..width].iter().map(|&x| f64::from(x)).sum()
+}
+
+/// `floor(d)` for a displacement `d` in pixels, branch-free and vectorisable; values under
+/// -4095 (or NaN) give -4095 and values over 10⁷ give 10⁷, far outside any image, where
+/// the pixel drops out.
+#[inline(always)]
+#[allow(clippy::manual_clamp)] // `clamp` keeps NaN, which the conversion must not see
+fn floor_to_int(d: f32) -> i32 {
+    // `max`/`min` return the other operand for NaN, so the sum lies in [1, 10⁷ + 4096]: a
+    // positive finite number whose truncation is its floor.
+    let t = d.max(1.0 - FLOOR_OFFSET).min(1.0e7) + FLOOR_OFFSET;
+    // SAFETY: `t` is finite and in [1, 10⁷ + 4096], inside i32's range.
+    (unsafe { t.to_int_unchecked::<i32>() }) - FLOOR_OFFSET as i32
+}
+
+/// One row's inputs to the gather: image 2 (`width` wide), per pixel the index of the
+/// top-left sample and the bilinear fractions, validity (1 or 0; invalid pixels have index
+/// 0), the row of image 1 and `ζ`. Every index satisfies `index + width + 1 < image2.len()`.
+struct GatherRow<'a> {
+    image2: &'a [f32],
+    width: usize,
+    index: &'a [u32],
+    fx: &'a [f32],
+    fy: &'a [f32],
+    valid: &'a [f32],
+    image1: &'a [f32],
+    zeta: f32,
+}
+
+/// Residuals `e = valid · (I2(p + w(p)) + ζ - I1(p))` of a row, bilinear samples of `I2`.
+#[inline(always)]
+fn gather_residuals(g: &GatherRow<'_>, residual: &mut [f32]) {
+    let w = g.width;
+    // Clamping the index (a no-op for valid input) lets the compiler drop the bounds checks.
+    let last = g.image2.len().saturating_sub(w + 2);
+    let samples = residual.iter_mut().zip(g.index).zip(g.fx).zip(g.fy);
+    for ((((res, &k), &fx), &fy), (&m, &i1)) in samples.zip(g.valid.iter().zip(g.image1)) {
+        let k = (k as usize).min(last);
+        let top = &g.image2[k..k + 2];
+        let bottom = &g.image2[k + w..k + w + 2];
+        let t = top[0] + fx * (top[1] - top[0]);
+        let b = bottom[0] + fx * (bottom[1] - bottom[0]);
+        *res = m * (t + fy * (b - t) + g.zeta - i1);
+    }
+}
+
+/// [`gather_residuals`] with AVX2's gather instructions, 8 pixels at a time (the tail by
+/// the scalar code). Agrees with it to rounding (FMA).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn gather_residuals_avx2(g: &GatherRow<'_>, residual: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let w = g.width;
+    let n = residual.len().min(g.index.len());
+    assert!(g.fx.len() >= n && g.fy.len() >= n && g.valid.len() >= n && g.image1.len() >= n);
+    // The gathers read image2[k], [k + 1], [k + w], [k + w + 1]: in bounds by the
+    // invariant of `GatherRow`, checked here for the largest index of the row.
+    let max_index = g.index[..n].iter().copied().max().unwrap_or(0) as usize;
+    assert!(max_index + w + 1 < g.image2.len() && g.image2.len() < i32::MAX as usize);
+    let chunks = n / 8;
+    let base = g.image2.as_ptr();
+    let (one, stride) = (_mm256_set1_epi32(1), _mm256_set1_epi32(w as i32));
+    let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    let zeta = _mm256_set1_ps(g.zeta);
+    for c in 0..chunks {
+        let o = c * 8;
+        // SAFETY: o + 8 <= n, within every row slice (asserted above); the gathered
+        // indices are in bounds (asserted above).
+        let k = _mm256_loadu_si256(g.index.as_ptr().add(o) as *const __m256i);
+        // Under a smooth motion the 8 samples are usually 8 neighbouring pixels (same
+        // integer displacement): then 4 plain loads replace the 4 gathers.
+        let k0 = *g.index.get_unchecked(o) as usize;
+        let run = _mm256_add_epi32(_mm256_set1_epi32(k0 as i32), lanes);
+        let (p00, p01, p10, p11) = if _mm256_movemask_epi8(_mm256_cmpeq_epi32(k, run)) == -1 {
+            // The 8 indices are k0 … k0 + 7, all in bounds (asserted above).
+            let p = base.add(k0);
+            (
+                _mm256_loadu_ps(p),
+                _mm256_loadu_ps(p.add(1)),
+                _mm256_loadu_ps(p.add(w)),
+                _mm256_loadu_ps(p.add(w + 1)),
+            )
+        } else {
+            let k1 = _mm256_add_epi32(k, one);
+            let kw = _mm256_add_epi32(k, stride);
+            let kw1 = _mm256_add_epi32(kw, one);
+            (
+                _mm256_i32gather_ps::<4>(base, k),
+                _mm256_i32gather_ps::<4>(base, k1),
+                _mm256_i32gather_ps::<4>(base, kw),
+                _mm256_i32gather_ps::<4>(base, kw1),
+            )
+        };
+        let fx = _mm256_loadu_ps(g.fx.as_ptr().add(o));
+        let fy = _mm256_loadu_ps(g.fy.as_ptr().add(o));
+        let t = _mm256_fmadd_ps(fx, _mm256_sub_ps(p01, p00), p00);
+        let b = _mm256_fmadd_ps(fx, _mm256_sub_ps(p11, p10), p10);
+        let s = _mm256_fmadd_ps(fy, _mm256_sub_ps(b, t), t);
+        let i1 = _mm256_loadu_ps(g.image1.as_ptr().add(o));
+        let m = _mm256_loadu_ps(g.valid.as_ptr().add(o));
+        let e = _mm256_mul_ps(m, _mm256_sub_ps(_mm256_add_ps(s, zeta), i1));
+        _mm256_storeu_ps(residual.as_mut_ptr().add(o), e);
+    }
+    let tail = chunks * 8;
+    let rest = GatherRow {
+        index: &g.index[tail..n],
+        fx: &g.fx[tail..n],
+        fy: &g.fy[tail..n],
+        valid: &g.valid[tail..n],
+        image1: &g.image1[tail..n],
+        ..*g
+    };
+    gather_residuals(&rest, &mut residual[tail..n]);
 }
 
 /// Row `v` of the gradient of `img` (`w × h`, both at least 8): the 5-tap central
 /// difference `(8 (I[+1] - I[-1]) - (I[+2] - I[-2])) / 12` (4th-order exact, so Gauss-Newton
 /// steps do not overshoot on fine texture as with the 3-tap one, whose response falls to
 /// 76% at 0.2 cycle/px), 3-tap and then one-sided nearer the borders.
+#[inline(always)]
 fn gradient_row(img: &[f32], w: usize, h: usize, v: usize, gx: &mut [f32], gy: &mut [f32]) {
     let row = |k: usize| &img[k * w..(k + 1) * w];
     let r = row(v);
@@ -830,42 +1120,42 @@ fn gradient_row(img: &[f32], w: usize, h: usize, v: usize, gx: &mut [f32], gy: &
     }
 }
 
-/// One chunk of `LANES` pixels: Tukey weights and the weighted products accumulated per
+/// One chunk of `L` pixels: Tukey weights and the weighted products accumulated per
 /// lane. Every statement is an elementwise loop over the lanes, which the compiler turns
 /// into vector instructions (`f32` lanes; the row sums go to `f64`). Returns the weights.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lane-indexed loops are what vectorises
-fn accumulate_lanes<const P: usize>(
-    acc: &mut [[f32; LANES]; ACCUMULATORS],
-    e: &[f32; LANES],
-    m: &[f32; LANES],
-    gx: &[f32; LANES],
-    gy: &[f32; LANES],
-    x: &[f32; LANES],
+fn accumulate_lanes<const P: usize, const ILLUMINATION: bool, const FMA: bool, const L: usize>(
+    acc: &mut [[f32; L]; ACCUMULATORS],
+    e: &[f32; L],
+    m: &[f32; L],
+    gx: &[f32; L],
+    gy: &[f32; L],
+    x: &[f32; L],
     inv_c2: f32,
-) -> [f32; LANES] {
+) -> [f32; L] {
     let half = P / 2;
-    let mut wt = [0.0f32; LANES];
-    for l in 0..LANES {
-        let t = e[l] * e[l] * inv_c2;
-        let r = 1.0 - t;
-        wt[l] = if t < 1.0 { r * r * m[l] } else { 0.0 };
+    let mut wt = [0.0f32; L];
+    for l in 0..L {
+        // (1 - t)² for t < 1, else 0, without a branch (so the lanes vectorise).
+        let r = (1.0 - e[l] * e[l] * inv_c2).max(0.0);
+        wt[l] = r * r * m[l];
     }
-    let mut wgx = [0.0f32; LANES];
-    let mut wgy = [0.0f32; LANES];
-    for l in 0..LANES {
+    let mut wgx = [0.0f32; L];
+    let mut wgy = [0.0f32; L];
+    for l in 0..L {
         wgx[l] = wt[l] * gx[l];
         wgy[l] = wt[l] * gy[l];
     }
     // Powers of x, only those the model needs.
-    let mut xp = [[1.0f32; LANES]; 5];
+    let mut xp = [[1.0f32; L]; 5];
     for a in 1..=P {
-        for l in 0..LANES {
+        for l in 0..L {
             xp[a][l] = xp[a - 1][l] * x[l];
         }
     }
-    let mut pairs = [[0.0f32; LANES]; 3];
-    for l in 0..LANES {
+    let mut pairs = [[0.0f32; L]; 3];
+    for l in 0..L {
         pairs[0][l] = wgx[l] * gx[l];
         pairs[1][l] = wgx[l] * gy[l];
         pairs[2][l] = wgy[l] * gy[l];
@@ -873,14 +1163,14 @@ fn accumulate_lanes<const P: usize>(
     for (k, pk) in pairs.iter().enumerate() {
         for a in 0..=P {
             let slot = &mut acc[k * (P + 1) + a];
-            for l in 0..LANES {
-                slot[l] += pk[l] * xp[a][l];
+            for l in 0..L {
+                slot[l] = madd::<FMA>(pk[l], xp[a][l], slot[l]);
             }
         }
     }
     let base = 3 * (P + 1);
-    let mut res = [[0.0f32; LANES]; 2];
-    for l in 0..LANES {
+    let mut res = [[0.0f32; L]; 2];
+    for l in 0..L {
         res[0][l] = wgx[l] * e[l];
         res[1][l] = wgy[l] * e[l];
     }
@@ -888,20 +1178,33 @@ fn accumulate_lanes<const P: usize>(
         for a in 0..=half {
             let s1 = base + k * (half + 1) + a;
             let s2 = base + 2 * (half + 1) + 1 + k * (half + 1) + a;
-            for l in 0..LANES {
-                acc[s1][l] += ones[l] * xp[a][l];
-                acc[s2][l] += rk[l] * xp[a][l];
+            for l in 0..L {
+                if ILLUMINATION {
+                    acc[s1][l] = madd::<FMA>(ones[l], xp[a][l], acc[s1][l]);
+                }
+                acc[s2][l] = madd::<FMA>(rk[l], xp[a][l], acc[s2][l]);
             }
         }
     }
     let base2 = base + 4 * (half + 1) + 1;
-    for l in 0..LANES {
+    for l in 0..L {
         acc[base + 2 * (half + 1)][l] += wt[l];
-        acc[base2][l] += wt[l] * e[l];
-        acc[base2 + 1][l] += m[l];
-        acc[base2 + 2][l] += if wt[l] > 0.2 { 1.0 } else { 0.0 };
+        if ILLUMINATION {
+            acc[base2][l] += wt[l] * e[l];
+        }
     }
     wt
+}
+
+/// `a b + c`, fused (one rounding, one instruction) when `FMA` (only in code compiled with
+/// the FMA feature: elsewhere `mul_add` is a slow library call).
+#[inline(always)]
+fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+    if FMA {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
+    }
 }
 
 /// Basis of each parameter in normalised coordinates: terms `(channel, x power, y power)`
@@ -1050,6 +1353,104 @@ mod tests {
             assert!(gx.iter().all(|&g| (g - 3.0).abs() < 1e-5), "{gx:?}");
             assert!(gy.iter().all(|&g| (g + 2.0).abs() < 1e-5), "{gy:?}");
         }
+    }
+
+    /// The AVX2 build of the fused pass (where the processor has it) and the baseline one
+    /// give the same estimate and weights up to rounding, on a width that leaves a tail.
+    #[test]
+    fn instruction_sets_agree() {
+        let detected = Isa::detect();
+        if detected == Isa::Baseline {
+            eprintln!("note: no AVX2 + FMA on this processor, only the baseline path runs");
+        }
+        let (i1, i2) = crate::motion::synthetic::similarity_pair(203, 157, true);
+        for kind in [MotionModelKind::Constant, MotionModelKind::Affine, MotionModelKind::Quadratic] {
+            let run = |isa| {
+                let mut e = MotionEstimator::new(MotionConfig::new(kind)).unwrap();
+                e.isa = isa;
+                let estimate = e.estimate(&i1, &i2, None, None).unwrap();
+                (estimate, e.weights().clone())
+            };
+            let (a, wa) = run(Isa::Baseline);
+            // Every build this processor can run (AVX-512 implies AVX2 + FMA here).
+            let builds = match detected {
+                Isa::Baseline => vec![],
+                Isa::Avx2Fma => vec![Isa::Avx2Fma],
+                Isa::Avx512 => vec![Isa::Avx2Fma, Isa::Avx512],
+            };
+            for isa in builds {
+                let (b, wb) = run(isa);
+                assert_eq!(a.passes(), b.passes(), "{kind:?} {isa:?}");
+                for (u, v) in [(0.0, 0.0), (202.0, 0.0), (0.0, 156.0), (202.0, 156.0)] {
+                    let (ax, ay) = a.model().displacement(u, v);
+                    let (bx, by) = b.model().displacement(u, v);
+                    let d = (ax - bx).hypot(ay - by);
+                    assert!(d < 1e-4, "{kind:?} {isa:?} at ({u}, {v}): {ax} {ay} vs {bx} {by}");
+                }
+                let diff =
+                    wa.as_slice().iter().zip(wb.as_slice()).map(|(p, q)| (p - q).abs()).fold(0.0, f32::max);
+                assert!(diff < 1e-3, "{kind:?} {isa:?}: weights differ by {diff}");
+            }
+        }
+    }
+
+    /// Both gathers give the same residuals (to FMA rounding) on random positions.
+    #[test]
+    fn gathers_agree() {
+        use rand::{Rng, SeedableRng};
+        let (w, h, n) = (37, 11, 29);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        let image2: Vec<f32> = (0..w * h).map(|_| rng.gen_range(0.0..255.0)).collect();
+        let image1: Vec<f32> = (0..n).map(|_| rng.gen_range(0.0..255.0)).collect();
+        // Pixels 0..16 sample neighbouring pixels (the gathers' fast path), the others random
+        // ones, some invalid.
+        let valid: Vec<f32> = (0..n).map(|i| if i % 7 == 3 && i >= 16 { 0.0 } else { 1.0 }).collect();
+        let index: Vec<u32> = (0..n)
+            .map(|i| match i {
+                0..16 => (40 + i) as u32,
+                _ if valid[i] > 0.0 => rng.gen_range(0..((h - 1) * w - 1)) as u32,
+                _ => 0,
+            })
+            .collect();
+        let fx: Vec<f32> = (0..n).map(|_| rng.gen_range(0.0..1.0)).collect();
+        let fy: Vec<f32> = (0..n).map(|_| rng.gen_range(0.0..1.0)).collect();
+        let g = GatherRow {
+            image2: &image2,
+            width: w,
+            index: &index,
+            fx: &fx,
+            fy: &fy,
+            valid: &valid,
+            image1: &image1,
+            zeta: 3.5,
+        };
+        let mut plain = vec![0.0; n];
+        gather_residuals(&g, &mut plain);
+        // Known answer for one valid pixel.
+        let (k, a, b) = (index[0] as usize, fx[0], fy[0]);
+        let t = image2[k] * (1.0 - a) + image2[k + 1] * a;
+        let d = image2[k + w] * (1.0 - a) + image2[k + w + 1] * a;
+        assert!((plain[0] - (t * (1.0 - b) + d * b + 3.5 - image1[0])).abs() < 1e-3);
+        assert_eq!(plain[24], 0.0);
+        #[cfg(target_arch = "x86_64")]
+        if Isa::detect() != Isa::Baseline {
+            let mut fast = vec![0.0; n];
+            // SAFETY: AVX2 and FMA were detected.
+            unsafe { gather_residuals_avx2(&g, &mut fast) };
+            for (p, q) in plain.iter().zip(&fast) {
+                assert!((p - q).abs() < 1e-3, "{p} vs {q}");
+            }
+        }
+    }
+
+    #[test]
+    fn floor_of_displacements() {
+        for (d, f) in [(0.0, 0), (0.5, 0), (-0.5, -1), (-1.0, -1), (2.999, 2), (-4000.2, -4001)] {
+            assert_eq!(floor_to_int(d), f, "{d}");
+        }
+        assert_eq!(floor_to_int(f32::NAN), -4095);
+        assert_eq!(floor_to_int(-1e9), -4095);
+        assert_eq!(floor_to_int(1e9), 10_000_000);
     }
 
     #[test]
