@@ -258,7 +258,7 @@ fn morph(packed: &PackedRows, w: usize, h: usize, r: usize, grow: bool) -> Packe
     let words = packed.words;
     // Outside pixels are "set" for an erosion and "unset" for a dilation: either way they do
     // not change the result, which is the clipped window.
-    let pad = if grow || w % 64 == 0 { 0 } else { u64::MAX << (w % 64) };
+    let pad = if grow || w.is_multiple_of(64) { 0 } else { u64::MAX << (w % 64) };
     let mut horizontal = vec![0u64; words * h];
     let mut row = vec![0u64; words];
     let mut shifted = vec![0u64; words];

@@ -14,7 +14,8 @@ use vservo::Error;
 /// A `n × n`-square checkerboard texture of `size × size` texels (white square at (0, 0)).
 fn checkerboard(size: usize, squares: usize) -> Arc<Texture> {
     let side = size / squares;
-    let img = GrayImage::from_fn(size, size, |u, v| if (u / side + v / side) % 2 == 0 { 255 } else { 0 });
+    let img =
+        GrayImage::from_fn(size, size, |u, v| if (u / side + v / side).is_multiple_of(2) { 255 } else { 0 });
     Arc::new(Texture::from_image(&img).unwrap())
 }
 
