@@ -163,14 +163,8 @@ pub fn bearing_window_least_squares(
         b_p += proj * c;
         b_d -= a * (proj * c);
     }
-    let mut normal = Matrix6::zeros();
-    normal.fixed_view_mut::<3, 3>(0, 0).copy_from(&n_pp);
-    normal.fixed_view_mut::<3, 3>(0, 3).copy_from(&n_pd);
-    normal.fixed_view_mut::<3, 3>(3, 0).copy_from(&n_pd.transpose());
-    normal.fixed_view_mut::<3, 3>(3, 3).copy_from(&n_dd);
-    let mut rhs = Vector6::zeros();
-    rhs.fixed_rows_mut::<3>(0).copy_from(&b_p);
-    rhs.fixed_rows_mut::<3>(3).copy_from(&b_d);
+    let normal = symmetric_from_blocks(&n_pp, &n_pd, &n_dd);
+    let rhs = stack(&b_p, &b_d);
 
     let eig = SymmetricEigen::new(normal);
     let lmax = eig.eigenvalues.max();
@@ -757,19 +751,9 @@ impl DepthMotionEstimator {
                 b_next = db / sv2;
             }
         }
-        let mut normal = Matrix6::zeros();
-        normal.fixed_view_mut::<3, 3>(0, 0).copy_from(&n_pp);
-        normal.fixed_view_mut::<3, 3>(0, 3).copy_from(&n_pd);
-        normal.fixed_view_mut::<3, 3>(3, 0).copy_from(&n_pd.transpose());
-        normal.fixed_view_mut::<3, 3>(3, 3).copy_from(&n_dd);
-        let mut b_x = Vector6::zeros();
-        b_x.fixed_rows_mut::<3>(0).copy_from(&b_p);
-        b_x.fixed_rows_mut::<3>(3).copy_from(&b_d);
-        let mut parallax = Matrix6::zeros();
-        parallax.fixed_view_mut::<3, 3>(0, 0).copy_from(&par_pp);
-        parallax.fixed_view_mut::<3, 3>(0, 3).copy_from(&par_pd);
-        parallax.fixed_view_mut::<3, 3>(3, 0).copy_from(&par_pd.transpose());
-        parallax.fixed_view_mut::<3, 3>(3, 3).copy_from(&par_dd);
+        let mut normal = symmetric_from_blocks(&n_pp, &n_pd, &n_dd);
+        let mut b_x = stack(&b_p, &b_d);
+        let parallax = symmetric_from_blocks(&par_pp, &par_pd, &par_dd);
         if let Some((a, info, x0)) = prior {
             let dx = a * x - x0;
             normal += a.transpose() * info * a;
@@ -1271,6 +1255,24 @@ fn fuse(
     let ib = cb.try_inverse()?;
     let c = (ia + ib).try_inverse()?;
     Some((c * (ia * a + ib * b), c))
+}
+
+/// The symmetric 6×6 matrix `[pp  pd; pdᵀ  dd]` of the `(P, ΔP)` blocks.
+fn symmetric_from_blocks(pp: &Matrix3<f64>, pd: &Matrix3<f64>, dd: &Matrix3<f64>) -> Matrix6<f64> {
+    let mut m = Matrix6::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(pp);
+    m.fixed_view_mut::<3, 3>(0, 3).copy_from(pd);
+    m.fixed_view_mut::<3, 3>(3, 0).copy_from(&pd.transpose());
+    m.fixed_view_mut::<3, 3>(3, 3).copy_from(dd);
+    m
+}
+
+/// The 6-vector `(p, d)` of the `(P, ΔP)` blocks.
+fn stack(p: &Vector3<f64>, d: &Vector3<f64>) -> Vector6<f64> {
+    let mut v = Vector6::zeros();
+    v.fixed_rows_mut::<3>(0).copy_from(p);
+    v.fixed_rows_mut::<3>(3).copy_from(d);
+    v
 }
 
 fn symmetrize<const N: usize>(m: SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
