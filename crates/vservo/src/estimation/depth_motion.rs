@@ -33,7 +33,7 @@
 use std::collections::VecDeque;
 
 use nalgebra::{
-    Isometry3, Matrix2, Matrix3, Matrix6, Point3, SMatrix, SymmetricEigen, Vector2, Vector3, Vector6,
+    Isometry3, Matrix2, Matrix3, Matrix6, Point3, SMatrix, SymmetricEigen, Vector2, Vector3, Vector6, U6,
 };
 
 use crate::camera::{project, NormalizedPoint};
@@ -174,23 +174,10 @@ pub fn bearing_window_least_squares(
             detail: format!("λ_max = {lmax}"),
         });
     }
-    let floor = 1e-14 * lmax;
     let lmin = eig.eigenvalues.min().max(0.0);
     let imin = eig.eigenvalues.imin();
     let weakest_direction = eig.eigenvectors.column(imin).normalize();
-    let mut solution = Vector6::zeros();
-    let mut covariance = Matrix6::zeros();
-    for i in 0..6 {
-        let v = eig.eigenvectors.column(i);
-        let l = eig.eigenvalues[i];
-        // The same floored inverse for the solution and its covariance, so that the two
-        // stay consistent: a poorly seen direction gets a noisy value and a variance to
-        // match (cutting it out of the solution instead collapses the depth toward the
-        // head while the variance still looks moderate).
-        let l = l.max(floor);
-        solution += v * (v.dot(&rhs) / l);
-        covariance += v * v.transpose() / l;
-    }
+    let (solution, mut covariance) = floored_inverse(&eig, &rhs);
     let p_rel = solution.fixed_rows::<3>(0).into_owned();
     let motion = solution.fixed_rows::<3>(3).into_owned();
 
@@ -1279,23 +1266,33 @@ fn symmetrize<const N: usize>(m: SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
     (m + m.transpose()) * 0.5
 }
 
-/// `N⁻¹ g` and `N⁻¹` for a symmetric `N`, its eigenvalues floored at `1e-14 λ_max` (the
-/// floor of [`bearing_window_least_squares`]); `None` for a zero or non-finite `N`.
+/// `N⁻¹ g` and `N⁻¹` for a symmetric `N`, its eigenvalues floored at `1e-14 λ_max` (see
+/// [`floored_inverse`]); `None` for a zero or non-finite `N`.
 fn floored_solve(normal: &Matrix6<f64>, g: &Vector6<f64>) -> Option<(Vector6<f64>, Matrix6<f64>)> {
     let eig = SymmetricEigen::new(symmetrize(*normal));
     let lmax = eig.eigenvalues.max();
     if !(lmax.is_finite() && lmax > 0.0) {
         return None;
     }
+    Some(floored_inverse(&eig, g))
+}
+
+/// `N⁻¹ g` and `N⁻¹` from the eigen-decomposition of `N` (whose largest eigenvalue is
+/// positive and finite), every eigenvalue floored at `1e-14 λ_max`. The same floored inverse
+/// for the solution and its covariance, so that the two stay consistent: a poorly seen
+/// direction gets a noisy value and a variance to match (cutting it out of the solution
+/// instead collapses the depth toward the head while the variance still looks moderate).
+fn floored_inverse(eig: &SymmetricEigen<f64, U6>, g: &Vector6<f64>) -> (Vector6<f64>, Matrix6<f64>) {
+    let floor = 1e-14 * eig.eigenvalues.max();
     let mut x = Vector6::zeros();
     let mut inv = Matrix6::zeros();
     for i in 0..6 {
         let v = eig.eigenvectors.column(i);
-        let l = eig.eigenvalues[i].max(1e-14 * lmax);
+        let l = eig.eigenvalues[i].max(floor);
         x += v * (v.dot(g) / l);
         inv += v * v.transpose() / l;
     }
-    Some((x, inv))
+    (x, inv)
 }
 
 fn symmetric_max_eigenvalue(m: &Matrix3<f64>) -> f64 {
