@@ -17,7 +17,7 @@ use vservo::render::{Patch, RenderSettings, Renderer, Scene};
 
 use super::rail::{draw_cross, frame_strip, model_kind, texture, write_csv, TextureConfig};
 use crate::error::{CliError, CliResult};
-use crate::plot::{line_chart, save_rgb_png, Chart, Series};
+use crate::plot::{save_rgb_png, Chart, Series};
 use crate::scenario::{check_range, parse_located, Figure, Metric, Outcome, RunOptions, Runner};
 
 /// The runner of `kind = "align"`.
@@ -504,11 +504,7 @@ impl Runner for AlignRunner {
 
     fn run(&self, name: &str, text: &str, source: &str, options: &RunOptions) -> CliResult<Outcome> {
         let config = AlignConfig::parse(text, source)?;
-        let max = if options.quick {
-            config.quick_iterations.min(config.control.max_iterations)
-        } else {
-            config.control.max_iterations
-        };
+        let max = options.iterations(config.control.max_iterations, config.quick_iterations);
         let dir = &options.out_dir;
         let mut figures = Vec::new();
         let mut files = Vec::new();
@@ -538,7 +534,7 @@ impl Runner for AlignRunner {
             let t_drift = format!("{label}: drift of the initial centre (true solid, estimated dashed)");
             let t_const = format!("{label}: constant motion terms");
             let t_angle = format!("{label}: angular errors");
-            line_chart(
+            figures.push(Figure::chart(
                 dir,
                 &format!("drift_{stem}"),
                 &chart(&t_drift, "pixels"),
@@ -548,28 +544,19 @@ impl Runner for AlignRunner {
                     Series::dashed("estimated x", pts(&|r| r.est_drift_x_px)),
                     Series::dashed("estimated y", pts(&|r| r.est_drift_y_px)),
                 ],
-            )?;
-            figures.push(Figure {
-                file: format!("drift_{stem}.png"),
-                caption: format!(
+                format!(
                     "{label}: drift of the initial centre (paper Fig. {})",
                     if fixation == Fixation::Open { 12 } else { 14 }
                 ),
-            });
-            line_chart(
+            )?);
+            figures.push(Figure::chart(
                 dir,
                 &format!("constant_terms_{stem}"),
                 &chart(&t_const, "px/s"),
                 &[Series::line("a1", pts(&|r| r.a1_px_s)), Series::line("a4", pts(&|r| r.a4_px_s))],
-            )?;
-            figures.push(Figure {
-                file: format!("constant_terms_{stem}.png"),
-                caption: format!(
-                    "{label}: a1, a4 (paper Fig. {})",
-                    if fixation == Fixation::Open { 13 } else { 15 }
-                ),
-            });
-            line_chart(
+                format!("{label}: a1, a4 (paper Fig. {})", if fixation == Fixation::Open { 13 } else { 15 }),
+            )?);
+            figures.push(Figure::chart(
                 dir,
                 &format!("angles_{stem}"),
                 &chart(&t_angle, "degrees"),
@@ -577,11 +564,8 @@ impl Runner for AlignRunner {
                     Series::line("about x", pts(&|r| r.angle_x_deg)),
                     Series::line("about y", pts(&|r| r.angle_y_deg)),
                 ],
-            )?;
-            figures.push(Figure {
-                file: format!("angles_{stem}.png"),
-                caption: format!("{label}: angular errors"),
-            });
+                format!("{label}: angular errors"),
+            )?);
             let m = metrics(fixation, depth_error, &run);
             metric_rows.push(Metric::new(
                 format!("{label}: steps until both angles stay < {} deg", config.control.tolerance_deg),

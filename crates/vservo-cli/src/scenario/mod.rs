@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::error::{CliError, CliResult};
+use crate::plot::{line_chart, Chart, Series};
 
 /// Options of one `vservo run`, shared by every scenario.
 #[derive(Debug, Clone)]
@@ -32,6 +33,17 @@ pub struct RunOptions {
     pub quick: bool,
     /// Show progress bars on stderr.
     pub progress: bool,
+}
+
+impl RunOptions {
+    /// The iterations to run: `full`, or at most `quick` with [`RunOptions::quick`].
+    pub fn iterations(&self, full: usize, quick: usize) -> usize {
+        if self.quick {
+            quick.min(full)
+        } else {
+            full
+        }
+    }
 }
 
 /// One number of the summary table, ours beside the paper's.
@@ -61,6 +73,21 @@ pub struct Figure {
     pub file: String,
     /// One-line caption.
     pub caption: String,
+}
+
+impl Figure {
+    /// Draws a line chart into `dir/stem.png` and `dir/stem.svg` (see [`line_chart`]) and
+    /// returns the figure of its PNG, so the file listed is always the one drawn.
+    pub fn chart(
+        dir: &Path,
+        stem: &str,
+        chart: &Chart,
+        series: &[Series],
+        caption: impl Into<String>,
+    ) -> CliResult<Figure> {
+        line_chart(dir, stem, chart, series)?;
+        Ok(Figure { file: format!("{stem}.png"), caption: caption.into() })
+    }
 }
 
 /// What a scenario run produced.

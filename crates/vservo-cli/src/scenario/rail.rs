@@ -24,7 +24,7 @@ use vservo::pose::{exponential_map, Twist};
 use vservo::render::{Patch, RenderSettings, Renderer, Scene, Texture};
 
 use crate::error::{CliError, CliResult};
-use crate::plot::{half_size_rgb, line_chart, save_rgb_gif, save_rgb_png, Chart, Series};
+use crate::plot::{half_size_rgb, save_rgb_gif, save_rgb_png, Chart, Series};
 
 /// Iterations between two frames of the animated camera view.
 const ANIMATION_STEP: usize = 10;
@@ -970,11 +970,7 @@ impl Runner for RailRunner {
 
     fn run(&self, name: &str, text: &str, source: &str, options: &RunOptions) -> CliResult<Outcome> {
         let config = RailConfig::parse(text, source)?;
-        let iterations = if options.quick {
-            config.quick_iterations.min(config.rail.iterations)
-        } else {
-            config.rail.iterations
-        };
+        let iterations = options.iterations(config.rail.iterations, config.quick_iterations);
         let strip_at: Vec<usize> =
             [0.05, 0.3, 0.55, 0.8].iter().map(|f| (f * iterations as f64) as usize + 5).collect();
         // The animated view: one frame every ANIMATION_STEP iterations, plus the strip's.
@@ -997,7 +993,7 @@ impl Runner for RailRunner {
         let mut figures = Vec::new();
         let chart =
             |title, y_label| Chart { title, x_label: "iteration", y_label, equal_axes: false, y_down: false };
-        line_chart(
+        figures.push(Figure::chart(
             dir,
             "centre",
             &chart(
@@ -1010,12 +1006,9 @@ impl Runner for RailRunner {
                 Series::dashed("estimated x", pts(&|r| r.est_x_px)),
                 Series::dashed("estimated y", pts(&|r| r.est_y_px)),
             ],
-        )?;
-        figures.push(Figure {
-            file: "centre.png".into(),
-            caption: "Object centre in the image (paper Fig. 4 / 9)".into(),
-        });
-        line_chart(
+            "Object centre in the image (paper Fig. 4 / 9)",
+        )?);
+        figures.push(Figure::chart(
             dir,
             "estimation_error",
             &chart("Estimated minus true centre", "pixels"),
@@ -1023,34 +1016,25 @@ impl Runner for RailRunner {
                 Series::line("x", pts(&|r| r.est_x_px - r.true_x_px)),
                 Series::line("y", pts(&|r| r.est_y_px - r.true_y_px)),
             ],
-        )?;
-        figures.push(Figure {
-            file: "estimation_error.png".into(),
-            caption: "Estimated minus true centre (paper Fig. 3)".into(),
-        });
-        line_chart(
+            "Estimated minus true centre (paper Fig. 3)",
+        )?);
+        figures.push(Figure::chart(
             dir,
             "rotation",
             &chart("Commanded camera rotation", "deg/s"),
             &[Series::line("ωx", pts(&|r| r.omega_x_deg)), Series::line("ωy", pts(&|r| r.omega_y_deg))],
-        )?;
-        figures.push(Figure {
-            file: "rotation.png".into(),
-            caption: "Commanded rotation (paper Fig. 5)".into(),
-        });
+            "Commanded rotation (paper Fig. 5)",
+        )?);
         let acceleration = config.control.law == "acceleration";
         if acceleration {
-            line_chart(
+            figures.push(Figure::chart(
                 dir,
                 "constant_terms",
                 &chart("Image velocity of the object (a1, a4)", "px/s"),
                 &[Series::line("a1", pts(&|r| r.a1_px_s)), Series::line("a4", pts(&|r| r.a4_px_s))],
-            )?;
-            figures.push(Figure {
-                file: "constant_terms.png".into(),
-                caption: "(a1, a4) (paper Fig. 7)".into(),
-            });
-            line_chart(
+                "(a1, a4) (paper Fig. 7)",
+            )?);
+            figures.push(Figure::chart(
                 dir,
                 "angular_acceleration",
                 &chart("Commanded angular acceleration", "deg/s²"),
@@ -1058,11 +1042,8 @@ impl Runner for RailRunner {
                     Series::line("ω̇x", pts(&|r| r.omega_dot_x_deg)),
                     Series::line("ω̇y", pts(&|r| r.omega_dot_y_deg)),
                 ],
-            )?;
-            figures.push(Figure {
-                file: "angular_acceleration.png".into(),
-                caption: "Angular acceleration (paper Fig. 8)".into(),
-            });
+                "Angular acceleration (paper Fig. 8)",
+            )?);
         }
         if let Some(&(_, w, h, _)) = animation.first() {
             // Half size keeps the page light: the texture does not compress.

@@ -15,7 +15,7 @@ use vservo::servo::{project_points, Gain, InteractionMatrixChoice, ServoTask};
 use super::{check_range, parse_located, Figure, Metric, Outcome, RunOptions, Runner};
 use crate::cmd::bench::BenchCase;
 use crate::error::{CliError, CliResult};
-use crate::plot::{line_chart, Chart, Series};
+use crate::plot::{Chart, Series};
 
 /// ViSP's one-point run, replicated with 10 significant digits (x, y, Z, ||e||², v).
 const VISP_POINT_CSV: &str =
@@ -375,11 +375,13 @@ fn figures(dir: &std::path::Path, p: &Prepared, rows: &[Row], g: Option<&Golden>
         equal_axes: false,
         y_down: false,
     };
-    line_chart(dir, "error", &chart, &series)?;
-    out.push(Figure {
-        file: "error.png".into(),
-        caption: "log10 ||e||² by iteration, vservo (solid) and ViSP (dashed)".into(),
-    });
+    out.push(Figure::chart(
+        dir,
+        "error",
+        &chart,
+        &series,
+        "log10 ||e||² by iteration, vservo (solid) and ViSP (dashed)",
+    )?);
 
     let names = ["vx (m/s)", "vy (m/s)", "vz (m/s)", "wx (rad/s)", "wy (rad/s)", "wz (rad/s)"];
     let series: Vec<Series> = (0..6)
@@ -397,8 +399,7 @@ fn figures(dir: &std::path::Path, p: &Prepared, rows: &[Row], g: Option<&Golden>
         equal_axes: false,
         y_down: false,
     };
-    line_chart(dir, "twist", &chart, &series)?;
-    out.push(Figure { file: "twist.png".into(), caption: "camera twist applied at each iteration".into() });
+    out.push(Figure::chart(dir, "twist", &chart, &series, "camera twist applied at each iteration")?);
 
     let n = p.object.len();
     let mut series: Vec<Series> = (0..n)
@@ -434,13 +435,13 @@ fn figures(dir: &std::path::Path, p: &Prepared, rows: &[Row], g: Option<&Golden>
         equal_axes: true,
         y_down: true,
     };
-    line_chart(dir, "image", &chart, &series)?;
-    out.push(Figure {
-        file: "image.png".into(),
-        caption:
-            "trajectories of the points in the image plane (desired points: dashed squares, joined in order)"
-                .into(),
-    });
+    out.push(Figure::chart(
+        dir,
+        "image",
+        &chart,
+        &series,
+        "trajectories of the points in the image plane (desired points: dashed squares, joined in order)",
+    )?);
     Ok(out)
 }
 

@@ -14,7 +14,7 @@ use vservo::simulation::{ActiveDepth, Condition, RunRecord, TriangleConfig, COND
 
 use crate::cmd::bench::BenchCase;
 use crate::error::{CliError, CliResult};
-use crate::plot::{line_chart, Chart, Series};
+use crate::plot::{Chart, Series};
 use crate::scenario::{batch, check_range, parse_located, Figure, Metric, Outcome, RunOptions, Runner};
 
 /// The runner of `kind = "triangle"`.
@@ -406,8 +406,7 @@ fn chart<'a>(title: &'a str, y: &'a str) -> Chart<'a> {
 fn write_figures(dir: &Path, conditions: &[ConditionRuns], quick: bool) -> CliResult<Vec<Figure>> {
     let mut figures = Vec::new();
     let mut add = |stem: &str, caption: &str, c: &Chart, series: Vec<Series>| -> CliResult<()> {
-        line_chart(dir, stem, c, &series)?;
-        figures.push(Figure { file: format!("{stem}.png"), caption: caption.into() });
+        figures.push(Figure::chart(dir, stem, c, &series, caption)?);
         Ok(())
     };
     // Fig. 10: the image-plane path of the three conditions (and the oracle).
