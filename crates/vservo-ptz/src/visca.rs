@@ -277,22 +277,9 @@ impl Reply {
     /// Decodes one reply (header to terminator) into `(camera address, reply)`.
     pub fn decode(bytes: &[u8]) -> Result<(u8, Reply), CodecError> {
         const WHAT: &str = "VISCA reply";
-        if bytes.len() < 3 {
-            return Err(CodecError::Length { what: WHAT, expected: "at least 3".into(), got: bytes.len() });
-        }
-        let last = bytes.len() - 1;
-        if bytes[last] != TERMINATOR {
-            return Err(CodecError::Byte { what: WHAT, offset: last, byte: bytes[last] });
-        }
-        let h = bytes[0];
         // z = (address + 8) << 4 with address 1..=7: 0x90..=0xF0, low nibble 0.
-        if h & 0x0F != 0 || !(0x90..=0xF0).contains(&h) {
-            return Err(CodecError::Byte { what: WHAT, offset: 0, byte: h });
-        }
-        let address = (h >> 4) - 8;
-        if let Some(i) = bytes[1..last].iter().position(|&b| b >= 0x80) {
-            return Err(CodecError::Byte { what: WHAT, offset: i + 1, byte: bytes[i + 1] });
-        }
+        check_frame(bytes, WHAT, |h| h & 0x0F == 0 && (0x90..=0xF0).contains(&h))?;
+        let address = (bytes[0] >> 4) - 8;
         let kind = bytes[1] & 0xF0;
         let socket = bytes[1] & 0x0F;
         let reply = match (kind, bytes.len()) {
@@ -320,25 +307,33 @@ impl Reply {
     }
 }
 
+/// Checks the framing every VISCA message shares, in the order a reader meets it: at least
+/// header, one byte and terminator; the terminator last; a header `header_ok` accepts; no
+/// other byte with the high bit set (only the header and the terminator have it).
+fn check_frame(bytes: &[u8], what: &'static str, header_ok: impl Fn(u8) -> bool) -> Result<(), CodecError> {
+    if bytes.len() < 3 {
+        return Err(CodecError::Length { what, expected: "at least 3".into(), got: bytes.len() });
+    }
+    let last = bytes.len() - 1;
+    if bytes[last] != TERMINATOR {
+        return Err(CodecError::Byte { what, offset: last, byte: bytes[last] });
+    }
+    if !header_ok(bytes[0]) {
+        return Err(CodecError::Byte { what, offset: 0, byte: bytes[0] });
+    }
+    match bytes[1..last].iter().position(|&b| b >= 0x80) {
+        Some(i) => Err(CodecError::Byte { what, offset: i + 1, byte: bytes[i + 1] }),
+        None => Ok(()),
+    }
+}
+
 /// Decodes a controller's message as a camera does: `(address, request)`. Unknown but
 /// well-formed messages are [`CodecError::Unsupported`] (the camera answers syntax error).
 pub fn decode_request(bytes: &[u8]) -> Result<(u8, Request), CodecError> {
     const WHAT: &str = "VISCA request";
-    if bytes.len() < 3 {
-        return Err(CodecError::Length { what: WHAT, expected: "at least 3".into(), got: bytes.len() });
-    }
+    check_frame(bytes, WHAT, |h| (0x81..=0x87).contains(&h))?;
     let last = bytes.len() - 1;
-    if bytes[last] != TERMINATOR {
-        return Err(CodecError::Byte { what: WHAT, offset: last, byte: bytes[last] });
-    }
-    let h = bytes[0];
-    if !(0x81..=0x87).contains(&h) {
-        return Err(CodecError::Byte { what: WHAT, offset: 0, byte: h });
-    }
-    if let Some(i) = bytes[1..last].iter().position(|&b| b >= 0x80) {
-        return Err(CodecError::Byte { what: WHAT, offset: i + 1, byte: bytes[i + 1] });
-    }
-    let address = h & 0x0F;
+    let address = bytes[0] & 0x0F;
     let body = &bytes[1..last];
     let unsupported = || CodecError::Unsupported {
         what: "VISCA request",
