@@ -480,10 +480,20 @@ const RUN_GAUSS_NEWTON_ITERATIONS: usize = 1;
 /// `DepthMotionEstimator::recent`): a corner's innovations stand out within a few frames.
 const BACK_DATING_FRAMES: usize = 10;
 
+/// Normalized innovation squared of the bearing filter above which the manoeuvre gate fires:
+/// the 0.999 quantile of χ²(2), `-2 ln 0.001`. A false alarm restarts the run, so the frames
+/// since the last manoeuvre stop constraining the scale and only the filter's Gaussian
+/// summary of them is carried on: each costs depth information. The false-alarm rate per
+/// frame must therefore be small against one over the run it protects
+/// ([`MAX_SINCE_MANOEUVRE`] frames): 0.001 gives 0.4 false alarms per 400 frames, where the
+/// 0.99 quantile (9.21) gave 4. A true corner's innovations still pass it within a few
+/// frames, and the back-dating moves the restart back to where they began.
+const MANOEUVRE_GATE_NIS: f64 = 13.8155;
+
 /// Normalized innovation squared above which a frame counts as already inside a manoeuvre
-/// when the gate back-dates one: the 0.90 quantile of χ²(2). Lower than the gate's 9.21
-/// (0.99): the gate must rarely fire on noise, but once it has fired the question is only
-/// where the manoeuvre began.
+/// when the gate back-dates one: the 0.90 quantile of χ²(2). Lower than the gate's
+/// [`MANOEUVRE_GATE_NIS`]: the gate must rarely fire on noise, but once it has fired the
+/// question is only where the manoeuvre began.
 const MANOEUVRE_ONSET_NIS: f64 = 4.61;
 
 impl DepthMotionEstimator {
@@ -951,8 +961,9 @@ impl DepthMotionEstimator {
                 }
             };
             let residual = Vector2::new(p.x, p.y) - predicted;
-            // Manoeuvre detection: an innovation beyond the 0.99 quantile of χ²(2) (9.21)
-            // says the constant-velocity model broke (a corner); the motion may then have
+            // Manoeuvre detection: an innovation beyond the 0.999 quantile of χ²(2)
+            // (`MANOEUVRE_GATE_NIS`) says the constant-velocity model broke (a corner); the
+            // motion may then have
             // jumped by ~`motion_jump_sigma`, and the filter is told so before it updates,
             // instead of explaining the jump by a wrong (collapsed) depth.
             let s_mat = h * f.covariance() * h.transpose() + Matrix2::identity() * var;
@@ -960,7 +971,7 @@ impl DepthMotionEstimator {
                 .try_inverse()
                 .map_or(f64::INFINITY, |si| (residual.transpose() * si * residual)[(0, 0)]);
             let prediction = (*f.state(), *f.covariance(), nis);
-            if nis > 9.21 {
+            if nis > MANOEUVRE_GATE_NIS {
                 // Where the manoeuvre began: the gate fires once the innovation is beyond
                 // doubt, but the corner may have been passed a few frames earlier, while the
                 // innovations were already large but not yet conclusive. Those `b` frames

@@ -578,7 +578,11 @@ mod tests {
     /// filter alone, without the run re-linearization, measured 0.30-0.38), and under 0.045
     /// since the manoeuvre gate back-dates a corner to its onset (measured 0.035 / 0.037 /
     /// 0.039 / 0.042 for none / distance / distance_motion / oracle; restarting the run at the
-    /// frame the gate fires, as before, gave 0.045 / 0.046 / 0.049 / 0.057).
+    /// frame the gate fires, as before, gave 0.045 / 0.046 / 0.049 / 0.057). With the gate at
+    /// χ²(2)'s 0.999 quantile instead of 0.99 (fewer false restarts, each of which cost the
+    /// run's depth information) the errors measured 0.0097 / 0.0092 / 0.0098 / 0.0092, and the
+    /// median σ/Z of the passive conditions 0.084 / 0.29 / 0.31: under half the 1.13 / 1.67 /
+    /// 0.65 of the 0.99 gate, which this test holds.
     #[test]
     fn noisy_images_over_100_seeds() {
         let runs = batch(0.002, 1..101);
@@ -599,6 +603,15 @@ mod tests {
             let errors: Vec<f64> = runs.iter().flat_map(|r| r[i].depth_relative_errors(100)).collect();
             let error = median(&errors);
             assert!(error < 0.045, "{name}: median relative depth error {error}");
+            if let Some(before) = [1.13, 1.67, 0.65].get(i) {
+                let relative: Vec<f64> = runs
+                    .iter()
+                    .flat_map(|r| r[i].samples.iter().skip(100))
+                    .map(|s| s.depth_sigma / s.depth_true)
+                    .collect();
+                let sigma_over_depth = median(&relative);
+                assert!(sigma_over_depth <= 0.5 * before, "{name}: median σ/Z {sigma_over_depth}");
+            }
         }
     }
 
