@@ -40,15 +40,20 @@ pub fn view_with_support(image: &GrayImage, support: Option<&SupportMask>) -> (u
 
 /// A 9-pixel cross at `(u, v)`.
 pub fn draw_cross(rgb: &mut [u8], w: usize, h: usize, u: f64, v: f64, colour: [u8; 3]) {
-    let (cu, cv) = (u.round() as i64, v.round() as i64);
-    for d in -4i64..=4 {
-        for (x, y) in [(cu + d, cv), (cu, cv + d)] {
-            if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
-                let i = (y as usize * w + x as usize) * 3;
-                rgb[i..i + 3].copy_from_slice(&colour);
-            }
-        }
+    for (x, y) in cross_pixels(w, h, u, v) {
+        let i = (y * w + x) * 3;
+        rgb[i..i + 3].copy_from_slice(&colour);
     }
+}
+
+/// The pixels `(column, row)` of a 9-pixel cross at `(u, v)` inside a `w × h` image, in
+/// drawing order.
+pub fn cross_pixels(w: usize, h: usize, u: f64, v: f64) -> impl Iterator<Item = (usize, usize)> {
+    let (cu, cv) = (u.round() as i64, v.round() as i64);
+    (-4i64..=4)
+        .flat_map(move |d| [(cu + d, cv), (cu, cv + d)])
+        .filter(move |&(x, y)| x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h)
+        .map(|(x, y)| (x as usize, y as usize))
 }
 
 /// Frames `(iteration, w, h, rgb)` of one size side by side into one RGB strip.

@@ -305,6 +305,16 @@ impl FfmpegWriter {
         result.map_err(|e| self.pipe_error(e))
     }
 
+    /// Writes a gray frame with pixels drawn over it in colour (see
+    /// [`Y4mWriter::write_gray_marked`]).
+    pub fn write_gray_marked(&mut self, image: &GrayImage, marks: &[crate::y4m::Mark]) -> crate::Result<()> {
+        let Some(writer) = self.writer.as_mut() else {
+            return Err(self.process.failed("already finished".into()));
+        };
+        let result = writer.write_gray_marked(image, marks);
+        result.map_err(|e| self.pipe_error(e))
+    }
+
     /// Closes the pipe and waits for the encoder to finish the file.
     pub fn finish(mut self) -> crate::Result<()> {
         if let Some(writer) = self.writer.take() {

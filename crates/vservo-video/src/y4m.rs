@@ -470,8 +470,17 @@ pub struct Y4mWriter<W: Write> {
     height: usize,
     colour: Y4mColour,
     frames: usize,
+    /// Scratch of the frame's planes, its rows with colour, the marks' pixels and chroma
+    /// blocks, kept from frame to frame.
+    luma: Vec<u8>,
     chroma: Vec<u8>,
+    coloured_rows: Vec<usize>,
+    mark_of: Vec<u32>,
+    blocks: Vec<usize>,
 }
+
+/// A pixel drawn in colour over a gray frame: column, row, RGB.
+pub type Mark = (usize, usize, [u8; 3]);
 
 /// `fps` as the smallest exact-enough `num:den`: integers as `n:1`, the NTSC family as
 /// `n:1001`, otherwise millihertz.
@@ -484,6 +493,16 @@ fn rate_ratio(fps: f64) -> (u64, u64) {
     } else {
         ((fps * 1000.0).round() as u64, 1000)
     }
+}
+
+/// A value rounded to the nearest byte, saturating.
+fn to_byte(x: f64) -> u8 {
+    x.round().clamp(0.0, 255.0) as u8
+}
+
+/// BT.601 luma of an RGB pixel, rounded.
+fn rgb_luma(r: u8, g: u8, b: u8) -> u8 {
+    to_byte(0.299 * f64::from(r) + 0.587 * f64::from(g) + 0.114 * f64::from(b))
 }
 
 impl<W: Write> Y4mWriter<W> {
@@ -504,7 +523,18 @@ impl<W: Write> Y4mWriter<W> {
         };
         writeln!(out, "YUV4MPEG2 W{width} H{height} F{num}:{den} Ip A1:1 C{tag}")
             .map_err(|e| VideoError::io("Y4M header", e))?;
-        Ok(Self { out, width, height, colour, frames: 0, chroma: Vec::new() })
+        Ok(Self {
+            out,
+            width,
+            height,
+            colour,
+            frames: 0,
+            luma: Vec::new(),
+            chroma: Vec::new(),
+            coloured_rows: Vec::new(),
+            mark_of: Vec::new(),
+            blocks: Vec::new(),
+        })
     }
 
     /// Frames written so far.
@@ -551,42 +581,132 @@ impl<W: Write> Y4mWriter<W> {
     pub fn write_rgb(&mut self, image: &RgbImage) -> crate::Result<()> {
         let (w, h) = (image.width() as usize, image.height() as usize);
         self.check((w, h))?;
-        let px = |u: usize, v: usize| {
-            let p = image.get_pixel(u as u32, v as u32).0;
-            (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
-        };
-        let byte = |x: f64| x.round().clamp(0.0, 255.0) as u8;
-        let mut luma = Vec::with_capacity(w * h);
-        for v in 0..h {
-            for u in 0..w {
-                let (r, g, b) = px(u, v);
-                luma.push(byte(0.299 * r + 0.587 * g + 0.114 * b));
+        let raw: &[u8] = image.as_raw();
+        // An annotated frame is gray but for a few drawn pixels, and a gray pixel's
+        // conversion is exact: `Y = g`, `Cb = Cr = 128` (test `gray_pixels_convert_exactly`).
+        // So a row is copied as gray and converted only where it has a coloured pixel.
+        self.luma.resize(w * h, 0);
+        self.coloured_rows.clear();
+        for (v, (row, luma)) in raw.chunks_exact(3 * w).zip(self.luma.chunks_exact_mut(w)).enumerate() {
+            let mut colour = 0u8;
+            for (y, p) in luma.iter_mut().zip(row.chunks_exact(3)) {
+                *y = p[1];
+                colour |= (p[0] ^ p[1]) | (p[1] ^ p[2]);
+            }
+            if colour != 0 {
+                for (y, p) in luma.iter_mut().zip(row.chunks_exact(3)) {
+                    if p[0] != p[1] || p[1] != p[2] {
+                        *y = rgb_luma(p[0], p[1], p[2]);
+                    }
+                }
+                self.coloured_rows.push(v);
             }
         }
         let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
         self.chroma.clear();
         self.chroma.resize(2 * cw * ch, 128);
         if self.colour == Y4mColour::Yuv420 {
-            for cv in 0..ch {
+            // Chroma rows without a coloured pixel stay neutral.
+            let mut chroma_rows: Vec<usize> = self.coloured_rows.iter().map(|v| v / 2).collect();
+            chroma_rows.dedup();
+            let px = |u: usize, v: usize| {
+                let p = &raw[(v * w + u) * 3..][..3];
+                (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+            };
+            for cv in chroma_rows {
                 for cu in 0..cw {
                     let (mut cb, mut cr, mut n) = (0.0, 0.0, 0.0);
+                    let mut colour = false;
                     for v in 2 * cv..(2 * cv + 2).min(h) {
                         for u in 2 * cu..(2 * cu + 2).min(w) {
                             let (r, g, b) = px(u, v);
+                            colour |= r != g || g != b;
                             cb += -0.168_736 * r - 0.331_264 * g + 0.5 * b;
                             cr += 0.5 * r - 0.418_688 * g - 0.081_312 * b;
                             n += 1.0;
                         }
                     }
-                    self.chroma[cv * cw + cu] = byte(128.0 + cb / n);
-                    self.chroma[cw * ch + cv * cw + cu] = byte(128.0 + cr / n);
+                    if colour {
+                        self.chroma[cv * cw + cu] = to_byte(128.0 + cb / n);
+                        self.chroma[cw * ch + cv * cw + cu] = to_byte(128.0 + cr / n);
+                    }
                 }
             }
         }
         let colour = self.colour;
         let mut write = || -> io::Result<()> {
             self.out.write_all(b"FRAME\n")?;
-            self.out.write_all(&luma)?;
+            self.out.write_all(&self.luma)?;
+            if colour == Y4mColour::Yuv420 {
+                self.out.write_all(&self.chroma)?;
+            }
+            Ok(())
+        };
+        write().map_err(|e| self.io(e))?;
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Writes a gray frame with some pixels drawn over it in colour (`marks`, in order: a
+    /// later mark of a pixel replaces an earlier one): the bytes [`write_rgb`](Self::write_rgb)
+    /// writes for the RGB image of the gray frame with the marks drawn, without making that
+    /// image (only the marked pixels and their chroma blocks are converted). A mark outside
+    /// the frame is refused.
+    pub fn write_gray_marked(&mut self, image: &GrayImage, marks: &[Mark]) -> crate::Result<()> {
+        let (w, h) = image.dimensions();
+        self.check((w, h))?;
+        if let Some(&(u, v, _)) = marks.iter().find(|&&(u, v, _)| u >= w || v >= h) {
+            return Err(VideoError::InvalidParameter {
+                name: "marked pixel",
+                value: format!("({u}, {v})"),
+                allowed: "a pixel inside the frame",
+            });
+        }
+        let gray = image.as_slice();
+        self.luma.clear();
+        self.luma.extend_from_slice(gray);
+        // Which mark a pixel finally shows (index + 1, 0: none), set and reset at the marks only.
+        self.mark_of.resize(w * h, 0);
+        for (k, &(u, v, [r, g, b])) in marks.iter().enumerate() {
+            self.luma[v * w + u] = rgb_luma(r, g, b);
+            self.mark_of[v * w + u] = k as u32 + 1;
+        }
+        let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+        self.chroma.clear();
+        self.chroma.resize(2 * cw * ch, 128);
+        if self.colour == Y4mColour::Yuv420 {
+            // Blocks without a mark are gray: neutral (test `gray_pixels_convert_exactly`).
+            self.blocks.clear();
+            self.blocks.extend(marks.iter().map(|&(u, v, _)| (v / 2) * cw + u / 2));
+            self.blocks.sort_unstable();
+            self.blocks.dedup();
+            for &block in &self.blocks {
+                let (cu, cv) = (block % cw, block / cw);
+                let (mut cb, mut cr, mut n) = (0.0, 0.0, 0.0);
+                for v in 2 * cv..(2 * cv + 2).min(h) {
+                    for u in 2 * cu..(2 * cu + 2).min(w) {
+                        let i = v * w + u;
+                        let [r, g, b] = match self.mark_of[i] {
+                            0 => [gray[i]; 3],
+                            k => marks[k as usize - 1].2,
+                        }
+                        .map(f64::from);
+                        cb += -0.168_736 * r - 0.331_264 * g + 0.5 * b;
+                        cr += 0.5 * r - 0.418_688 * g - 0.081_312 * b;
+                        n += 1.0;
+                    }
+                }
+                self.chroma[block] = to_byte(128.0 + cb / n);
+                self.chroma[cw * ch + block] = to_byte(128.0 + cr / n);
+            }
+        }
+        for &(u, v, _) in marks {
+            self.mark_of[v * w + u] = 0;
+        }
+        let colour = self.colour;
+        let mut write = || -> io::Result<()> {
+            self.out.write_all(b"FRAME\n")?;
+            self.out.write_all(&self.luma)?;
             if colour == Y4mColour::Yuv420 {
                 self.out.write_all(&self.chroma)?;
             }
@@ -665,5 +785,146 @@ mod tests {
         let data = &bytes[bytes.len() - 6..];
         // Red: Y = 76.2, Cb = 128 - 43.0 = 85.0, Cr = 128 + 127.5 = 255.5 → 255.
         assert_eq!(data, &[76, 76, 76, 76, 85, 255]);
+    }
+
+    /// The conversion as first written, pixel by pixel in f64: what `write_rgb` must equal.
+    fn reference_planes(image: &RgbImage) -> Vec<u8> {
+        let (w, h) = (image.width() as usize, image.height() as usize);
+        let px = |u: usize, v: usize| {
+            let p = image.get_pixel(u as u32, v as u32).0;
+            (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+        };
+        let byte = |x: f64| x.round().clamp(0.0, 255.0) as u8;
+        let mut out = Vec::new();
+        for v in 0..h {
+            for u in 0..w {
+                let (r, g, b) = px(u, v);
+                out.push(byte(0.299 * r + 0.587 * g + 0.114 * b));
+            }
+        }
+        let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+        let mut chroma = vec![128u8; 2 * cw * ch];
+        for cv in 0..ch {
+            for cu in 0..cw {
+                let (mut cb, mut cr, mut n) = (0.0, 0.0, 0.0);
+                for v in 2 * cv..(2 * cv + 2).min(h) {
+                    for u in 2 * cu..(2 * cu + 2).min(w) {
+                        let (r, g, b) = px(u, v);
+                        cb += -0.168_736 * r - 0.331_264 * g + 0.5 * b;
+                        cr += 0.5 * r - 0.418_688 * g - 0.081_312 * b;
+                        n += 1.0;
+                    }
+                }
+                chroma[cv * cw + cu] = byte(128.0 + cb / n);
+                chroma[cw * ch + cv * cw + cu] = byte(128.0 + cr / n);
+            }
+        }
+        out.extend(chroma);
+        out
+    }
+
+    #[test]
+    fn marked_gray_frames_equal_the_drawn_rgb_frames() {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for (w, h) in [(1, 1), (3, 2), (5, 3), (16, 9), (33, 17)] {
+            for count in [0, 1, 5, 40, 400] {
+                let gray = GrayImage::from_fn(w, h, |_, _| next() as u8);
+                let marks: Vec<Mark> = (0..count)
+                    .map(|k| {
+                        let [r, g, b, ..] = next().to_le_bytes();
+                        // Some gray marks, and repeated pixels (the later mark wins).
+                        let colour = if k % 7 == 0 { [r; 3] } else { [r, g, b] };
+                        ((next() % w as u64) as usize, (next() % h as u64) as usize, colour)
+                    })
+                    .collect();
+                let mut rgb = RgbImage::from_fn(w as u32, h as u32, |u, v| {
+                    image::Rgb([gray.at(u as usize, v as usize); 3])
+                });
+                for &(u, v, c) in &marks {
+                    rgb.put_pixel(u as u32, v as u32, image::Rgb(c));
+                }
+                for colour in [Y4mColour::Yuv420, Y4mColour::Mono] {
+                    let mut a = Y4mWriter::new(Vec::new(), w, h, 25.0, colour).unwrap();
+                    let mut b = Y4mWriter::new(Vec::new(), w, h, 25.0, colour).unwrap();
+                    // Twice: the scratch kept from the first frame must not leak into the second.
+                    for _ in 0..2 {
+                        a.write_gray_marked(&gray, &marks).unwrap();
+                        b.write_rgb(&rgb).unwrap();
+                    }
+                    assert_eq!(
+                        a.finish().unwrap(),
+                        b.finish().unwrap(),
+                        "{w}x{h}, {count} marks, {colour:?}"
+                    );
+                }
+            }
+        }
+        let mut writer = Y4mWriter::new(Vec::new(), 4, 4, 25.0, Y4mColour::Yuv420).unwrap();
+        let outside = writer.write_gray_marked(&GrayImage::new(4, 4), &[(4, 0, [1, 2, 3])]);
+        assert!(matches!(outside, Err(VideoError::InvalidParameter { .. })), "{outside:?}");
+        assert_eq!(writer.frames(), 0);
+    }
+
+    #[test]
+    fn gray_pixels_convert_exactly() {
+        // What lets `write_rgb` copy gray rows: Y = g exactly, and the chroma terms of a
+        // gray pixel so small that any mean of them rounds to 128.
+        for g in 0..=255u8 {
+            assert_eq!(rgb_luma(g, g, g), g);
+            let x = f64::from(g);
+            let cb = -0.168_736 * x - 0.331_264 * x + 0.5 * x;
+            let cr = 0.5 * x - 0.418_688 * x - 0.081_312 * x;
+            assert!(cb.abs() < 1e-9 && cr.abs() < 1e-9, "{g}: {cb:e} {cr:e}");
+        }
+    }
+
+    #[test]
+    fn rgb_frames_equal_the_per_pixel_conversion() {
+        // A seeded xorshift: bytes, and a coloured pixel one time in `1 / share`.
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for (w, h) in [(1, 1), (2, 2), (5, 3), (16, 9), (33, 17)] {
+            for coloured_share in [0.0, 0.02, 0.3, 1.0] {
+                let image = RgbImage::from_fn(w, h, |_, _| {
+                    let [r, g, b, ..] = next().to_le_bytes();
+                    if ((next() % 1000) as f64) < coloured_share * 1000.0 {
+                        image::Rgb([r, g, b])
+                    } else {
+                        image::Rgb([g, g, g])
+                    }
+                });
+                for colour in [Y4mColour::Yuv420, Y4mColour::Mono] {
+                    let mut writer =
+                        Y4mWriter::new(Vec::new(), w as usize, h as usize, 25.0, colour).unwrap();
+                    // Twice: the scratch kept from the first frame must not leak into the second.
+                    writer.write_rgb(&image).unwrap();
+                    writer.write_rgb(&image).unwrap();
+                    let bytes = writer.finish().unwrap();
+                    let mut expected = reference_planes(&image);
+                    if colour == Y4mColour::Mono {
+                        expected.truncate((w * h) as usize);
+                    }
+                    let frame = expected.len();
+                    assert_eq!(
+                        &bytes[bytes.len() - frame..],
+                        &expected[..],
+                        "{w}x{h} {coloured_share} {colour:?}"
+                    );
+                    let first = bytes.len() - 2 * frame - b"FRAME\n".len();
+                    assert_eq!(&bytes[first..first + frame], &expected[..]);
+                }
+            }
+        }
     }
 }

@@ -197,11 +197,39 @@ struct PassSums {
     high: f64,
 }
 
-/// Support of one level: mask (empty = every pixel), pixel count.
+/// Support of one level: mask (empty = every pixel), pixel count, and the box of its
+/// pixels `[umin, vmin, umax, vmax]` (`None`: no pixel), outside which a pass does no work.
 #[derive(Debug, Clone, Default)]
 struct LevelSupport {
     mask: Vec<u8>,
     count: usize,
+    span: Option<[usize; 4]>,
+}
+
+/// Count, box and coordinate sums `(Σu, Σv)` (in row-major order) of the set pixels of a
+/// `w`-wide mask. Each row is scanned only from its first to its last set pixel.
+fn mask_extent(mask: &[u8], w: usize) -> (usize, Option<[usize; 4]>, f64, f64) {
+    let (mut count, mut span, mut sum_u, mut sum_v) = (0, None::<[usize; 4]>, 0.0, 0.0);
+    for (v, row) in mask.chunks_exact(w.max(1)).enumerate() {
+        // An empty row (most of them) is skipped after one vectorised pass.
+        if row.iter().fold(0, |a, &m| a | m) == 0 {
+            continue;
+        }
+        let Some(first) = row.iter().position(|&m| m != 0) else { continue };
+        let last = row.iter().rposition(|&m| m != 0).unwrap_or(first);
+        for (u, &m) in row.iter().enumerate().take(last + 1).skip(first) {
+            if m != 0 {
+                sum_u += u as f64;
+                sum_v += v as f64;
+                count += 1;
+            }
+        }
+        span = Some(match span {
+            None => [first, v, last, v],
+            Some([a, b, c, _]) => [a.min(first), b, c.max(last), v],
+        });
+    }
+    (count, span, sum_u, sum_v)
 }
 
 /// The estimator: options plus every buffer it needs (pyramids, masks, scratch, weight
@@ -225,6 +253,9 @@ pub struct MotionEstimator {
     sample: Vec<f32>,
     search: Vec<(i32, i32, f32)>,
     weights: GrayImageF32,
+    /// The box `[umin, vmin, umax, vmax]` of `weights` that may hold non-zero weights (the
+    /// last level-0 support's); zero everywhere else.
+    weights_span: Option<[usize; 4]>,
     isa: Isa,
 }
 
@@ -263,6 +294,7 @@ impl MotionEstimator {
             sample: Vec::with_capacity(2 * SCALE_SAMPLE),
             search: Vec::new(),
             weights: GrayImageF32::new(0, 0),
+            weights_span: None,
             isa: Isa::detect(),
         })
     }
@@ -357,14 +389,14 @@ impl MotionEstimator {
         if self.supports.len() < levels {
             self.supports.resize_with(levels, LevelSupport::default);
         }
-        let (mut sum_u, mut sum_v, mut count) = (0.0, 0.0, 0usize);
-        let (mut umin, mut umax, mut vmin, mut vmax) = (usize::MAX, 0, usize::MAX, 0);
+        let (sum_u, sum_v, count, umin, umax, vmin, vmax);
         match support {
             None => {
                 for (l, s) in self.supports.iter_mut().enumerate().take(levels) {
                     let (lw, lh) = self.pyramid1.level_dimensions(l).unwrap_or((0, 0));
                     s.mask.clear();
                     s.count = lw * lh;
+                    s.span = (lw * lh > 0).then(|| [0, 0, lw - 1, lh - 1]);
                 }
                 count = w * h;
                 sum_u = (w as f64 - 1.0) / 2.0 * count as f64;
@@ -376,28 +408,23 @@ impl MotionEstimator {
                 let s0 = &mut self.supports[0];
                 s0.mask.clear();
                 s0.mask.extend(mask.as_slice().iter().map(|&m| u8::from(m != 0)));
-                for v in 0..h {
-                    for (u, &m) in s0.mask[v * w..(v + 1) * w].iter().enumerate() {
-                        if m != 0 {
-                            sum_u += u as f64;
-                            sum_v += v as f64;
-                            count += 1;
-                            umin = umin.min(u);
-                            umax = umax.max(u);
-                            vmin = vmin.min(v);
-                            vmax = vmax.max(v);
-                        }
-                    }
-                }
+                let span;
+                (count, span, sum_u, sum_v) = mask_extent(&s0.mask, w);
+                [umin, vmin, umax, vmax] = span.unwrap_or([0; 4]);
                 s0.count = count;
+                s0.span = span;
                 for l in 1..levels {
                     let (pw, _) = self.pyramid1.level_dimensions(l - 1).unwrap_or((0, 0));
                     let (lw, lh) = self.pyramid1.level_dimensions(l).unwrap_or((0, 0));
                     let (lower, upper) = self.supports.split_at_mut(l);
                     let (finer, s) = (&lower[l - 1], &mut upper[0]);
+                    // Every other pixel of every other row of the finer level.
                     s.mask.clear();
-                    s.mask.extend((0..lw * lh).map(|i| finer.mask[(i / lw) * 2 * pw + (i % lw) * 2]));
-                    s.count = s.mask.iter().map(|&m| m as usize).sum();
+                    for b in 0..lh {
+                        let src = &finer.mask[2 * b * pw..];
+                        s.mask.extend((0..lw).map(|a| src[2 * a]));
+                    }
+                    (s.count, s.span, _, _) = mask_extent(&s.mask, lw);
                 }
             }
         }
@@ -428,6 +455,7 @@ impl MotionEstimator {
         let result = self.run_levels(support, warm_start);
         if result.is_err() {
             self.weights.as_mut_slice().fill(0.0);
+            self.weights_span = None;
         }
         result
     }
@@ -457,6 +485,18 @@ impl MotionEstimator {
         // (that would be one more write of the image); a failed estimate clears it.
         if self.weights.dimensions() != (w0, h0) {
             self.weights = GrayImageF32::new(w0, h0);
+            self.weights_span = None;
+        }
+        // The level-0 passes write the weights in the support's box only: the last
+        // support's box is cleared first where it differs.
+        let span0 = self.supports[0].span;
+        if self.weights_span != span0 {
+            if let Some([u0, v0, u1, v1]) = self.weights_span {
+                for row in self.weights.as_mut_slice().chunks_exact_mut(w0).take(v1 + 1).skip(v0) {
+                    row[u0..=u1].fill(0.0);
+                }
+            }
+            self.weights_span = span0;
         }
 
         // θ at the current level, about the level's origin.
@@ -657,12 +697,17 @@ impl MotionEstimator {
     ) -> PassSums {
         let l1 = self.pyramid1.level(level);
         let l2 = self.pyramid2.level(level);
-        let mask = &self.supports[level].mask;
+        let support = &self.supports[level];
         let weights = if record { Some(self.weights.as_mut_slice()) } else { None };
+        // Outside the support's box no pixel counts: no row, no column is computed there.
+        let [u0, v0, u1, v1] = support.span.unwrap_or([0, 0, 0, 0]);
+        let (rows, columns) = if support.span.is_some() { (v0..v1 + 1, u0..u1 + 1) } else { (0..0, 0..0) };
         let input = PassInput {
             image1: l1,
             image2: l2,
-            mask,
+            mask: &support.mask,
+            rows,
+            columns,
             theta: theta.map(|t| t as f32),
             origin: [frame.origin[0] as f32, frame.origin[1] as f32],
             inv_half_size: (1.0 / frame.half_size) as f32,
@@ -799,6 +844,10 @@ struct PassInput<'a> {
     image1: &'a Level,
     image2: &'a Level,
     mask: &'a [u8],
+    /// The rows and columns holding every pixel of the support (the support's box): the
+    /// pass computes only those, its sums unchanged (other pixels count with weight 0).
+    rows: std::ops::Range<usize>,
+    columns: std::ops::Range<usize>,
     theta: [f32; 8],
     origin: [f32; 2],
     inv_half_size: f32,
@@ -850,7 +899,14 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
     let stride = ((w * h) as f64 / SCALE_SAMPLE as f64).sqrt().floor().max(1.0) as usize;
     let mut sums = PassSums { moments: [[[0.0; 5]; 5]; CHANNELS], valid: 0.0, high: 0.0 };
     let half = P / 2;
-    for v in 0..h {
+    // The chunks of L pixels holding the support's columns (on the grid of the whole row, so
+    // every pixel falls in the same lane as in a pass over the whole row: the same sums), and
+    // the pixels they cover.
+    let (u_lo, u_hi) = (input.columns.start, input.columns.end.min(w));
+    let chunks = w / L;
+    let (chunk_lo, chunk_hi) = (u_lo / L, u_hi.div_ceil(L));
+    let (k0, k1) = (chunk_lo * L, (chunk_hi * L).min(w));
+    for v in input.rows.start..input.rows.end.min(h) {
         let y = v as f32 - oy;
         // dx = ax + x (bx + q1 x), dy = cy + x dyx along the row.
         let ax = c1 + a2 * y;
@@ -861,10 +917,14 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
         let img1_row = &img1[v * w..(v + 1) * w];
         // (a) Displaced positions, vectorised: integer corner, fractions, validity.
         let (wi, hi, vi) = (w as i32, h as i32, v as i32);
-        let positions = row.index.iter_mut().zip(&mut row.fx).zip(&mut row.fy).zip(&mut row.valid);
-        let columns = row.xs.iter().zip(mask_row);
+        let positions = row.index[k0..k1]
+            .iter_mut()
+            .zip(&mut row.fx[k0..k1])
+            .zip(&mut row.fy[k0..k1])
+            .zip(&mut row.valid[k0..k1]);
+        let columns = row.xs[k0..k1].iter().zip(&mask_row[k0..k1]);
         let mut valid_count = 0u32;
-        for (i, ((((index, fxo), fyo), valid), (&x, &mk))) in positions.zip(columns).enumerate() {
+        for (i, ((((index, fxo), fyo), valid), (&x, &mk))) in (k0..).zip(positions.zip(columns)) {
             let dx = ax + x * (bx + q1 * x);
             let dy = cy + x * dyx;
             let tu = floor_to_int(dx);
@@ -884,29 +944,29 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
         let rows = GatherRow {
             image2: img2,
             width: w,
-            index: &row.index,
-            fx: &row.fx,
-            fy: &row.fy,
-            valid: &row.valid,
-            image1: img1_row,
+            index: &row.index[k0..k1],
+            fx: &row.fx[k0..k1],
+            fy: &row.fy[k0..k1],
+            valid: &row.valid[k0..k1],
+            image1: &img1_row[k0..k1],
             zeta: input.zeta,
         };
+        let residual = &mut row.residual[k0..k1];
         #[cfg(target_arch = "x86_64")]
         if AVX2 {
             // SAFETY: `AVX2` is true only in `fused_pass_avx2` and `fused_pass_avx512`,
             // called only when the processor has AVX2 and FMA (see `dispatch_pass`).
-            unsafe { gather_residuals_avx2(&rows, &mut row.residual) };
+            unsafe { gather_residuals_avx2(&rows, residual) };
         } else {
-            gather_residuals(&rows, &mut row.residual);
+            gather_residuals(&rows, residual);
         }
         #[cfg(not(target_arch = "x86_64"))]
-        gather_residuals(&rows, &mut row.residual);
-        gradient_row(img1, w, h, v, &mut row.gx, &mut row.gy);
+        gather_residuals(&rows, residual);
+        gradient_row(img1, w, h, v, k0..k1, &mut row.gx, &mut row.gy);
 
         let mut acc = [[0.0f32; L]; ACCUMULATORS];
         let inv_c2 = input.inv_cutoff2;
-        let chunks = w / L;
-        for c in 0..chunks {
+        for c in chunk_lo..chunk_hi.min(chunks) {
             let r = c * L..(c + 1) * L;
             let e: &[f32; L] = row.residual[r.clone()].try_into().unwrap_or(&[0.0; L]);
             let m: &[f32; L] = row.valid[r.clone()].try_into().unwrap_or(&[0.0; L]);
@@ -918,7 +978,7 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
         }
         // The tail: one chunk whose lanes past the row's end are invalid (zero weight).
         let tail = chunks * L;
-        if tail < w {
+        if tail < w && chunk_hi > chunks {
             let lanes = |a: &[f32]| {
                 let mut l = [0.0; L];
                 l[..w - tail].copy_from_slice(&a[tail..w]);
@@ -936,13 +996,17 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
             row.weight[tail..w].copy_from_slice(&wt[..w - tail]);
         }
         if let Some(wm) = weights.as_deref_mut() {
-            wm[v * w..(v + 1) * w].copy_from_slice(&row.weight);
+            // Outside the support's columns the weights are 0 (the caller cleared them).
+            wm[v * w + u_lo..v * w + u_hi].copy_from_slice(&row.weight[u_lo..u_hi]);
             // Only the recorded (level-0) passes need the count of weights over 0.2.
-            sums.high += row.weight.iter().map(|&x| u32::from(x > 0.2)).sum::<u32>() as f64;
+            sums.high += row.weight[u_lo..u_hi].iter().map(|&x| u32::from(x > 0.2)).sum::<u32>() as f64;
         }
         if v % stride == 0 {
             let offset = (v / stride) % stride;
-            for i in (offset..w).step_by(stride) {
+            // The sampled columns `offset + k stride` inside the support's.
+            let first =
+                if u_lo <= offset { offset } else { offset + (u_lo - offset).div_ceil(stride) * stride };
+            for i in (first..u_hi).step_by(stride) {
                 if row.valid[i] > 0.0 {
                     sample.push(row.residual[i].abs());
                 }
@@ -1117,20 +1181,42 @@ unsafe fn gather_residuals_avx2(g: &GatherRow<'_>, residual: &mut [f32]) {
 /// steps do not overshoot on fine texture as with the 3-tap one, whose response falls to
 /// 76% at 0.2 cycle/px), 3-tap and then one-sided nearer the borders.
 #[inline(always)]
-fn gradient_row(img: &[f32], w: usize, h: usize, v: usize, gx: &mut [f32], gy: &mut [f32]) {
+fn gradient_row(
+    img: &[f32],
+    w: usize,
+    h: usize,
+    v: usize,
+    span: std::ops::Range<usize>,
+    gx: &mut [f32],
+    gy: &mut [f32],
+) {
+    // Only the columns of `span`; each is computed as in the whole row.
+    let (a, b) = (span.start, span.end.min(w));
+    if a >= b {
+        return;
+    }
     let row = |k: usize| &img[k * w..(k + 1) * w];
     let r = row(v);
-    let inner = r.iter().zip(&r[1..]).zip(&r[3..]).zip(&r[4..]);
-    for (o, (((&a, &b), &c), &d)) in gx[2..w - 2].iter_mut().zip(inner) {
-        *o = (8.0 * (c - b) - (d - a)) * (1.0 / 12.0);
+    let (ia, ib) = (a.max(2), b.min(w - 2));
+    if ia < ib {
+        let inner = r[ia - 2..].iter().zip(&r[ia - 1..]).zip(&r[ia + 1..]).zip(&r[ia + 2..]);
+        for (o, (((&a, &b), &c), &d)) in gx[ia..ib].iter_mut().zip(inner) {
+            *o = (8.0 * (c - b) - (d - a)) * (1.0 / 12.0);
+        }
     }
-    gx[0] = r[1] - r[0];
-    gx[1] = 0.5 * (r[2] - r[0]);
-    gx[w - 2] = 0.5 * (r[w - 1] - r[w - 3]);
-    gx[w - 1] = r[w - 1] - r[w - 2];
+    for (j, value) in [
+        (0, r[1] - r[0]),
+        (1, 0.5 * (r[2] - r[0])),
+        (w - 2, 0.5 * (r[w - 1] - r[w - 3])),
+        (w - 1, r[w - 1] - r[w - 2]),
+    ] {
+        if (a..b).contains(&j) {
+            gx[j] = value;
+        }
+    }
     if v >= 2 && v + 2 < h {
-        let (m2, m1, p1, p2) = (row(v - 2), row(v - 1), row(v + 1), row(v + 2));
-        for (o, (((&a, &b), &c), &d)) in gy.iter_mut().zip(m2.iter().zip(m1).zip(p1).zip(p2)) {
+        let (m2, m1, p1, p2) = (&row(v - 2)[a..b], &row(v - 1)[a..b], &row(v + 1)[a..b], &row(v + 2)[a..b]);
+        for (o, (((&a, &b), &c), &d)) in gy[a..b].iter_mut().zip(m2.iter().zip(m1).zip(p1).zip(p2)) {
             *o = (8.0 * (c - b) - (d - a)) * (1.0 / 12.0);
         }
     } else {
@@ -1139,8 +1225,8 @@ fn gradient_row(img: &[f32], w: usize, h: usize, v: usize, gx: &mut [f32], gy: &
             _ if v == h - 1 => (h - 2, h - 1, 1.0),
             _ => (v - 1, v + 1, 0.5),
         };
-        for (o, (&a, &b)) in gy.iter_mut().zip(row(lo).iter().zip(row(hi))) {
-            *o = k * (b - a);
+        for (o, (&p, &q)) in gy[a..b].iter_mut().zip(row(lo)[a..b].iter().zip(&row(hi)[a..b])) {
+            *o = k * (q - p);
         }
     }
 }
@@ -1374,9 +1460,143 @@ mod tests {
         let img: Vec<f32> = (0..w * h).map(|i| 3.0 * (i % w) as f32 - 2.0 * (i / w) as f32).collect();
         let (mut gx, mut gy) = (vec![0.0; w], vec![0.0; w]);
         for v in 0..h {
-            gradient_row(&img, w, h, v, &mut gx, &mut gy);
+            gradient_row(&img, w, h, v, 0..w, &mut gx, &mut gy);
             assert!(gx.iter().all(|&g| (g - 3.0).abs() < 1e-5), "{gx:?}");
             assert!(gy.iter().all(|&g| (g + 2.0).abs() < 1e-5), "{gy:?}");
+        }
+    }
+
+    /// A span of a row's gradient is bit for bit that part of the whole row's.
+    #[test]
+    fn gradient_spans_equal_the_whole_row() {
+        use rand::{Rng, SeedableRng};
+        let (w, h) = (21, 9);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let img: Vec<f32> = (0..w * h).map(|_| rng.gen_range(0.0..255.0)).collect();
+        for v in 0..h {
+            let (mut gx, mut gy) = (vec![0.0; w], vec![0.0; w]);
+            gradient_row(&img, w, h, v, 0..w, &mut gx, &mut gy);
+            for (a, b) in [(0, 1), (0, 3), (1, 2), (2, 19), (5, 9), (17, 21), (20, 21), (3, 3)] {
+                let (mut sx, mut sy) = (vec![f32::NAN; w], vec![f32::NAN; w]);
+                gradient_row(&img, w, h, v, a..b, &mut sx, &mut sy);
+                for j in 0..w {
+                    if (a..b).contains(&j) {
+                        assert_eq!((sx[j].to_bits(), sy[j].to_bits()), (gx[j].to_bits(), gy[j].to_bits()));
+                    } else {
+                        assert!(sx[j].is_nan() && sy[j].is_nan(), "{a}..{b} wrote column {j}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// A pass over the support's box gives the sums, the weights and the residual sample
+    /// of a pass over every pixel, bit for bit, in every instruction set, for supports
+    /// against the image's edges and inside, with widths that leave a tail.
+    #[test]
+    fn a_pass_over_the_support_box_equals_the_whole_image_pass() {
+        let isas = match Isa::detect() {
+            Isa::Baseline => vec![Isa::Baseline],
+            Isa::Avx2Fma => vec![Isa::Baseline, Isa::Avx2Fma],
+            Isa::Avx512 => vec![Isa::Baseline, Isa::Avx2Fma, Isa::Avx512],
+        };
+        for (w, h) in [(203, 157), (64, 48)] {
+            let (i1, i2) = crate::motion::synthetic::similarity_pair(w, h, true);
+            let (mut p1, mut p2) = (Pyramid::new(), Pyramid::new());
+            p1.build(&i1, 1).unwrap();
+            p2.build(&i2, 1).unwrap();
+            let boxes = [
+                (0, 0, w - 1, h - 1),
+                (0, 0, 20, 9),
+                (w - 30, h - 12, w - 1, h - 1),
+                (37, 5, 61, 40),
+                (9, 3, 9, 3),
+            ];
+            for (u0, v0, u1, v1) in boxes {
+                // A disc in the box, so the box's rows and columns hold pixels off the support.
+                let (cu, cv) = (0.5 * (u0 + u1) as f64, 0.5 * (v0 + v1) as f64);
+                let r = 0.5 * ((u1 - u0).max(v1 - v0) as f64) + 0.5;
+                let mask: Vec<u8> = (0..w * h)
+                    .map(|i| {
+                        let (u, v) = (i % w, i / w);
+                        let inside = (u0..=u1).contains(&u) && (v0..=v1).contains(&v);
+                        u8::from(inside && ((u as f64 - cu).hypot(v as f64 - cv) <= r))
+                    })
+                    .collect();
+                let (_, span, _, _) = mask_extent(&mask, w);
+                let [a0, b0, a1, b1] = span.unwrap();
+                for isa in &isas {
+                    for quadratic in [false, true] {
+                        let run = |rows: std::ops::Range<usize>, columns: std::ops::Range<usize>| {
+                            let input = PassInput {
+                                image1: p1.level(0),
+                                image2: p2.level(0),
+                                mask: &mask,
+                                rows,
+                                columns,
+                                theta: [1.3, -0.7, 0.02, -0.01, 0.015, 0.03, 0.001, -0.002],
+                                origin: [cu as f32, cv as f32],
+                                inv_half_size: 1.0 / r as f32,
+                                zeta: 0.0,
+                                inv_cutoff2: 1.0 / 400.0,
+                                illumination: quadratic,
+                            };
+                            let mut row = RowScratch::default();
+                            let mut sample = Vec::new();
+                            let mut weights = vec![0.0f32; w * h];
+                            let sums = if quadratic {
+                                dispatch_pass::<4>(*isa, &input, &mut row, &mut sample, Some(&mut weights))
+                            } else {
+                                dispatch_pass::<2>(*isa, &input, &mut row, &mut sample, Some(&mut weights))
+                            };
+                            sample.sort_by(f32::total_cmp);
+                            (sums, sample, weights)
+                        };
+                        let (whole, whole_sample, whole_weights) = run(0..h, 0..w);
+                        let (boxed, boxed_sample, boxed_weights) = run(b0..b1 + 1, a0..a1 + 1);
+                        let bits = |s: &PassSums| {
+                            let mut b: Vec<u64> =
+                                s.moments.iter().flatten().flatten().map(|m| m.to_bits()).collect();
+                            b.extend([s.valid.to_bits(), s.high.to_bits()]);
+                            b
+                        };
+                        assert_eq!(bits(&whole), bits(&boxed), "{w}x{h} {span:?} {isa:?}");
+                        // Not a vacuous comparison: support pixels inside image 2, and (but for the
+                        // one-pixel support, whose residual may pass the cut-off) weight.
+                        assert!(whole.valid > 0.0 && (u1 == u0 || whole.moments[5][0][0] > 0.0));
+                        assert_eq!(whole_sample, boxed_sample, "{w}x{h} {span:?} {isa:?}");
+                        assert_eq!(whole_weights, boxed_weights, "{w}x{h} {span:?} {isa:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// The weight map of an estimate over a support equals that of the estimator used fresh
+    /// after estimates over other supports (the last support's box is cleared).
+    #[test]
+    fn weights_from_a_used_estimator_equal_a_fresh_one() {
+        let (w, h) = (160, 120);
+        let (i1, i2) = crate::motion::synthetic::similarity_pair(w, h, true);
+        let support = |u0: usize, v0: usize, s: usize| {
+            GrayImage::from_fn(w, h, |u, v| {
+                if (u0..u0 + s).contains(&u) && (v0..v0 + s).contains(&v) {
+                    255
+                } else {
+                    0
+                }
+            })
+        };
+        let mut used = MotionEstimator::new(MotionConfig::new(MotionModelKind::Affine)).unwrap();
+        for (u0, v0, s) in [(10, 10, 60), (90, 50, 60), (40, 30, 30)] {
+            let m = support(u0, v0, s);
+            let mut fresh = MotionEstimator::new(MotionConfig::new(MotionModelKind::Affine)).unwrap();
+            let a = fresh.estimate(&i1, &i2, Some(&m), None).unwrap();
+            let b = used.estimate(&i1, &i2, Some(&m), None).unwrap();
+            assert_eq!(a.model().params(), b.model().params());
+            assert_eq!(fresh.weights().as_slice(), used.weights().as_slice(), "support at ({u0}, {v0})");
+            let outside = used.weights().as_slice().iter().enumerate().filter(|(i, _)| m.as_slice()[*i] == 0);
+            assert!(outside.clone().all(|(_, &x)| x == 0.0));
         }
     }
 

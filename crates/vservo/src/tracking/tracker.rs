@@ -1345,6 +1345,25 @@ fn move_support(track: &mut Track, transport: SupportTransport, centre: PixelPoi
     let support = track.support.as_mut_slice();
     let gray = track.support_gray.as_mut_slice();
     let mut found = false;
+    if transport == SupportTransport::Translation && inverse[2].is_finite() && inverse[5].is_finite() {
+        // A shift by whole pixels (`inverse` is `[1 0 -du; 0 1 -dv]`): the same pixels as the
+        // general map below, in integers, without rounding.
+        let (du, dv) = (-inverse[2] as i64, -inverse[5] as i64);
+        for v in v0..=v1 {
+            let sv = v as i64 - dv;
+            for u in u0..=u1 {
+                let su = u as i64 - du;
+                let inside = su >= 0 && sv >= 0 && mask.get(su as usize, sv as usize).unwrap_or(false);
+                support[v * w + u] = inside;
+                gray[v * w + u] = if inside { 255 } else { 0 };
+                found |= inside;
+            }
+        }
+        if found {
+            track.support_bbox = Some([u0, v0, u1, v1]);
+        }
+        return;
+    }
     for v in v0..=v1 {
         for u in u0..=u1 {
             let (x, y) = (u as f64, v as f64);
@@ -1488,17 +1507,16 @@ pub fn rotation_curvature_correction(
     s: NormalizedPoint,
     rotation: Vector2<f64>,
 ) -> Vector2<f64> {
-    let w = support.width();
     let (mut n, mut su, mut sv, mut suu, mut suv, mut svv) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
-    for (i, _) in support.as_slice().iter().enumerate().filter(|(_, &b)| b) {
-        let (u, v) = ((i % w) as f64, (i / w) as f64);
+    for_each_set_pixel(support, |u, v| {
+        let (u, v) = (u as f64, v as f64);
         n += 1;
         su += u;
         sv += v;
         suu += u * u;
         suv += u * v;
         svv += v * v;
-    }
+    });
     if n == 0 {
         return Vector2::zeros();
     }
@@ -1516,14 +1534,27 @@ pub fn rotation_curvature_correction(
 }
 
 fn centre_of_gravity(mask: &SupportMask) -> Option<PixelPoint> {
-    let w = mask.width();
     let (mut su, mut sv, mut n) = (0.0, 0.0, 0usize);
-    for (i, _) in mask.as_slice().iter().enumerate().filter(|(_, &b)| b) {
-        su += (i % w) as f64;
-        sv += (i / w) as f64;
+    for_each_set_pixel(mask, |u, v| {
+        su += u as f64;
+        sv += v as f64;
         n += 1;
-    }
+    });
     (n > 0).then(|| PixelPoint::new(su / n as f64, sv / n as f64))
+}
+
+/// Calls `f(u, v)` for every set pixel of `mask`, in row-major order. A support covers a
+/// small part of the image: a row without one is passed over in one vectorised pass.
+fn for_each_set_pixel(mask: &SupportMask, mut f: impl FnMut(usize, usize)) {
+    let w = mask.width();
+    for (v, row) in mask.as_slice().chunks_exact(w.max(1)).enumerate() {
+        if !row.iter().fold(false, |a, &b| a | b) {
+            continue;
+        }
+        for (u, _) in row.iter().enumerate().filter(|(_, &b)| b) {
+            f(u, v);
+        }
+    }
 }
 
 /// The window `(u, v, width, height)` of `image`, refused if it does not fit.
