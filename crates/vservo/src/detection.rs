@@ -312,28 +312,48 @@ fn close(mask: &[bool], w: usize, h: usize, r: usize) -> Vec<bool> {
 
 /// The largest 8-connected component of `mask` (ties: the first found in raster order).
 fn largest_component(mask: &[bool], w: usize, h: usize) -> Vec<bool> {
-    // Pixels not yet visited; a component's pixels are listed in the order they were reached.
+    // Pixels not yet visited; a component's pixels `(u, v)` are listed in the order they were
+    // reached (kept as coordinates: no division per pixel).
     let mut remaining = mask.to_vec();
-    let mut component = Vec::new();
-    let mut best: Vec<usize> = Vec::new();
+    let mut component: Vec<(usize, usize)> = Vec::new();
+    let mut best: Vec<(usize, usize)> = Vec::new();
     for start in 0..w * h {
         if !remaining[start] {
             continue;
         }
         remaining[start] = false;
         component.clear();
-        component.push(start);
+        component.push((start % w, start / w));
         let mut next = 0;
         while next < component.len() {
-            let i = component[next];
+            let (u, v) = component[next];
             next += 1;
-            let (u, v) = (i % w, i / w);
+            if u > 0 && v > 0 && u + 1 < w && v + 1 < h {
+                // Inside the border: the 8 neighbours without clipping.
+                for (nu, nv) in [
+                    (u - 1, v - 1),
+                    (u, v - 1),
+                    (u + 1, v - 1),
+                    (u - 1, v),
+                    (u + 1, v),
+                    (u - 1, v + 1),
+                    (u, v + 1),
+                    (u + 1, v + 1),
+                ] {
+                    let j = nv * w + nu;
+                    if remaining[j] {
+                        remaining[j] = false;
+                        component.push((nu, nv));
+                    }
+                }
+                continue;
+            }
             for nv in v.saturating_sub(1)..=(v + 1).min(h - 1) {
                 for nu in u.saturating_sub(1)..=(u + 1).min(w - 1) {
                     let j = nv * w + nu;
                     if remaining[j] {
                         remaining[j] = false;
-                        component.push(j);
+                        component.push((nu, nv));
                     }
                 }
             }
@@ -343,8 +363,8 @@ fn largest_component(mask: &[bool], w: usize, h: usize) -> Vec<bool> {
         }
     }
     let mut out = vec![false; w * h];
-    for i in best {
-        out[i] = true;
+    for (u, v) in best {
+        out[v * w + u] = true;
     }
     out
 }
@@ -569,6 +589,57 @@ pub fn transport_mask(mask: &SupportMask, displacement: impl Fn(f64, f64) -> (f6
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The largest 8-connected component as first written (a flood over pixel indices,
+    /// neighbours clipped at every pixel): what `largest_component` must equal.
+    fn reference_largest_component(mask: &[bool], w: usize, h: usize) -> Vec<bool> {
+        let mut remaining = mask.to_vec();
+        let mut best: Vec<usize> = Vec::new();
+        for start in 0..w * h {
+            if !remaining[start] {
+                continue;
+            }
+            remaining[start] = false;
+            let mut component = vec![start];
+            let mut next = 0;
+            while next < component.len() {
+                let i = component[next];
+                next += 1;
+                let (u, v) = (i % w, i / w);
+                for nv in v.saturating_sub(1)..=(v + 1).min(h - 1) {
+                    for nu in u.saturating_sub(1)..=(u + 1).min(w - 1) {
+                        if remaining[nv * w + nu] {
+                            remaining[nv * w + nu] = false;
+                            component.push(nv * w + nu);
+                        }
+                    }
+                }
+            }
+            if component.len() > best.len() {
+                best = component;
+            }
+        }
+        let mut out = vec![false; w * h];
+        for i in best {
+            out[i] = true;
+        }
+        out
+    }
+
+    #[test]
+    fn largest_component_equals_the_reference_flood() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for (w, h) in [(1, 1), (1, 7), (7, 1), (2, 2), (13, 9), (40, 31)] {
+            for density in [0.1, 0.4, 0.55, 0.9] {
+                let mask: Vec<bool> = (0..w * h).map(|_| rng.gen_bool(density)).collect();
+                assert_eq!(
+                    largest_component(&mask, w, h),
+                    reference_largest_component(&mask, w, h),
+                    "{w}x{h} {density}"
+                );
+            }
+        }
+    }
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
     use rand_distr::{Distribution, Normal};

@@ -43,9 +43,8 @@ impl<T: Copy + Default> Image<T> {
     pub fn from_fn(width: usize, height: usize, mut f: impl FnMut(usize, usize) -> T) -> Self {
         let mut data = Vec::with_capacity(width * height);
         for v in 0..height {
-            for u in 0..width {
-                data.push(f(u, v));
-            }
+            // `extend` over a range: no capacity check per pixel, so simple rows vectorise.
+            data.extend((0..width).map(|u| f(u, v)));
         }
         Self { width, height, data }
     }
@@ -138,9 +137,11 @@ impl Image<u8> {
         if w == 0 || h == 0 || !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f64 && y <= (h - 1) as f64) {
             return None;
         }
-        // x, y ≥ 0: truncation is the floor.
-        let (xi, yi) = (x as usize, y as usize);
-        let (fx, fy) = ((x - xi as f64) as f32, (y - yi as f64) as f32);
+        // x, y ≥ 0: truncation is the floor. Through i64, whose conversions to and from f64
+        // are single instructions (usize's take several on x86-64): the same values.
+        let (xt, yt) = (x as i64, y as i64);
+        let (fx, fy) = ((x - xt as f64) as f32, (y - yt as f64) as f32);
+        let (xi, yi) = (xt as usize, yt as usize);
         let (x1, y1) = ((xi + 1).min(w - 1), (yi + 1).min(h - 1));
         let at = |a: usize, b: usize| f32::from(self.data[b * w + a]);
         Some(

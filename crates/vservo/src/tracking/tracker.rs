@@ -1112,7 +1112,8 @@ impl EvidenceField {
                     continue;
                 }
                 let c = f32::from(this.at(u, v));
-                let (x, y) = (u as f64, v as f64);
+                // Through i64: one instruction each (see `Image::bilinear`).
+                let (x, y) = (u as i64 as f64, v as i64 as f64);
                 let (ou, ov) = model.displacement(x, y);
                 let (bu, bv) = background(x, y);
                 let object = other.bilinear(x + sign * ou, y + sign * ov);
