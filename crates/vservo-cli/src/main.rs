@@ -41,6 +41,9 @@ enum Command {
     /// Steer a virtual pan-tilt camera onto a moving object in a video from a still camera:
     /// the view as a video, its pan, tilt and homography per frame, and a summary.
     Eptz(cmd::eptz::EptzArgs),
+    /// Follow a moving object with a pan-tilt camera: the tracker on its live video, the
+    /// velocity law turning its head (VISCA or Pelco-D), the head's angles per frame.
+    Follow(cmd::follow::FollowArgs),
     /// Print a shell completion script.
     Completions {
         /// The shell.
@@ -71,6 +74,7 @@ fn dispatch(cli: Cli) -> CliResult<()> {
         Command::Track(args) => cmd::track::run(&args),
         Command::Ptz(args) => cmd::ptz::run(&args),
         Command::Eptz(args) => cmd::eptz::run(&args),
+        Command::Follow(args) => cmd::follow::run(&args),
         Command::Completions { shell } => {
             clap_complete::generate(shell, &mut Cli::command(), "vservo", &mut std::io::stdout());
             Ok(())

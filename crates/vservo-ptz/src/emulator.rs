@@ -325,6 +325,11 @@ impl Emulator {
         s.state.tilt = s.tilt.pos;
     }
 
+    /// How long since the last valid message came (a client done with the head).
+    pub fn since_last_message(&self) -> Duration {
+        lock(&self.sim).last_message.elapsed()
+    }
+
     /// Stops the emulator and closes its socket.
     pub fn shutdown(mut self) {
         self.stop_thread();

@@ -6,7 +6,9 @@
 //! - [`transport`], [`url`], [`device`]: links, camera URLs, protocol clients with bounded
 //!   waits and retries;
 //! - [`head`]: [`head::PtzHead`], a `Robot<2>` with a watchdog;
-//! - [`emulator`]: a camera that answers as the protocols do, with injected faults.
+//! - [`emulator`]: a camera that answers as the protocols do, with injected faults;
+//! - [`camera_view`]: the emulator as a camera, rendering a scene from its head's angles as
+//!   a YUV4MPEG2 stream.
 //!
 //! A head over VISCA over IP, here against the emulator on loopback (a real camera: its URL):
 //!
@@ -33,6 +35,7 @@
 //! assert_eq!(Command::stop().encode(1).unwrap(), [0x81, 0x01, 0x06, 0x01, 0x01, 0x01, 0x03, 0x03, 0xFF]);
 //! ```
 
+pub mod camera_view;
 pub mod device;
 pub mod emulator;
 pub mod error;
@@ -44,6 +47,7 @@ pub mod url;
 pub mod visca;
 pub mod visca_ip;
 
+pub use camera_view::{stream_video, SceneCamera, StreamConfig, StreamReport};
 pub use device::{connect, LinkStats, PanTiltDevice};
 pub use emulator::{EmulatedProtocol, Emulator, EmulatorConfig, EmulatorState, Faults};
 pub use error::{CodecError, PtzError, Result};

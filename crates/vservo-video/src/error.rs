@@ -156,6 +156,14 @@ pub enum VideoError {
         /// What is allowed.
         allowed: &'static str,
     },
+    /// A live input gave no frame for the timeout (a stalled pipe or camera).
+    #[error("no frame for {seconds:.1} s from {input}")]
+    Stalled {
+        /// The input.
+        input: String,
+        /// The timeout, seconds.
+        seconds: f64,
+    },
     /// The core library refused something (rendering a generated video).
     #[error(transparent)]
     Library(#[from] vservo::Error),

@@ -1,7 +1,7 @@
 //! Video in and out for vservo, without system libraries: YUV4MPEG2 streams ([`y4m`]),
 //! directories and globs of still images ([`sequence`]), any other container through the
 //! `ffmpeg` program when it is installed ([`ffmpeg`]), and generated test videos whose
-//! truth is known ([`synthetic`]).
+//! truth is known ([`synthetic`]); a bounded wait on live inputs ([`timed`]).
 //!
 //! Every source implements the library's [`vservo::tracking::FrameSource`]; [`open_video`]
 //! picks one from the form of the input's name.
@@ -10,6 +10,7 @@ pub mod error;
 pub mod ffmpeg;
 pub mod sequence;
 pub mod synthetic;
+pub mod timed;
 pub mod y4m;
 
 use std::path::Path;
@@ -19,6 +20,7 @@ use vservo::tracking::FrameSource;
 pub use error::{VideoError, Y4mErrorKind};
 pub use ffmpeg::{FfmpegSource, FfmpegWriter};
 pub use sequence::ImageSequence;
+pub use timed::TimedSource;
 pub use y4m::{Y4mColour, Y4mHeader, Y4mReader, Y4mWriter};
 
 /// Shorthand.

@@ -17,6 +17,7 @@
 //! - [`render`]: images of textured planes seen by the camera;
 //! - [`motion`]: robust multiresolution estimation of 2-D parametric motion;
 //! - [`tracking`]: the image-motion tracker of a moving object, and frame sources;
+//! - [`follow`]: the tracker and the velocity law turning a pan-tilt head ([`follow::HeadFollower`]);
 //! - [`virtual_camera`]: a virtual pan-tilt camera cut out of a still camera's frames, steered
 //!   onto a tracked object.
 //!
@@ -30,6 +31,7 @@ pub mod detection;
 pub mod error;
 pub mod estimation;
 pub mod feature;
+pub mod follow;
 pub mod image;
 pub mod motion;
 pub mod pose;

@@ -25,6 +25,7 @@ use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use crate::camera::{CameraIntrinsics, NormalizedPoint, PixelPoint};
 use crate::control::image_motion::VelocityTrackingLaw;
 use crate::error::{finite, positive, Error, Result};
+use crate::follow::law_rotation;
 use crate::image::GrayImage;
 use crate::tracking::{InitialRegion, TrackState, TrackUpdate, Tracker, TrackerConfig};
 
@@ -605,7 +606,7 @@ pub struct ElectronicPanTiltUpdate {
 ///                                            camera: ŵ = 0), its centre back in input pixels
 ///   s = π(Rᵀ s_in)                                         the centre in the view (normalized)
 ///   ∂ŝ/∂t_view = J(s_in) ∂ŝ/∂t_in                           J the Jacobian of s_in ↦ s
-///   ω = -λ L⁻¹(s) s - L⁻¹(s) ∂ŝ/∂t_view                     (VelocityTrackingLaw)
+///   ω = -λ L⁻¹(s) s - L⁻¹(s) ∂ŝ/∂t_view                     (VelocityTrackingLaw, law_rotation)
 ///   pan, tilt clamped to ±pan_limit, ±tilt_limit
 /// ```
 ///
@@ -730,17 +731,12 @@ impl ElectronicPanTilt {
         let scale = f64::from(1u32 << self.level);
         track.centre =
             track.centre.map(|c| PixelPoint::new((c.u + 0.5) * scale - 0.5, (c.v + 0.5) * scale - 0.5));
-        let mut view_centre = None;
-        self.command = Vector2::zeros();
-        if track.state == TrackState::Tracking {
-            if let (Some(c), Some(s_in)) = (track.centre, track.centre_normalized) {
-                view_centre = self.view.input_to_view(c);
-                if let Some((s, j)) = self.view.normalized_to_view(s_in) {
-                    let motion = j * track.object_motion_filtered.unwrap_or_else(Vector2::zeros);
-                    self.command = self.law.command_compensated(Vector2::new(s.x, s.y), motion)?;
-                }
-            }
-        }
+        let view_centre = match (&track.state, track.centre, track.centre_normalized) {
+            (TrackState::Tracking, Some(c), Some(_)) => self.view.input_to_view(c),
+            _ => None,
+        };
+        let view = &self.view;
+        self.command = law_rotation(&self.law, &track, |s_in| view.normalized_to_view(s_in))?;
         Ok(ElectronicPanTiltUpdate {
             track,
             pan: self.view.pan(),

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod eptz;
+pub mod follow;
 pub mod motion;
 pub mod ptz;
 pub mod render;

@@ -3,15 +3,19 @@
 
 use std::io::Write;
 use std::net::{IpAddr, SocketAddr};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use vservo::render::RenderSettings;
 use vservo_ptz::{
-    connect, CameraUrl, EmulatedProtocol, Emulator, EmulatorConfig, Faults, PanTiltDevice, SpeedTable,
+    connect, CameraUrl, EmulatedProtocol, Emulator, EmulatorConfig, Faults, PanTiltDevice, SceneCamera,
+    SpeedTable, StreamConfig,
 };
 
 use crate::error::{CliError, CliResult};
+use crate::scene_file::load_scene;
 
 /// Arguments of `vservo ptz`.
 #[derive(Debug, Args)]
@@ -92,9 +96,31 @@ pub struct EmulateArgs {
     /// Acceleration limit of the emulated axes, degrees/s².
     #[arg(long, default_value_t = 500.0)]
     pub acceleration: f64,
-    /// Stop after this many seconds (default: run until Ctrl-C).
+    /// Stop after this many seconds (default: run until Ctrl-C, or the end of the video).
     #[arg(long = "for")]
     pub duration: Option<f64>,
+    /// Be a camera too: render what the head sees of this scene file (the `vservo render`
+    /// format; the camera at the identity pose is the head at pan 0, tilt 0).
+    #[arg(long, requires = "video")]
+    pub scene: Option<PathBuf>,
+    /// Where the camera's mono YUV4MPEG2 stream goes: `-` (stdout), a file or a named pipe.
+    #[arg(long, requires = "scene")]
+    pub video: Option<String>,
+    /// Frames a second of the video.
+    #[arg(long, default_value_t = 25.0)]
+    pub fps: f64,
+    /// End the video after this many frames (then the emulator ends once its client is idle).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// End the video after this many seconds.
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    /// Gaussian sensor noise of the video, gray levels.
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+    /// Give up when the video's reader has taken no frame for this many seconds.
+    #[arg(long, default_value_t = 5.0)]
+    pub write_timeout: f64,
 }
 
 /// `vservo ptz URL ...`, parsed after the URL.
@@ -145,9 +171,11 @@ enum Action {
     Stop,
 }
 
-static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+/// Set by Ctrl-C (once [`watch_ctrl_c`] has run).
+pub(crate) static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
-fn watch_ctrl_c() {
+/// Makes Ctrl-C set [`INTERRUPTED`] instead of killing the process.
+pub(crate) fn watch_ctrl_c() {
     // Installing twice fails; the first handler is the one we want either way.
     let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst));
 }
@@ -302,23 +330,116 @@ fn emulate(args: &EmulateArgs) -> CliResult<()> {
         seed: args.seed,
     };
     let table_name = config.table.name.clone();
+    let mut camera = match &args.scene {
+        Some(path) => Some(scene_camera(path, args.noise)?),
+        None => None,
+    };
+    let stream = match &args.video {
+        Some(_) => {
+            let mut stream = StreamConfig::new(args.fps);
+            if !(args.fps.is_finite() && args.fps > 0.0 && args.fps <= 1000.0) {
+                return Err(CliError::Input(format!(
+                    "--fps {}: expected 0 to 1000 frames a second",
+                    args.fps
+                )));
+            }
+            stream.frames = args.frames;
+            stream.duration = args.seconds.map(|s| seconds("--seconds", s, 86_400.0)).transpose()?;
+            stream.write_timeout = seconds("--write-timeout", args.write_timeout, 3600.0)?;
+            Some(stream)
+        }
+        None => None,
+    };
     let emulator = Emulator::start(config)
         .map_err(|e| CliError::Run(format!("starting the emulator on {}:{}: {e}", args.bind, args.port)))?;
-    println!("listening on {} ({:?}, table {table_name})", emulator.local_addr(), protocol);
-    let _ = std::io::stdout().flush();
+    // With the video on stdout, what the emulator says goes to stderr.
+    let to_stderr = args.video.as_deref() == Some("-");
+    let say = |line: String| {
+        if to_stderr {
+            eprintln!("{line}");
+        } else {
+            println!("{line}");
+            let _ = std::io::stdout().flush();
+        }
+    };
+    say(format!("listening on {} ({:?}, table {table_name})", emulator.local_addr(), protocol));
     watch_ctrl_c();
     let start = Instant::now();
-    while !INTERRUPTED.load(Ordering::SeqCst)
-        && duration.is_none_or(|d| start.elapsed() < d)
-        && !emulator.is_finished()
-    {
-        std::thread::sleep(Duration::from_millis(20));
+    let mut result = Ok(());
+    if let (Some(camera), Some(stream), Some(video)) = (&mut camera, &stream, &args.video) {
+        let output = video_output(video);
+        match vservo_ptz::stream_video(&emulator, camera, output, stream, &INTERRUPTED) {
+            Ok(r) => say(format!(
+                "video: {} frames at {} frames/s to {video}; {} late (by up to {:.1} ms)",
+                r.frames,
+                args.fps,
+                r.late_frames,
+                1e3 * r.max_lateness
+            )),
+            Err(e) => result = Err(CliError::Run(format!("{video}: {e}"))),
+        }
+        if video == "-" {
+            // The reader sees the end of the video now, not when this process exits: it
+            // can still stop the head while the emulator serves it below.
+            release_stdout();
+        }
+        // The client stops the head once the video ends: serve it until it is idle (1 s
+        // without a message), at most 10 s.
+        let linger = Instant::now();
+        while !INTERRUPTED.load(Ordering::SeqCst)
+            && linger.elapsed() < Duration::from_secs(10)
+            && emulator.since_last_message() < Duration::from_secs(1)
+            && !emulator.is_finished()
+        {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    } else {
+        while !INTERRUPTED.load(Ordering::SeqCst)
+            && duration.is_none_or(|d| start.elapsed() < d)
+            && !emulator.is_finished()
+        {
+            std::thread::sleep(Duration::from_millis(20));
+        }
     }
     let s = emulator.state();
-    println!(
-        "pan {:.3}° tilt {:.3}°; {} messages, {} dropped, {} error replies, {} watchdog stops",
-        s.pan, s.tilt, s.messages, s.dropped, s.errors_sent, s.watchdog_stops
-    );
+    say(format!(
+        "pan {:.3}° tilt {:.3}°, moving {:.3}°/s {:.3}°/s; {} messages, {} dropped, {} error replies, {} watchdog stops",
+        s.pan, s.tilt, s.pan_velocity, s.tilt_velocity, s.messages, s.dropped, s.errors_sent, s.watchdog_stops
+    ));
     emulator.shutdown();
-    Ok(())
+    result
+}
+
+/// The emulator's camera from a scene file.
+fn scene_camera(path: &std::path::Path, noise: f64) -> CliResult<SceneCamera> {
+    if !(noise.is_finite() && (0.0..=100.0).contains(&noise)) {
+        return Err(CliError::Input(format!("--noise {noise}: expected gray levels in [0, 100]")));
+    }
+    let loaded = load_scene(path)?;
+    let settings =
+        RenderSettings { background: loaded.background, noise_sigma: noise, ..RenderSettings::default() };
+    SceneCamera::new(loaded.scene, loaded.intrinsics, settings).map_err(|e| CliError::input(path, e))
+}
+
+/// Points the process's stdout at /dev/null, closing the pipe it was (the writer's own copy
+/// is closed by then).
+fn release_stdout() {
+    #[cfg(unix)]
+    if let Ok(null) = std::fs::OpenOptions::new().write(true).open("/dev/null") {
+        let _ = nix::unistd::dup2_stdout(&null);
+    }
+}
+
+/// Opens the video output on the writer's thread: stdout unbuffered (a frame goes out
+/// whole, at once), or a file or named pipe (opening a pipe waits for its reader).
+fn video_output(video: &str) -> impl FnOnce() -> std::io::Result<std::fs::File> + Send + 'static {
+    let video = video.to_string();
+    move || {
+        if video == "-" {
+            use std::os::fd::AsFd;
+            Ok(std::fs::File::from(std::io::stdout().as_fd().try_clone_to_owned()?))
+        } else {
+            std::fs::OpenOptions::new().write(true).create(true).truncate(true).open(&video)
+        }
+    }
 }

@@ -99,12 +99,87 @@ pub fn tracker_config(
     config
 }
 
+/// The columns of `track.csv` (`vservo follow` appends its head's).
+pub const TRACK_CSV_HEADER: &str =
+    "frame,x,y,state,support_area,support_share,mean_weight,c1,c2,a1,a2,a3,a4,q1,q2,reason";
+
 /// One lost episode.
 #[derive(Debug, Clone, serde::Serialize)]
-struct Episode {
+pub struct Episode {
     frame: usize,
     reason: String,
     detail: String,
+}
+
+impl Episode {
+    /// The episode of an update, when it lost the track.
+    pub fn of(frame: usize, u: &TrackUpdate) -> Option<Self> {
+        match &u.state {
+            TrackState::Lost(reason) => {
+                Some(Episode { frame, reason: reason.name().into(), detail: reason.to_string() })
+            }
+            _ => None,
+        }
+    }
+}
+
+/// What `summary.json` says of a track (`vservo follow` adds its head's figures).
+#[derive(Debug, Clone)]
+pub struct TrackSummary<'a> {
+    /// The input's name.
+    pub input: &'a str,
+    /// Frame size.
+    pub size: (usize, usize),
+    /// The input's frame rate.
+    pub frame_rate: f64,
+    /// Frames read.
+    pub read: usize,
+    /// Frames processed (from the start frame on).
+    pub processed: usize,
+    /// Frames tracked.
+    pub tracked: usize,
+    /// The lost episodes.
+    pub episodes: &'a [Episode],
+    /// The error that ended the input early, if any.
+    pub input_error: Option<&'a str>,
+    /// Wall-clock seconds of the processing.
+    pub elapsed: f64,
+    /// The motion model's name.
+    pub model: &'a str,
+    /// Whether the support was grown.
+    pub support_growth: bool,
+}
+
+impl TrackSummary<'_> {
+    /// Processed frames a second.
+    pub fn frames_per_second(&self) -> f64 {
+        self.processed as f64 / self.elapsed.max(1e-9)
+    }
+
+    /// The JSON object.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "input": self.input,
+            "width": self.size.0,
+            "height": self.size.1,
+            "frame_rate": self.frame_rate,
+            "frames_read": self.read,
+            "frames_processed": self.processed,
+            "frames_tracked": self.tracked,
+            "lost_episodes": self.episodes,
+            "input_error": self.input_error,
+            "frames_per_second": self.frames_per_second(),
+            "model": self.model,
+            "support_growth": self.support_growth,
+        })
+    }
+}
+
+/// Writes `summary.json` into `dir`.
+pub fn write_summary(dir: &Path, summary: &serde_json::Value) -> CliResult<()> {
+    let path = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(summary).map_err(|e| CliError::Run(e.to_string()))?;
+    std::fs::write(&path, text + "\n").map_err(|e| CliError::io(&path, e))
 }
 
 /// Runs `vservo track`.
@@ -126,8 +201,7 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
     }
     let csv_path = args.out.join("track.csv");
     let mut csv = BufWriter::new(std::fs::File::create(&csv_path).map_err(|e| CliError::io(&csv_path, e))?);
-    writeln!(csv, "frame,x,y,state,support_area,support_share,mean_weight,c1,c2,a1,a2,a3,a4,q1,q2,reason")
-        .map_err(|e| CliError::io(&csv_path, e))?;
+    writeln!(csv, "{TRACK_CSV_HEADER}").map_err(|e| CliError::io(&csv_path, e))?;
     let bar = progress_bar(!args.quiet, 0, "track");
     let started = Instant::now();
     let mut tracker: Option<Tracker> = None;
@@ -178,13 +252,7 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
         if update.state == TrackState::Tracking {
             tracked += 1;
         }
-        if let TrackState::Lost(reason) = &update.state {
-            episodes.push(Episode {
-                frame: frame.index,
-                reason: reason.name().into(),
-                detail: reason.to_string(),
-            });
-        }
+        episodes.extend(Episode::of(frame.index, &update));
         write_row(&mut csv, frame.index, &update).map_err(|e| CliError::io(&csv_path, e))?;
         if let Some(v) = &mut video {
             v.write(&frame.image, tracker.support(), &update)?;
@@ -200,25 +268,22 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
     if let Some(e) = &input_error {
         eprintln!("vservo: warning: {}: {e} (the {read} frames before it were processed)", args.input);
     }
-    let (w, h) = size.unwrap_or((0, 0));
-    let summary = serde_json::json!({
-        "input": args.input,
-        "width": w,
-        "height": h,
-        "frame_rate": fps,
-        "frames_read": read,
-        "frames_processed": processed,
-        "frames_tracked": tracked,
-        "lost_episodes": episodes,
-        "input_error": input_error,
-        "frames_per_second": processed as f64 / elapsed.max(1e-9),
-        "video": video_file,
-        "model": args.model,
-        "support_growth": !args.no_growth,
-    });
-    let path = args.out.join("summary.json");
-    let text = serde_json::to_string_pretty(&summary).map_err(|e| CliError::Run(e.to_string()))?;
-    std::fs::write(&path, text + "\n").map_err(|e| CliError::io(&path, e))?;
+    let summary = TrackSummary {
+        input: &args.input,
+        size: size.unwrap_or((0, 0)),
+        frame_rate: fps,
+        read,
+        processed,
+        tracked,
+        episodes: &episodes,
+        input_error: input_error.as_deref(),
+        elapsed,
+        model: &args.model,
+        support_growth: !args.no_growth,
+    };
+    let mut json = summary.to_json();
+    json["video"] = serde_json::json!(video_file);
+    write_summary(&args.out, &json)?;
     if !args.quiet {
         eprintln!(
             "vservo track: {read} frames read, {tracked} tracked, {} lost episode(s), {:.0} frames/s; wrote {}",
@@ -237,6 +302,11 @@ fn video_input_error(input: &str, e: VideoError) -> CliError {
 
 /// One row of `track.csv`.
 fn write_row(out: &mut impl Write, frame: usize, u: &TrackUpdate) -> std::io::Result<()> {
+    writeln!(out, "{}", track_row(frame, u))
+}
+
+/// The columns of [`TRACK_CSV_HEADER`] for one update, without the line end.
+pub fn track_row(frame: usize, u: &TrackUpdate) -> String {
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
     let (x, y) = u.centre.map_or((None, None), |c| (Some(c.u), Some(c.v)));
     let params =
@@ -245,8 +315,7 @@ fn write_row(out: &mut impl Write, frame: usize, u: &TrackUpdate) -> std::io::Re
         TrackState::Lost(r) => r.name(),
         _ => "",
     };
-    writeln!(
-        out,
+    format!(
         "{frame},{},{},{},{},{},{},{},{reason}",
         opt(x),
         opt(y),
