@@ -134,3 +134,48 @@ fn follow_keeps_the_emulated_cameras_object_centred_and_stops_the_head() {
     assert!((rate - OBJECT_RATE).abs() < 0.1 * OBJECT_RATE, "head pan rate {rate} rad/s");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn a_stalled_input_ends_the_run_with_a_clear_error_and_the_head_stopped() {
+    // A head, and an input that never sends anything (its pipe held open).
+    let mut emulator = Killed(
+        vservo()
+            .args(["ptz", "emulate", "visca", "--port", "0", "--for", "20"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let mut line = String::new();
+    BufReader::new(emulator.0.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    let addr = line.split_whitespace().nth(2).unwrap_or_default().to_string();
+    let out = std::env::temp_dir().join(format!("vservo-follow-stall-{}", std::process::id()));
+    let started = Instant::now();
+    let mut follow = Killed(
+        vservo()
+            .args([
+                "follow",
+                "-",
+                "--head",
+                &format!("visca-udp://{addr}"),
+                "--frame-timeout",
+                "1",
+                "--quiet",
+            ])
+            .arg("--out")
+            .arg(&out)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let _held_open = follow.0.stdin.take();
+    let status = wait(&mut follow, Duration::from_secs(20));
+    let mut err = String::new();
+    std::io::Read::read_to_string(follow.0.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(!status.success());
+    assert!(err.contains("no frame for 1.0 s from -") && err.contains("the head was stopped"), "{err}");
+    assert!(started.elapsed() < Duration::from_secs(10), "took {:?}", started.elapsed());
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -44,6 +44,8 @@ pub struct TimedSource {
     frame_rate: Option<f64>,
     dimensions: Option<(usize, usize)>,
     ended: bool,
+    /// What the last [`next_latest`](TimedSource::next_latest) drained after its frame.
+    pending: Option<Message>,
 }
 
 impl std::fmt::Debug for TimedSource {
@@ -98,6 +100,7 @@ impl TimedSource {
             frame_rate: None,
             dimensions: None,
             ended: false,
+            pending: None,
         };
         match source.receive()? {
             Message::Opened { frame_rate, dimensions } => {
@@ -119,7 +122,31 @@ impl TimedSource {
         self.timeout
     }
 
+    /// The newest frame there is, and how many older ones were skipped to get it: for a live
+    /// loop that must act on what the camera sees now, not on a backlog (frames that queued
+    /// while it was busy). Waits as [`next_frame`](FrameSource::next_frame) does.
+    pub fn next_latest(&mut self) -> Result<Option<(Frame, usize)>> {
+        let Some(mut frame) = self.next_frame()? else { return Ok(None) };
+        let mut skipped = 0;
+        while let Ok(message) = self.frames.try_recv() {
+            match message {
+                Message::Frame(newer) => {
+                    frame = newer;
+                    skipped += 1;
+                }
+                other => {
+                    self.pending = Some(other);
+                    break;
+                }
+            }
+        }
+        Ok(Some((frame, skipped)))
+    }
+
     fn receive(&mut self) -> Result<Message> {
+        if let Some(m) = self.pending.take() {
+            return Ok(m);
+        }
         match self.frames.recv_timeout(self.timeout) {
             Ok(m) => Ok(m),
             Err(RecvTimeoutError::Timeout) => {

@@ -12,7 +12,7 @@ use vservo::motion::MotionModelKind;
 use vservo::robot::PanTiltHead;
 use vservo::tracking::{FrameSource, TrackState};
 use vservo_ptz::PtzHead;
-use vservo_video::{open_video, TimedSource};
+use vservo_video::{open_video, TimedSource, VideoError};
 
 use crate::args::parse_box;
 use crate::cmd::ptz::{watch_ctrl_c, INTERRUPTED};
@@ -30,7 +30,8 @@ device the `ffmpeg` program reads (rtsp://..., /dev/video0 with its -f options i
 of `vservo track`, then time_s (the frame's arrival), the head's pan_deg,tilt_deg at the frame, the commanded rates \
 pan_rate_deg,tilt_rate_deg, the rates of the speed steps sent sent_pan_rate_deg,sent_tilt_rate_deg, \
 and head_ms, the position inquiry's round trip) and DIR/summary.json. Frames are time-stamped \
-when they arrive (when the head's angles are read), not by the stream's nominal rate. The head is stopped at \
+when they arrive (when the head's angles are read), not by the stream's nominal rate, and a \
+backlog is skipped (the newest frame is taken; summary.json counts frames_skipped). The head is stopped at \
 the end, on Ctrl-C and on every error; its watchdog stops it if the loop stalls.")]
 pub struct FollowArgs {
     /// The camera's video.
@@ -79,7 +80,7 @@ pub struct FollowArgs {
 
 /// The extra columns of `track.csv`.
 const HEAD_COLUMNS: &str =
-    "pan_deg,tilt_deg,pan_rate_deg,tilt_rate_deg,sent_pan_rate_deg,sent_tilt_rate_deg,head_ms";
+    "time_s,pan_deg,tilt_deg,pan_rate_deg,tilt_rate_deg,sent_pan_rate_deg,sent_tilt_rate_deg,head_ms";
 
 /// Statistics of a list of numbers.
 fn stats(values: &mut [f64]) -> serde_json::Value {
@@ -133,8 +134,8 @@ pub fn run(args: &FollowArgs) -> CliResult<()> {
     // Fail safe: whatever happened, the head stops (dropping it would too).
     let stopped = head.stop();
     match (result, stopped) {
-        (Err(e), Ok(())) => Err(CliError::Run(format!("{e}; the head was stopped"))),
-        (Err(e), Err(s)) => Err(CliError::Run(format!("{e}; stopping the head failed: {s}"))),
+        (Err(e), Ok(())) => Err(with_note(e, "the head was stopped".into())),
+        (Err(e), Err(s)) => Err(with_note(e, format!("stopping the head failed: {s}"))),
         (Ok(_), Err(s)) => Err(CliError::Run(format!("{}: stopping the head failed: {s}", args.head))),
         (Ok(summary), Ok(())) => {
             let mut summary = summary;
@@ -145,13 +146,25 @@ pub fn run(args: &FollowArgs) -> CliResult<()> {
     }
 }
 
+/// The error with a note on the head, its kind (and exit code) kept.
+fn with_note(e: CliError, note: String) -> CliError {
+    match e {
+        CliError::Input(m) => CliError::Input(format!("{m}; {note}")),
+        other => CliError::Run(format!("{other}; {note}")),
+    }
+}
+
 /// The loop; returns the summary (the head's stop is the caller's).
 fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliResult<serde_json::Value> {
     let input = args.input.clone();
     let fps_override = args.fps;
     let timeout = Duration::from_secs_f64(args.frame_timeout);
     let mut source = TimedSource::spawn(&args.input, timeout, move || open_video(&input, fps_override))
-        .map_err(|e| CliError::Input(format!("{}: {e}", args.input)))?;
+        .map_err(|e| match e {
+            // A stalled live input is a run failure, not a bad argument.
+            e @ VideoError::Stalled { .. } => CliError::Run(e.to_string()),
+            e => CliError::Input(format!("{}: {e}", args.input)),
+        })?;
     std::fs::create_dir_all(&args.out).map_err(|e| CliError::io(&args.out, e))?;
     let fps = source.frame_rate().unwrap_or(25.0);
     let mut config = tracker_config(model, args.roi, !args.no_growth);
@@ -161,7 +174,7 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
     writeln!(csv, "{TRACK_CSV_HEADER},{HEAD_COLUMNS}").map_err(|e| CliError::io(&csv_path, e))?;
     let started = Instant::now();
     let mut follower: Option<HeadFollower> = None;
-    let (mut read, mut tracked) = (0usize, 0usize);
+    let (mut read, mut tracked, mut skipped) = (0usize, 0usize, 0usize);
     let mut episodes = Vec::new();
     let mut size = None;
     let mut first_time = None;
@@ -172,14 +185,20 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
         if INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) {
             return Err(CliError::Run("interrupted".into()));
         }
-        let frame = match source.next_frame() {
-            Ok(Some(f)) => f,
+        // The newest frame: a backlog (frames queued while the loop was busy, or before it
+        // started) is skipped, so the loop acts on what the camera sees now.
+        let frame = match source.next_latest() {
+            Ok(Some((f, n))) => {
+                skipped += n;
+                f
+            }
             Ok(None) => break,
             // A truncated last frame ends a file; a stalled live input is an error.
-            Err(e @ vservo_video::VideoError::Y4m { .. }) if read > 0 => {
+            Err(e @ VideoError::Y4m { .. }) if read > 0 => {
                 input_error = Some(e.to_string());
                 break;
             }
+            Err(e @ VideoError::Stalled { .. }) => return Err(CliError::Run(e.to_string())),
             Err(e) => return Err(CliError::Run(format!("{}: {e}", args.input))),
         };
         // Live frames are stamped when they arrive, when the head's angles are read: the
@@ -258,7 +277,7 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
         input: &args.input,
         size: (w, h),
         frame_rate: fps,
-        read,
+        read: read + skipped,
         processed: read,
         tracked,
         episodes: &episodes,
@@ -271,6 +290,7 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
     let max_error = centre_errors.iter().copied().fold(0.0, f64::max);
     let q = head.refresh().map_err(|e| CliError::Run(e.to_string()))?;
     let link = head.link_stats();
+    json["frames_skipped"] = serde_json::json!(skipped);
     json["centre_error_px"] = stats(&mut centre_errors);
     json["centre_error_max_share_of_width"] =
         serde_json::json!(if w > 0 { max_error / w as f64 } else { 0.0 });
