@@ -69,7 +69,7 @@ fn the_head_follows_an_object_circling_the_camera() {
     let detected = detected.expect("the object was detected");
     assert!(detected < 1.0, "detected at {detected} s");
     let max = errors.iter().copied().fold(0.0, f64::max);
-    // An ideal head: the law's lag only (measured 0.7 px); held to 2 px.
+    // An ideal head: what is left is the tracker's and the law's (measured 0.99 px); held to 2 px.
     assert!(max < 2.0, "centre error up to {max} px over {} frames", errors.len());
     // q1 = −pan: the head turns right (q1 decreasing) at the object's rate.
     let ((t0, q0), (t1, q1)) = (pans[0], pans[pans.len() - 1]);

@@ -40,7 +40,7 @@ pub struct PtzArgs {
 #[derive(Debug, Subcommand)]
 pub enum PtzCommand {
     /// Run a camera emulator (loopback unless --bind says otherwise) until Ctrl-C or --for.
-    Emulate(EmulateArgs),
+    Emulate(Box<EmulateArgs>),
     /// A camera URL and its action (see below).
     #[command(external_subcommand)]
     Camera(Vec<String>),
