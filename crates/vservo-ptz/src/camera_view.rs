@@ -40,7 +40,8 @@ use crate::error::{PtzError, Result};
 /// // A 0.5 m square 3 m ahead, 0.5 m to the right of the head's home direction.
 /// scene.push(Patch::rectangle(texture, 0.5, 0.5, Isometry3::translation(0.5, 0.0, 3.0))?);
 /// let camera = CameraIntrinsics::centred(277.0, 160, 120)?;
-/// let mut head_camera = SceneCamera::new(scene, camera, RenderSettings::default())?;
+/// let settings = RenderSettings { background: 128.0, ..RenderSettings::default() };
+/// let mut head_camera = SceneCamera::new(scene, camera, settings)?;
 /// // Panned right by atan(0.5 / 3), the square is at the centre of the image.
 /// let image = head_camera.render((0.5f64 / 3.0).atan().to_degrees(), 0.0, 0.0)?;
 /// assert_ne!(image.at(80, 60), 128);
