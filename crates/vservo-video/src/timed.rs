@@ -191,3 +191,63 @@ impl FrameSource for TimedSource {
         self.dimensions
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Y4mColour, Y4mReader, Y4mWriter};
+    use vservo::image::GrayImage;
+
+    fn video(frames: u8) -> Vec<u8> {
+        let mut bytes = Vec::new();
+        let mut w = Y4mWriter::new(&mut bytes, 8, 6, 25.0, Y4mColour::Mono).unwrap();
+        for k in 0..frames {
+            w.write_gray(&GrayImage::filled(8, 6, k)).unwrap();
+        }
+        w.finish().unwrap();
+        bytes
+    }
+
+    #[test]
+    fn frames_pass_in_order_and_the_end_is_kept() {
+        let bytes = video(4);
+        let mut s = TimedSource::spawn("memory", Duration::from_secs(5), move || {
+            Ok(Box::new(Y4mReader::new(std::io::Cursor::new(bytes))?) as BoxedSource)
+        })
+        .unwrap();
+        assert_eq!(s.dimensions(), Some((8, 6)));
+        assert_eq!(s.frame_rate(), Some(25.0));
+        for k in 0..4 {
+            let f = s.next_frame().unwrap().unwrap();
+            assert_eq!((f.index, f.image.at(0, 0)), (k, k as u8));
+        }
+        assert!(s.next_frame().unwrap().is_none());
+        assert!(s.next_frame().unwrap().is_none());
+    }
+
+    #[test]
+    fn the_newest_frame_is_taken_and_every_frame_is_counted() {
+        let bytes = video(6);
+        let mut s = TimedSource::spawn("memory", Duration::from_secs(5), move || {
+            Ok(Box::new(Y4mReader::new(std::io::Cursor::new(bytes))?) as BoxedSource)
+        })
+        .unwrap();
+        // Let a backlog build (the channel holds two frames).
+        std::thread::sleep(Duration::from_millis(100));
+        let (mut seen, mut last) = (0, None);
+        while let Some((f, skipped)) = s.next_latest().unwrap() {
+            seen += 1 + skipped;
+            last = Some(f.index);
+        }
+        assert_eq!((seen, last), (6, Some(5)));
+    }
+
+    #[test]
+    fn an_open_failure_is_returned() {
+        let e = TimedSource::spawn("nothing", Duration::from_secs(5), || {
+            Err(VideoError::NoFrames { pattern: "nothing".into() })
+        })
+        .unwrap_err();
+        assert!(matches!(e, VideoError::NoFrames { .. }), "{e}");
+    }
+}
