@@ -96,7 +96,8 @@ pub struct EmulateArgs {
     /// Acceleration limit of the emulated axes, degrees/s².
     #[arg(long, default_value_t = 500.0)]
     pub acceleration: f64,
-    /// Stop after this many seconds (default: run until Ctrl-C, or the end of the video).
+    /// Stop after this many seconds (default: run until Ctrl-C); with --video, --frames or
+    /// --seconds bound the run instead.
     #[arg(long = "for")]
     pub duration: Option<f64>,
     /// Be a camera too: render what the head sees of this scene file (the `vservo render`
