@@ -23,6 +23,11 @@ use crate::y4m::{Y4mColour, Y4mReader, Y4mWriter};
 const STDERR_KEEP: usize = 4096;
 /// How long a decoder may run on after its output ended.
 const DECODER_EXIT: Duration = Duration::from_secs(5);
+/// How long an encoder may take to finish after its input closed. Bounded by what it still
+/// holds, not by the video's length: writes block while it is busy, so at the close it has read
+/// all but a pipe buffer (64 KiB) and holds at most its look-ahead (x264: 40 frames by default),
+/// seconds of work even at 4K; a minute says it is stuck.
+const ENCODER_FINISH: Duration = Duration::from_secs(60);
 
 /// A running child with its standard error being collected.
 #[derive(Debug)]
@@ -64,29 +69,23 @@ impl Supervised {
         Ok(Self { program, child, stderr, collector, reaped: false })
     }
 
-    /// Waits for the child and its standard error; an error unless it exited with 0. With
-    /// a `limit`, a child still running after it is killed (a decoder that closed its
-    /// output has no reason to linger).
-    fn wait(&mut self, limit: Option<Duration>) -> crate::Result<()> {
+    /// Waits for the child and its standard error; an error unless it exited with 0. A child
+    /// still running after `limit` is killed (a decoder that closed its output, or an encoder
+    /// whose input closed, has no reason to linger).
+    fn wait(&mut self, limit: Duration) -> crate::Result<()> {
         let program = self.program.clone();
         let context = move |e| VideoError::io(format!("waiting for `{program}`"), e);
-        let status = match limit {
-            None => self.child.wait().map_err(context)?,
-            Some(limit) => {
-                let started = Instant::now();
-                loop {
-                    if let Some(status) = self.child.try_wait().map_err(&context)? {
-                        break status;
-                    }
-                    if started.elapsed() > limit {
-                        self.stop();
-                        let why =
-                            format!("still running {} s after its output ended; killed", limit.as_secs());
-                        return Err(self.failed(why));
-                    }
-                    std::thread::sleep(Duration::from_millis(5));
-                }
+        let started = Instant::now();
+        let status = loop {
+            if let Some(status) = self.child.try_wait().map_err(&context)? {
+                break status;
             }
+            if started.elapsed() > limit {
+                self.stop();
+                let why = format!("still running {} s after the stream ended; killed", limit.as_secs());
+                return Err(self.failed(why));
+            }
+            std::thread::sleep(Duration::from_millis(5));
         };
         self.reaped = true;
         self.join_collector();
@@ -177,7 +176,7 @@ impl FfmpegSource {
             Ok(reader) => Ok(Self { reader: Some(reader), process, finished: false }),
             Err(e) => {
                 // The decoder's own complaint says more than the empty stream it left.
-                process.wait(Some(DECODER_EXIT))?;
+                process.wait(DECODER_EXIT)?;
                 Err(e)
             }
         }
@@ -205,14 +204,14 @@ impl FrameSource for FfmpegSource {
             Ok(None) => {
                 self.finished = true;
                 self.reader = None;
-                self.process.wait(Some(DECODER_EXIT))?;
+                self.process.wait(DECODER_EXIT)?;
                 Ok(None)
             }
             Err(e) => {
                 self.finished = true;
                 self.reader = None;
                 // A decoder that died midway explains the truncated stream better.
-                self.process.wait(Some(DECODER_EXIT))?;
+                self.process.wait(DECODER_EXIT)?;
                 Err(e)
             }
         }
@@ -281,7 +280,7 @@ impl FfmpegWriter {
     fn pipe_error(&mut self, e: VideoError) -> VideoError {
         // A broken pipe means the encoder quit: its message is the useful one.
         self.writer = None;
-        match self.process.wait(Some(DECODER_EXIT)) {
+        match self.process.wait(DECODER_EXIT) {
             Err(failed) => failed,
             Ok(()) => e,
         }
@@ -315,13 +314,13 @@ impl FfmpegWriter {
         result.map_err(|e| self.pipe_error(e))
     }
 
-    /// Closes the pipe and waits for the encoder to finish the file.
+    /// Closes the pipe and waits for the encoder to finish the file, at most a minute (see
+    /// `ENCODER_FINISH`); an encoder still running then is killed and reported.
     pub fn finish(mut self) -> crate::Result<()> {
         if let Some(writer) = self.writer.take() {
             drop(writer.finish()?);
         }
-        // Unbounded: the encoder may need a while to finish a long video.
-        self.process.wait(None)
+        self.process.wait(ENCODER_FINISH)
     }
 }
 
