@@ -172,6 +172,11 @@ pub const BUILTINS: &[Builtin] = &[
         toml: include_str!("../../scenarios/rail-robot-adaptive.toml"),
     },
     Builtin {
+        name: "rail-occluded",
+        description: "rail-robot with a still textured bar in front of the rail hiding up to 30 % of the square",
+        toml: include_str!("../../scenarios/rail-occluded.toml"),
+    },
+    Builtin {
         name: "align",
         description: "Crétual & Chaumette 1998: aligning the image plane with a plane, open- and closed-loop fixation",
         toml: include_str!("../../scenarios/align.toml"),

@@ -12,6 +12,6 @@ pub mod tracker;
 
 pub use tracker::{
     rotation_curvature_correction, InitialRegion, KalmanParameters, LossCriteria, LossReason,
-    ObjectMotionFilter, RegionRefinement, SupportGrowth, SupportTransport, TrackState, TrackUpdate, Tracker,
-    TrackerConfig,
+    ObjectMotionFilter, OcclusionRejection, RegionRefinement, SupportGrowth, SupportTransport, TrackState,
+    TrackUpdate, Tracker, TrackerConfig,
 };

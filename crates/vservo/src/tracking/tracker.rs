@@ -152,6 +152,42 @@ impl Default for SupportGrowth {
     }
 }
 
+/// Leaving out of the fit the support's pixels that follow the background's motion rather than
+/// the object's: a still occluder passing in front of the object, or background at the
+/// support's rim. Its pixels would pull the robust fit towards their own motion (its scale
+/// adapts to the residuals, so once enough of them are in they are inliers).
+///
+/// After the estimate `d_obj` over the support, each support pixel `p` of the previous frame
+/// gets the evidence (as in [`SupportGrowth`])
+///
+/// ```text
+/// δ(p) = (Σ3x3 |I_{k-1} - I_k∘(p + d_bg)| - Σ3x3 |I_{k-1} - I_k∘(p + d_obj)|) / 9
+/// ```
+///
+/// with `d_bg` the image motion of the camera's measured rotation (zero for a still camera).
+/// Pixels with `δ < -threshold` fit the background's motion better than the object's by that
+/// margin: when they are at least `min_share` of the support, the motion is estimated again
+/// without them, and the object's motion, its loss criteria and its centre are those of the
+/// remaining support. They leave the fit for this frame only: the test is made again at every
+/// frame, so the pixels come back when the occluder has passed. Where the object moves as the
+/// background does, `δ` is noise around zero and nothing is left out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OcclusionRejection {
+    /// Margin (gray levels, 3×3 mean) by which a pixel must fit the background's motion better.
+    pub threshold: f32,
+    /// Smallest share of the support following the background before the motion is
+    /// estimated again without it (below it, the robust fit's own weights suffice).
+    pub min_share: f64,
+}
+
+impl Default for OcclusionRejection {
+    /// 3 gray levels (the sensor noise's 3×3 mean difference stays well under 1), 2 % of the
+    /// support.
+    fn default() -> Self {
+        Self { threshold: 3.0, min_share: 0.02 }
+    }
+}
+
 /// A region given by the caller instead of a detection.
 #[derive(Debug, Clone, PartialEq)]
 pub enum InitialRegion {
@@ -242,6 +278,9 @@ pub struct TrackerConfig {
     pub support_growth: Option<SupportGrowth>,
     /// The filter of the object's own image motion.
     pub filter: ObjectMotionFilter,
+    /// Leave the support's pixels that follow the background's motion out of the fit
+    /// (`None`: every support pixel is fitted, the robust weights alone reject outliers).
+    pub occlusion_rejection: Option<OcclusionRejection>,
     /// With the affine model, add to the velocity at `s` the part of the camera rotation's
     /// field the affine fit over the support cannot hold (see [`rotation_curvature_correction`]);
     /// `false`: the affine model's velocity at `s` as it is (the paper's).
@@ -269,7 +308,7 @@ impl Default for TrackerConfig {
     /// levels), the support shifted by the integrated displacement, and the
     /// coloured-noise filter with `ρ = 0.3, σR² = 1e-5, σQ1² = 1e-6, σQ2² = 1e-2`; the
     /// rotation curvature correction off (the paper's affine velocity; the built-in rail
-    /// turns it on).
+    /// turns it on); the pixels following the background left out of the fit.
     fn default() -> Self {
         let mut motion = MotionConfig::new(crate::motion::MotionModelKind::Affine);
         motion.levels = 4;
@@ -294,6 +333,7 @@ impl Default for TrackerConfig {
                 sigma_q2_2: 1e-2,
             }),
             rotation_curvature_correction: false,
+            occlusion_rejection: Some(OcclusionRejection::default()),
             loss: LossCriteria::default(),
             redetect_after_loss: true,
             nominal_frame_period: None,
@@ -489,6 +529,17 @@ struct Track {
     /// Reported centre minus integrated centre (pixels): the grown support's centre of
     /// gravity against the detected one.
     centre_offset: (f64, f64),
+    /// The support's pixels that followed the background at the last frame.
+    left_out: Option<LeftOut>,
+}
+
+/// Pixels of the support left out of the fit (see [`OcclusionRejection`]).
+#[derive(Debug, Clone)]
+struct LeftOut {
+    /// Their indices in the image of the frame they were found in.
+    pixels: Vec<usize>,
+    /// The background's displacement (whole pixels) from that frame to the next.
+    shift: (i64, i64),
 }
 
 /// The tracker: detection, robust motion over the support, integration and filtering.
@@ -845,6 +896,7 @@ impl Tracker {
             scales: std::collections::VecDeque::with_capacity(SCALE_HISTORY),
             evidence: Vec::new(),
             centre_offset: (0.0, 0.0),
+            left_out: None,
         });
         if let (Some(g), Some(t)) = (self.config.support_growth, &mut self.track) {
             // The detected pixels start inside, by as much as one frame's evidence can take away.
@@ -871,13 +923,31 @@ impl Tracker {
     ) -> Result<()> {
         let track = self.track.as_mut().expect("tracking has a track");
         update.support_area = track.support_area;
-        let estimate = if self.primed {
-            self.estimator.estimate_next(image, Some(&track.support_gray), track.warm.as_ref())
-        } else {
-            self.estimator.estimate(previous, image, Some(&track.support_gray), track.warm.as_ref())
+        // The pixels that followed the background at the previous frame, moved on with it:
+        // the first fit is made without them (see `OcclusionRejection`).
+        let rejection = self.config.occlusion_rejection;
+        let enough =
+            |r: &OcclusionRejection, n: usize| n > 0 && n as f64 >= r.min_share * track.support_area as f64;
+        let mut fit: Option<(SupportMask, GrayImage)> = match (rejection, track.left_out.take()) {
+            (Some(r), Some(l)) if enough(&r, l.pixels.len()) => {
+                Some(support_without(track, &l.pixels, l.shift))
+            }
+            _ => None,
         };
+        let gray = fit.as_ref().map_or(&track.support_gray, |f| &f.1);
+        let mut estimate = if self.primed {
+            self.estimator.estimate_next(image, Some(gray), track.warm.as_ref())
+        } else {
+            self.estimator.estimate(previous, image, Some(gray), track.warm.as_ref())
+        };
+        if fit.is_some() && matches!(estimate, Err(Error::Motion(_))) {
+            // Too little left without them: the whole support, and the loss criteria judge it.
+            fit = None;
+            estimate =
+                self.estimator.estimate(previous, image, Some(&track.support_gray), track.warm.as_ref());
+        }
         self.primed = true;
-        let estimate = match estimate {
+        let mut estimate = match estimate {
             Ok(e) => e,
             Err(Error::Motion(failure)) => {
                 let reason = match failure {
@@ -891,6 +961,39 @@ impl Tracker {
                 return Ok(());
             }
             Err(e) => return Err(e),
+        };
+        if let Some(r) = rejection {
+            let background = rotation_flow(&self.camera, camera_rotation, dt);
+            let left_out = background_pixels(track, previous, image, estimate.model(), &background, &r);
+            // Pixels newly found following the background (an occluder coming in): the
+            // motion is estimated again without them.
+            let current = fit.as_ref().map_or(&track.support, |f| &f.0);
+            let fresh = left_out.iter().filter(|&&i| current.as_slice()[i]).count();
+            if enough(&r, fresh) {
+                let (mut mask, mut gray) =
+                    fit.clone().unwrap_or_else(|| (track.support.clone(), track.support_gray.clone()));
+                for &i in &left_out {
+                    mask.as_mut_slice()[i] = false;
+                    gray.as_mut_slice()[i] = 0;
+                }
+                match self.estimator.estimate(previous, image, Some(&gray), track.warm.as_ref()) {
+                    Ok(e) => {
+                        estimate = e;
+                        fit = Some((mask, gray));
+                    }
+                    // Too little left without them: the estimate so far stands.
+                    Err(Error::Motion(_)) => {}
+                    Err(e) => return Err(e),
+                }
+            }
+            let c = self.camera.to_pixel(track.position.position());
+            let (bu, bv) = background(c.u, c.v);
+            track.left_out =
+                Some(LeftOut { pixels: left_out, shift: (bu.round() as i64, bv.round() as i64) });
+        }
+        let (fit_support, fit_gray) = match &fit {
+            Some((mask, gray)) => (mask, gray),
+            None => (&track.support, &track.support_gray),
         };
         let loss = self.config.loss;
         let typical = if track.scales.is_empty() {
@@ -907,13 +1010,11 @@ impl Tracker {
         // capped at twice the track's usual one: the occluder's pixels are then rejected, and the
         // track is lost only if too little of the support follows the motion at that scale.
         let scale = estimate.scale();
-        let mut estimate = estimate;
         let mut explained = 1.0;
         if scale > loss.max_scale_ratio * typical {
             let ceiling = (2.0 * typical).max(self.config.motion.scale_floor);
             self.estimator.set_scale_ceiling(ceiling)?;
-            let again =
-                self.estimator.estimate(previous, image, Some(&track.support_gray), track.warm.as_ref());
+            let again = self.estimator.estimate(previous, image, Some(fit_gray), track.warm.as_ref());
             self.estimator.set_scale_ceiling(f64::INFINITY)?;
             // Kept only if it goes on with the object's motion: a support left on a still
             // background (the object jumped away) is explained too, by no motion at all.
@@ -927,13 +1028,7 @@ impl Tracker {
                     let c = e.scale();
                     estimate = e;
                     if continues {
-                        explained_share(
-                            self.estimator.weights(),
-                            &track.support,
-                            track.support_bbox,
-                            c,
-                            ceiling,
-                        )
+                        explained_share(self.estimator.weights(), fit_support, track.support_bbox, c, ceiling)
                     } else {
                         0.0
                     }
@@ -948,7 +1043,7 @@ impl Tracker {
         let model = *estimate.model();
         track.warm = Some(model);
         let share = estimate.support_share();
-        let mean_weight = mean_over(self.estimator.weights(), &track.support, track.support_bbox);
+        let mean_weight = mean_over(self.estimator.weights(), fit_support, track.support_bbox);
         update.motion = Some(model);
         update.support_share = Some(share);
         update.mean_weight = Some(mean_weight);
@@ -960,7 +1055,7 @@ impl Tracker {
         if self.config.rotation_curvature_correction && self.config.motion.model == MotionModelKind::Affine {
             let d = rotation_curvature_correction(
                 &self.camera,
-                &track.support,
+                fit_support,
                 track.position.position(),
                 camera_rotation,
             );
@@ -1070,6 +1165,52 @@ fn rotation_flow(
         let m = l * rotation * dt;
         (m.x * px, m.y * py)
     }
+}
+
+/// The support's pixels (indices in the image) that follow the background's motion
+/// `background` better than the object's `model` by the rejection's margin (see
+/// [`OcclusionRejection`]).
+fn background_pixels(
+    track: &Track,
+    previous: &GrayImage,
+    image: &GrayImage,
+    model: &MotionModel,
+    background: &impl Fn(f64, f64) -> (f64, f64),
+    rejection: &OcclusionRejection,
+) -> Vec<usize> {
+    // The support is in the previous frame (image 1 of the estimate): compare it with the
+    // current frame displaced by either motion.
+    let mut out = Vec::new();
+    let Some(field) =
+        EvidenceField::new(&track.support, track.support_bbox, 0, previous, image, model, background, false)
+    else {
+        return out;
+    };
+    let w = track.support.width();
+    field.for_each(|u, v, e| {
+        if e < -rejection.threshold && track.support.at(u, v) {
+            out.push(v * w + u);
+        }
+    });
+    out
+}
+
+/// The support (mask and gray mask) without `pixels` (indices in the image), each moved by
+/// `shift` and widened by one pixel around (the shift is the background's, rounded).
+fn support_without(track: &Track, pixels: &[usize], shift: (i64, i64)) -> (SupportMask, GrayImage) {
+    let (mut mask, mut gray) = (track.support.clone(), track.support_gray.clone());
+    let (w, h) = (mask.width() as i64, mask.height() as i64);
+    for &i in pixels {
+        let (u, v) = ((i as i64 % w) + shift.0, (i as i64 / w) + shift.1);
+        for b in (v - 1).max(0)..=(v + 1).min(h - 1) {
+            for a in (u - 1).max(0)..=(u + 1).min(w - 1) {
+                let j = (b * w + a) as usize;
+                mask.as_mut_slice()[j] = false;
+                gray.as_mut_slice()[j] = 0;
+            }
+        }
+    }
+    (mask, gray)
 }
 
 /// The evidence `e_bg - e_obj` (per pixel, before the 3×3 sums) of the pixels of one frame
