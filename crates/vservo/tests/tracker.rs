@@ -399,3 +399,63 @@ fn the_simulated_world_is_a_frame_source_the_tracker_follows() {
     let m = median(errors);
     assert!(m < 0.5, "median error {m} px");
 }
+
+/// The weighted correction is what the estimator's own fit (brightness constancy, each pixel
+/// seen through its gradient and weighted by its robust weight) misses at `s`: fit the rotation's
+/// quadratic field that way numerically, over a texture whose contrast is uneven (strong on one
+/// side), and compare; the moments of the unweighted correction miss it there.
+#[test]
+fn weighted_rotation_curvature_correction_is_what_the_weighted_fit_misses() {
+    use nalgebra::{DMatrix, DVector, Vector2};
+    use vservo::camera::NormalizedPoint;
+    use vservo::image::{GrayImageF32, Image};
+    use vservo::render::Addressing;
+    use vservo::tracking::{rotation_curvature_correction, weighted_rotation_curvature_correction};
+    let camera = CameraIntrinsics::new(300.0, 300.0, 127.5, 127.5, 256, 256).unwrap();
+    let (u0, v0, u1, v1) = (130usize, 70usize, 190usize, 130usize);
+    let support = Image::from_fn(256, 256, |u, v| (u0..=u1).contains(&u) && (v0..=v1).contains(&v));
+    // A texture four times stronger on the left of the square than on its right.
+    let texture = Texture::noise(3, 256, 2.0, 40.0).unwrap();
+    let image: GrayImage = Image::from_fn(256, 256, |u, v| {
+        let t = f64::from(texture.sample_bilinear(0, u as f64, v as f64, Addressing::Repeat)) - 128.0;
+        let gain = if u < 160 { 1.0 } else { 0.25 };
+        (128.0 + gain * t).round().clamp(0.0, 255.0) as u8
+    });
+    // Robust weights: lower on a band, as an estimate leaves them.
+    let weights = GrayImageF32::from_fn(256, 256, |u, v| if (90..100).contains(&v) { 0.4 } else { 1.0 }
+        * if (u0..=u1).contains(&u) && (v0..=v1).contains(&v) { 1.0 } else { 0.0 });
+    let omega = Vector2::new(0.05, -0.08);
+    let quadratic =
+        |x: f64, y: f64| Vector2::new(x * y * omega.x - x * x * omega.y, y * y * omega.x - x * y * omega.y);
+    let s = NormalizedPoint::new(0.2, -0.1);
+    let sp = camera.to_pixel(s);
+    let at = |u: usize, v: usize| f64::from(image.at(u, v));
+    let (mut rows, mut targets) = (Vec::new(), Vec::new());
+    for v in v0..=v1 {
+        for u in u0..=u1 {
+            let w = f64::from(weights.at(u, v)).sqrt();
+            let gx = (8.0 * (at(u + 1, v) - at(u - 1, v)) - (at(u + 2, v) - at(u - 2, v))) / 12.0;
+            let gy = (8.0 * (at(u, v + 1) - at(u, v - 1)) - (at(u, v + 2) - at(u, v - 2))) / 12.0;
+            let (du, dv) = (u as f64 - sp.u, v as f64 - sp.v);
+            rows.extend([gx, gx * du, gx * dv, gy, gy * du, gy * dv].map(|r| w * r));
+            let p = camera.to_normalized(PixelPoint::new(u as f64, v as f64));
+            let q = quadratic(p.x, p.y);
+            targets.push(w * (gx * q.x + gy * q.y));
+        }
+    }
+    let a = DMatrix::from_row_slice(targets.len(), 6, &rows);
+    let fit = a.svd(true, true).solve(&DVector::from_vec(targets), 1e-14).unwrap();
+    let q = quadratic(s.x, s.y);
+    let missed = Vector2::new(q.x - fit[0], q.y - fit[3]);
+    let bbox = Some([u0, v0, u1, v1]);
+    let weighted =
+        weighted_rotation_curvature_correction(&camera, &image, &weights, &support, bbox, s, omega).unwrap();
+    assert!((weighted - missed).norm() < 1e-9 * missed.norm(), "missed {missed}, corrected {weighted}");
+    let moments = rotation_curvature_correction(&camera, &support, s, omega);
+    assert!((moments - missed).norm() > 0.05 * missed.norm(), "uneven texture: {moments} against {missed}");
+    // No texture: no fit, no correction.
+    let flat = GrayImage::from_fn(256, 256, |_, _| 128);
+    assert!(
+        weighted_rotation_curvature_correction(&camera, &flat, &weights, &support, bbox, s, omega).is_none()
+    );
+}

@@ -11,7 +11,7 @@ pub use source::{Frame, FrameSource, FramesInMemory, RenderedFrames};
 pub mod tracker;
 
 pub use tracker::{
-    rotation_curvature_correction, InitialRegion, KalmanParameters, LossCriteria, LossReason,
-    ObjectMotionFilter, OcclusionRejection, RegionRefinement, SupportGrowth, SupportTransport, TrackState,
-    TrackUpdate, Tracker, TrackerConfig,
+    rotation_curvature_correction, weighted_rotation_curvature_correction, InitialRegion, KalmanParameters,
+    LossCriteria, LossReason, ObjectMotionFilter, OcclusionRejection, RegionRefinement, SupportGrowth,
+    SupportTransport, TrackState, TrackUpdate, Tracker, TrackerConfig,
 };

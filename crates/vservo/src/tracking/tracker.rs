@@ -166,10 +166,12 @@ impl Default for SupportGrowth {
 ///
 /// with `d_bg` the image motion of the camera's measured rotation (zero for a still camera).
 /// Pixels with `δ < -threshold` fit the background's motion better than the object's by that
-/// margin: when they are at least `min_share` of the support, the motion is estimated again
-/// without them, and the object's motion, its loss criteria and its centre are those of the
-/// remaining support. They leave the fit for this frame only: the test is made again at every
-/// frame, so the pixels come back when the occluder has passed. Where the object moves as the
+/// margin leave the fit: at the next frame, where they were and moved on with the background
+/// (one pixel wider), they are left out of its first estimate; and when the pixels newly found
+/// are at least `min_share` of the support (an occluder coming in), the motion of this frame is
+/// estimated again without them. The object's motion, its loss criteria and its centre are
+/// those of the remaining support. The test is made again at every frame, so the pixels come
+/// back when the occluder has passed. Where the object moves as the
 /// background does, `δ` is noise around zero and nothing is left out.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OcclusionRejection {
@@ -923,15 +925,13 @@ impl Tracker {
     ) -> Result<()> {
         let track = self.track.as_mut().expect("tracking has a track");
         update.support_area = track.support_area;
-        // The pixels that followed the background at the previous frame, moved on with it:
-        // the first fit is made without them (see `OcclusionRejection`).
+        // The pixels that followed the background at the previous frame, where they were and
+        // moved on with it: the first fit is made without them (see `OcclusionRejection`).
         let rejection = self.config.occlusion_rejection;
         let enough =
             |r: &OcclusionRejection, n: usize| n > 0 && n as f64 >= r.min_share * track.support_area as f64;
         let mut fit: Option<(SupportMask, GrayImage)> = match (rejection, track.left_out.take()) {
-            (Some(r), Some(l)) if enough(&r, l.pixels.len()) => {
-                Some(support_without(track, &l.pixels, l.shift))
-            }
+            (Some(_), Some(l)) if !l.pixels.is_empty() => Some(support_without(track, &l.pixels, l.shift)),
             _ => None,
         };
         let gray = fit.as_ref().map_or(&track.support_gray, |f| &f.1);
@@ -1053,12 +1053,17 @@ impl Tracker {
         let [b1, b2] = n.b.map(|v| v / dt);
         let mut field = ImageMotionModel { a1, a2, a3, a4, a5, a6, b1, b2 };
         if self.config.rotation_curvature_correction && self.config.motion.model == MotionModelKind::Affine {
-            let d = rotation_curvature_correction(
+            let s = track.position.position();
+            let d = weighted_rotation_curvature_correction(
                 &self.camera,
+                previous,
+                self.estimator.weights(),
                 fit_support,
-                track.position.position(),
+                track.support_bbox,
+                s,
                 camera_rotation,
-            );
+            )
+            .unwrap_or_else(|| rotation_curvature_correction(&self.camera, fit_support, s, camera_rotation));
             field.a1 += d.x;
             field.a4 += d.y;
         }
@@ -1195,18 +1200,23 @@ fn background_pixels(
     out
 }
 
-/// The support (mask and gray mask) without `pixels` (indices in the image), each moved by
-/// `shift` and widened by one pixel around (the shift is the background's, rounded).
+/// The support (mask and gray mask) without `pixels` (indices in the image of the previous
+/// frame), where they were and moved by `shift` (the background's, rounded), widened by one
+/// pixel around: an occluder moves on with the background, background at the support's rim
+/// stays where it was relative to the support.
 fn support_without(track: &Track, pixels: &[usize], shift: (i64, i64)) -> (SupportMask, GrayImage) {
     let (mut mask, mut gray) = (track.support.clone(), track.support_gray.clone());
     let (w, h) = (mask.width() as i64, mask.height() as i64);
+    let shifts: &[(i64, i64)] = if shift == (0, 0) { &[(0, 0)] } else { &[(0, 0), shift] };
     for &i in pixels {
-        let (u, v) = ((i as i64 % w) + shift.0, (i as i64 / w) + shift.1);
-        for b in (v - 1).max(0)..=(v + 1).min(h - 1) {
-            for a in (u - 1).max(0)..=(u + 1).min(w - 1) {
-                let j = (b * w + a) as usize;
-                mask.as_mut_slice()[j] = false;
-                gray.as_mut_slice()[j] = 0;
+        for &(su, sv) in shifts {
+            let (u, v) = ((i as i64 % w) + su, (i as i64 / w) + sv);
+            for b in (v - 1).max(0)..=(v + 1).min(h - 1) {
+                for a in (u - 1).max(0)..=(u + 1).min(w - 1) {
+                    let j = (b * w + a) as usize;
+                    mask.as_mut_slice()[j] = false;
+                    gray.as_mut_slice()[j] = 0;
+                }
             }
         }
     }
@@ -1654,6 +1664,72 @@ pub fn rotation_curvature_correction(
     let (xx, xy, yy) = (dx * dx - sxx, dx * dy - sxy, dy * dy - syy);
     let (wx, wy) = (rotation.x, rotation.y);
     Vector2::new(xy * wx - xx * wy, yy * wx - xy * wy)
+}
+
+/// The velocity the affine fit misses at `s`, for a camera rotating at `ω`, as the motion
+/// estimator's own fit misses it: its weights and the image's gradients included (normalized,
+/// 1/s). `None` if the weighted fit is singular (no texture) or the weights are not of this
+/// image.
+///
+/// The estimator fits the affine model to the brightness constancy constraint, pixel `p`
+/// weighted by its robust weight `w(p)` and seen through its gradient `g(p) = ∇I(p)`. Fed the
+/// rotation's quadratic field `q(p) = (xy ωx - x² ωy, y² ωx - xy ωy)` (its affine part is fitted
+/// exactly), that fit is
+///
+/// ```text
+/// θ = argmin Σ_support w(p) (g(p)ᵀ (A(p) θ - q(p)))²,     Δ = q(s) - A(s) θ
+/// ```
+///
+/// with `A(p)` the affine basis. The moments of [`rotation_curvature_correction`] are this
+/// fit's for a texture whose gradient energy is spread evenly over the support; a real texture
+/// weighs its own pixels, and the difference is a bias of the position proportional to the
+/// angle turned, the same at every seed of the noise.
+#[allow(clippy::too_many_arguments)]
+pub fn weighted_rotation_curvature_correction(
+    camera: &CameraIntrinsics,
+    image: &GrayImage,
+    weights: &crate::image::GrayImageF32,
+    support: &SupportMask,
+    bbox: Option<[usize; 4]>,
+    s: NormalizedPoint,
+    rotation: Vector2<f64>,
+) -> Option<Vector2<f64>> {
+    use nalgebra::{Matrix6, Vector6};
+    let (w, h) = image.dimensions();
+    if weights.dimensions() != (w, h) || support.dimensions() != (w, h) || w < 5 || h < 5 {
+        return None;
+    }
+    let [u0, v0, u1, v1] = bbox?;
+    let (px, py, cu, cv) = (camera.px(), camera.py(), camera.u0(), camera.v0());
+    let sp = camera.to_pixel(s);
+    let at = |u: usize, v: usize| f64::from(image.at(u, v));
+    let quadratic =
+        |x: f64, y: f64| (x * y * rotation.x - x * x * rotation.y, y * y * rotation.x - x * y * rotation.y);
+    let (mut normal, mut rhs) = (Matrix6::<f64>::zeros(), Vector6::<f64>::zeros());
+    // The estimator's gradient: the 5-tap central difference, away from the image's rim.
+    for v in v0.max(2)..=v1.min(h - 3) {
+        for u in u0.max(2)..=u1.min(w - 3) {
+            let wt = f64::from(weights.at(u, v));
+            if !support.at(u, v) || wt <= 0.0 {
+                continue;
+            }
+            let gx = (8.0 * (at(u + 1, v) - at(u - 1, v)) - (at(u + 2, v) - at(u - 2, v))) / 12.0;
+            let gy = (8.0 * (at(u, v + 1) - at(u, v - 1)) - (at(u, v + 2) - at(u, v - 2))) / 12.0;
+            // Offsets from s in pixels keep the system well scaled; the field in normalized units.
+            let (du, dv) = (u as f64 - sp.u, v as f64 - sp.v);
+            let row = Vector6::new(gx, gx * du, gx * dv, gy, gy * du, gy * dv);
+            let (qx, qy) = quadratic((u as f64 - cu) / px, (v as f64 - cv) / py);
+            normal += wt * row * row.transpose();
+            rhs += wt * (gx * qx + gy * qy) * row;
+        }
+    }
+    let theta = normal.cholesky()?.solve(&rhs);
+    if !theta.iter().all(|t| t.is_finite()) {
+        return None;
+    }
+    // The affine fit at s is its constant terms (the offsets are from s).
+    let (qx, qy) = quadratic(s.x, s.y);
+    Some(Vector2::new(qx - theta[0], qy - theta[3]))
 }
 
 fn centre_of_gravity(mask: &SupportMask) -> Option<PixelPoint> {
