@@ -1,6 +1,8 @@
-//! Issue 13: paper 001 as its robot lived it. Whole runs of the built-in rail scenarios (one
-//! seed each; the README gives the 20-seed medians) and of `align`, asserting the figures the
-//! issue asks for.
+//! Issue 13: paper 001 as its robot lived it. Runs of the built-in rail scenarios over several
+//! seeds, asserting the issue's claims on the medians and the worst seed (`--runs`), and of
+//! `align`. The normal suite runs 2 seeds of each; the full claims, over 20 seeds, are the
+//! ignored release test `rail_claims_hold_over_twenty_seeds` (README:
+//! `cargo test --release -p vservo-cli --test robot_scenarios -- --ignored`).
 
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
@@ -9,51 +11,100 @@ use nalgebra::Vector2;
 use vservo::simulation::rail::RailSimulation;
 use vservo_cli::scenario::rail::RailConfig;
 
-fn run(name: &str) -> serde_json::Value {
-    let out = std::env::temp_dir().join(format!("vservo-robot-{name}-{}", std::process::id()));
+fn run_with(name: &str, extra: &[&str]) -> serde_json::Value {
+    let tag = extra.join("").replace('-', "");
+    let out = std::env::temp_dir().join(format!("vservo-robot-{name}-{tag}-{}", std::process::id()));
     let status = Command::new(env!("CARGO_BIN_EXE_vservo"))
         .args(["run", name, "--quiet", "--out"])
         .arg(&out)
+        .args(extra)
         .stdout(Stdio::null())
         .status()
         .expect("vservo runs");
-    assert!(status.success(), "vservo run {name} failed");
+    assert!(status.success(), "vservo run {name} {extra:?} failed");
     let dir: PathBuf = out.join(name);
     let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
     std::fs::remove_dir_all(&out).unwrap();
     serde_json::from_str(&text).expect("summary is JSON")
 }
 
+fn run(name: &str) -> serde_json::Value {
+    run_with(name, &[])
+}
+
 fn metric(summary: &serde_json::Value, key: &str) -> f64 {
     summary["metrics"][key].as_f64().unwrap_or_else(|| panic!("{key} in {summary}"))
 }
 
-#[test]
-fn rail_estimate_stays_within_half_a_pixel() {
-    let s = run("rail");
-    let err = metric(&s, "max_estimation_error_px");
-    assert!(err <= 0.5, "max |estimated - true centre| {err} px");
-    assert_eq!(s["metrics"]["lost"], false);
+/// The median over the runs of the table row `label` (the lost runs: their count).
+fn median(summary: &serde_json::Value, label: &str) -> f64 {
+    summary["table"]
+        .as_array()
+        .and_then(|rows| rows.iter().find(|r| r["label"] == label))
+        .and_then(|r| r["ours"].as_f64())
+        .unwrap_or_else(|| panic!("row {label:?} in {}", summary["table"]))
+}
+
+/// The worst run's value of the table row `label`.
+fn worst(summary: &serde_json::Value, label: &str) -> f64 {
+    summary["table_largest"][label].as_f64().unwrap_or_else(|| panic!("row {label:?} in {summary}"))
+}
+
+const MAX_ERROR: &str = "max |estimated - true centre|";
+const LOST: &str = "lost runs";
+const OVERRUN_SLOW: &str = "overrun at 8 cm/s starts/stops";
+const OVERRUN_FAST: &str = "overrun at 30 cm/s starts/stops";
+const STEADY: &str = "steady RMS |true centre - image centre|";
+
+/// The issue's claims over `runs` seeds (seeds 1 to `runs`), whole runs:
+/// - `rail`, `rail-robot`, `rail-robot-adaptive`: |estimated - true centre| ≤ 0.5 px over the
+///   whole run at every seed, no lost run;
+/// - `rail-robot`: overruns of the paper's order (~10 px at 8 cm/s, ~25 px at 30 cm/s);
+/// - `rail-robot-adaptive`: median overruns at least 30 % lower than `rail-robot`'s at both
+///   speeds, the median steady RMS no more than 5 % higher;
+/// - `rail-occluded`: the bar hides up to 30 % of the square for about 50 iterations at each of
+///   its two passes, no lost run,
+///   |estimated - true centre| ≤ 1 px at every seed.
+fn rail_claims_hold(runs: usize) {
+    let runs = runs.to_string();
+    let args = ["--runs", runs.as_str()];
+    let summaries: Vec<(&str, serde_json::Value)> =
+        ["rail", "rail-robot", "rail-robot-adaptive", "rail-occluded"]
+            .map(|n| (n, run_with(n, &args)))
+            .into();
+    for (name, s) in &summaries {
+        assert_eq!(s["runs"].as_u64(), Some(runs.parse().unwrap()), "{name}");
+        assert_eq!(median(s, LOST), 0.0, "{name}: lost runs");
+        let bound = if *name == "rail-occluded" { 1.0 } else { 0.5 };
+        let err = worst(s, MAX_ERROR);
+        assert!(err <= bound, "{name}: max |estimated - true centre| {err} px at the worst seed");
+    }
+    let (paper, adaptive, occluded) = (&summaries[1].1, &summaries[2].1, &summaries[3].1);
+    // The paper: ~10 px at 8 cm/s, ~25 px at 30 cm/s.
+    let (slow, fast) = (median(paper, OVERRUN_SLOW), median(paper, OVERRUN_FAST));
+    assert!((4.0..20.0).contains(&slow), "overrun at 8 cm/s {slow} px");
+    assert!((12.5..50.0).contains(&fast), "overrun at 30 cm/s {fast} px");
+    let (a_slow, a_fast) = (median(adaptive, OVERRUN_SLOW), median(adaptive, OVERRUN_FAST));
+    assert!(a_slow <= 0.7 * slow && a_fast <= 0.7 * fast, "{a_slow} / {a_fast} against {slow} / {fast}");
+    let (steady, a_steady) = (median(paper, STEADY), median(adaptive, STEADY));
+    assert!(a_steady <= 1.05 * steady, "steady RMS {a_steady} against {steady}");
+    let hidden = median(occluded, "largest share of the square hidden");
+    let long = median(occluded, "iterations with over 10 % of the square hidden");
+    assert!((29.0..=31.0).contains(&hidden), "the bar hides {hidden} % of the square");
+    // Two passes behind the bar, each of about 50 iterations.
+    assert!((80.0..=130.0).contains(&long), "for {long} iterations");
 }
 
 #[test]
-fn rail_robot_overruns_are_of_the_papers_order_and_the_adaptive_filter_cuts_them() {
-    let paper = run("rail-robot");
-    let adaptive = run("rail-robot-adaptive");
-    for s in [&paper, &adaptive] {
-        let err = metric(s, "max_estimation_error_px");
-        assert!(err <= 0.5, "max |estimated - true centre| {err} px");
-        assert_eq!(s["metrics"]["lost"], false);
-    }
-    // The paper: ~10 px at 8 cm/s, ~25 px at 30 cm/s.
-    let (slow, fast) = (metric(&paper, "overrun_slow_px"), metric(&paper, "overrun_fast_px"));
-    assert!((4.0..20.0).contains(&slow), "overrun at 8 cm/s {slow} px");
-    assert!((12.5..50.0).contains(&fast), "overrun at 30 cm/s {fast} px");
-    // At least 30 % lower at both speeds, the steady error no more than 5 % higher.
-    let (a_slow, a_fast) = (metric(&adaptive, "overrun_slow_px"), metric(&adaptive, "overrun_fast_px"));
-    assert!(a_slow <= 0.7 * slow && a_fast <= 0.7 * fast, "{a_slow} / {a_fast} against {slow} / {fast}");
-    let (steady, a_steady) = (metric(&paper, "steady_rms_px"), metric(&adaptive, "steady_rms_px"));
-    assert!(a_steady <= 1.05 * steady, "steady RMS {a_steady} against {steady}");
+fn rail_claims_hold_over_two_seeds() {
+    rail_claims_hold(2);
+}
+
+/// The README's figures: `cargo test --release -p vservo-cli --test robot_scenarios -- --ignored`.
+#[test]
+#[ignore = "20 seeds of four 1300-iteration scenarios: a release-mode measurement"]
+fn rail_claims_hold_over_twenty_seeds() {
+    rail_claims_hold(20);
 }
 
 #[test]

@@ -713,7 +713,7 @@ pub fn acceleration_metrics(config: &RailConfig, run: &RailRun) -> AccelerationM
 }
 
 /// The columns of `rail.csv`.
-const HEADER: [&str; 18] = [
+const HEADER: [&str; 19] = [
     "iteration",
     "time_s",
     "rail_speed_m_s",
@@ -731,6 +731,7 @@ const HEADER: [&str; 18] = [
     "object_motion_x_px_s",
     "object_motion_y_px_s",
     "support_share",
+    "occluded_share",
     "iteration_ms",
 ];
 
@@ -754,6 +755,7 @@ fn row(r: &RailRecord) -> Vec<f64> {
         r.object_motion_x_px_s,
         r.object_motion_y_px_s,
         r.support_share,
+        r.occluded_share,
         r.iteration_ms,
     ]
 }
