@@ -7,7 +7,9 @@
 //!             gravity close); optionally made whole by motion evidence (RegionRefinement);
 //!             s_0 = centre of gravity of M (moved by half the displacement estimated over
 //!             M: the changed region is the union of both footprints), support = M eroded.
-//! tracking:   θ_k = robust motion of I_{k-1} → I_k over the support (multiresolution IRLS)
+//! tracking:   θ_k = robust motion of I_{k-1} → I_k over the support (multiresolution IRLS),
+//!             the support's pixels that follow the background's motion left out of it
+//!             (OcclusionRejection: a still occluder, background at the rim)
 //!             ṡ_k = velocity of θ_k / δt at s_{k-1},   s_k = s_{k-1} + ṡ_k δt
 //!             ∂s/∂t = ṡ_k - L(s) ŵ,                    ŵ the camera's measured rotation
 //!             ∂ŝ/∂t = Kalman filter (constant acceleration, coloured noise) of ∂s/∂t
