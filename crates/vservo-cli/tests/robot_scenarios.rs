@@ -32,10 +32,6 @@ fn run(name: &str) -> serde_json::Value {
     run_with(name, &[])
 }
 
-fn metric(summary: &serde_json::Value, key: &str) -> f64 {
-    summary["metrics"][key].as_f64().unwrap_or_else(|| panic!("{key} in {summary}"))
-}
-
 /// The median over the runs of the table row `label` (the lost runs: their count).
 fn median(summary: &serde_json::Value, label: &str) -> f64 {
     summary["table"]
