@@ -13,6 +13,10 @@ pub enum CliError {
     /// Something failed while running. Exit code 1.
     #[error("{0}")]
     Run(String),
+    /// Standard output was closed by its reader (`vservo list | head -1`): the command stops
+    /// what it prints, quietly, with exit code 0, its clean-up (a head stopped) done.
+    #[error("standard output closed")]
+    StdoutClosed,
     /// An I/O error on a named file.
     #[error("{path}: {source}")]
     Io {
@@ -29,12 +33,24 @@ impl CliError {
         match self {
             CliError::Input(_) => 2,
             CliError::Run(_) | CliError::Io { .. } => 1,
+            CliError::StdoutClosed => 0,
         }
     }
 
     /// An input error about `file`.
     pub fn input(file: impl AsRef<Path>, message: impl std::fmt::Display) -> Self {
         CliError::Input(format!("{}: {message}", file.as_ref().display()))
+    }
+
+    /// Writes `text` to standard output and flushes it: a closed pipe is
+    /// [`CliError::StdoutClosed`], not a panic as with `println!`. Used by [`outln!`](crate::outln).
+    pub fn write_stdout(text: std::fmt::Arguments<'_>) -> CliResult<()> {
+        use std::io::Write;
+        let mut out = std::io::stdout().lock();
+        out.write_fmt(text).and_then(|()| out.flush()).map_err(|e| match e.kind() {
+            std::io::ErrorKind::BrokenPipe => CliError::StdoutClosed,
+            _ => CliError::io("standard output", e),
+        })
     }
 
     /// An I/O error on `path`.

@@ -56,13 +56,13 @@ fn dispatch(cli: Cli) -> CliResult<()> {
         Command::Run(args) => cmd::run::run(&args),
         Command::List => {
             for b in scenario::BUILTINS {
-                println!("{:<22} {}", b.name, b.description);
+                vservo_cli::outln!("{:<22} {}", b.name, b.description)?;
             }
             Ok(())
         }
         Command::Show { name } => match scenario::builtin(&name) {
             Some(b) => {
-                print!("{}", b.toml);
+                vservo_cli::out!("{}", b.toml)?;
                 Ok(())
             }
             None => Err(CliError::Input(format!("no built-in scenario `{name}` (see `vservo list`)"))),
@@ -76,8 +76,10 @@ fn dispatch(cli: Cli) -> CliResult<()> {
         Command::Eptz(args) => cmd::eptz::run(&args),
         Command::Follow(args) => cmd::follow::run(&args),
         Command::Completions { shell } => {
-            clap_complete::generate(shell, &mut Cli::command(), "vservo", &mut std::io::stdout());
-            Ok(())
+            // Generated into memory: clap_complete panics on a closed pipe.
+            let mut script = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "vservo", &mut script);
+            vservo_cli::out!("{}", String::from_utf8_lossy(&script))
         }
     }
 }
@@ -85,6 +87,9 @@ fn dispatch(cli: Cli) -> CliResult<()> {
 fn main() {
     let cli = Cli::parse();
     if let Err(e) = dispatch(cli) {
+        if matches!(e, CliError::StdoutClosed) {
+            return;
+        }
         eprintln!("vservo: {e}");
         std::process::exit(e.exit_code());
     }

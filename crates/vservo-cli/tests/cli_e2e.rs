@@ -143,6 +143,24 @@ fn completions_are_printed() {
 
 /// Runs a scenario file and expects a refusal: exit code 2, a message naming the file and
 /// containing every `needle`, and the earlier output directory untouched.
+#[test]
+fn a_closed_standard_output_ends_the_command_quietly() {
+    // The reading end is gone before the command writes: every write meets a broken pipe,
+    // where `println!` would panic with exit code 101.
+    for args in [&["show", "rail"][..], &["list"], &["completions", "bash"]] {
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let out = Command::new(env!("CARGO_BIN_EXE_vservo"))
+            .args(args)
+            .stdout(writer)
+            .stderr(std::process::Stdio::piped())
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {}", stderr(&out));
+        assert!(out.stderr.is_empty(), "{args:?}: {}", stderr(&out));
+    }
+}
+
 fn assert_refused(file_name: &str, text: &str, needles: &[&str]) {
     let dir = temp_dir(&file_name.replace('.', "-"));
     let file = dir.join(file_name);

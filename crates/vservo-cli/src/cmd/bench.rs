@@ -67,7 +67,7 @@ pub fn run(args: &BenchArgs) -> CliResult<()> {
     }
     if args.list {
         for case in &cases {
-            println!("{}", case.name);
+            crate::outln!("{}", case.name)?;
         }
         return Ok(());
     }
@@ -75,19 +75,22 @@ pub fn run(args: &BenchArgs) -> CliResult<()> {
     for case in &mut cases {
         let r = measure(case, args.seconds);
         if !args.json {
-            println!(
+            crate::outln!(
                 "{:<36} median {:>10.4} ms   min {:>10.4} ms   ({} samples)",
-                r.name, r.median_ms, r.min_ms, r.samples
-            );
+                r.name,
+                r.median_ms,
+                r.min_ms,
+                r.samples
+            )?;
         }
         results.push(r);
     }
     if args.json {
-        println!(
+        crate::outln!(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({ "benchmarks": results }))
                 .map_err(|e| CliError::Run(e.to_string()))?
-        );
+        )?;
     }
     Ok(())
 }

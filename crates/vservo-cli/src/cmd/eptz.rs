@@ -306,8 +306,8 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
         "eptz: {frames} frames ({tracked} tracked, {lost_episodes} lost) at {:.1} frames/s",
         summary.fps
     );
-    println!("{}", csv_path.display());
-    println!("{}", summary_path.display());
+    crate::outln!("{}", csv_path.display())?;
+    crate::outln!("{}", summary_path.display())?;
     Ok(())
 }
 

@@ -165,32 +165,35 @@ pub fn run(args: &MotionArgs) -> CliResult<()> {
             "conditioning": r.conditioning(),
             "time_ms": { "median": median, "min": times[0] },
         });
-        println!("{}", serde_json::to_string_pretty(&out).map_err(|e| CliError::Run(e.to_string()))?);
+        crate::outln!("{}", serde_json::to_string_pretty(&out).map_err(|e| CliError::Run(e.to_string()))?)?;
     } else {
         let o = m.origin();
-        println!("model          {} about ({:.2}, {:.2})", m.kind().name(), o[0], o[1]);
-        println!("translation    c1 = {:+.5}  c2 = {:+.5} px", p[0], p[1]);
+        crate::outln!("model          {} about ({:.2}, {:.2})", m.kind().name(), o[0], o[1])?;
+        crate::outln!("translation    c1 = {:+.5}  c2 = {:+.5} px", p[0], p[1])?;
         if m.kind() != MotionModelKind::Constant {
-            println!(
+            crate::outln!(
                 "affine         a1 = {:+.6}  a2 = {:+.6}  a3 = {:+.6}  a4 = {:+.6}",
-                p[2], p[3], p[4], p[5]
-            );
+                p[2],
+                p[3],
+                p[4],
+                p[5]
+            )?;
         }
         if m.kind() == MotionModelKind::Quadratic {
-            println!("quadratic      q1 = {:+.4e}  q2 = {:+.4e}", p[6], p[7]);
+            crate::outln!("quadratic      q1 = {:+.4e}  q2 = {:+.4e}", p[6], p[7])?;
         }
         if args.illumination {
-            println!("illumination   ζ = {:+.3} gray levels", r.illumination());
+            crate::outln!("illumination   ζ = {:+.3} gray levels", r.illumination())?;
         }
-        println!(
+        crate::outln!(
             "support share  {:.3}   conditioning {:.3}   converged {}   ({} passes, {} levels)",
             r.support_share(),
             r.conditioning(),
             r.converged(),
             r.passes(),
             r.levels()
-        );
-        println!("time           median {median:.3} ms, min {:.3} ms ({} runs)", times[0], times.len());
+        )?;
+        crate::outln!("time           median {median:.3} ms, min {:.3} ms ({} runs)", times[0], times.len())?;
     }
     Ok(())
 }

@@ -1,7 +1,6 @@
 //! `vservo ptz`: drive a pan-tilt camera (VISCA over IP, VISCA or Pelco-D over serial or TCP),
 //! and `vservo ptz emulate`: a camera emulator on loopback.
 
-use std::io::Write;
 use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -214,7 +213,7 @@ impl Drop for StopOnDrop {
 
 fn print_status(cam: &mut dyn PanTiltDevice) -> CliResult<()> {
     let (pan, tilt) = cam.position().map_err(|e| CliError::Run(e.to_string()))?;
-    println!("pan {pan:.3}° tilt {tilt:.3}° (table {})", cam.table().name);
+    crate::outln!("pan {pan:.3}° tilt {tilt:.3}° (table {})", cam.table().name)?;
     Ok(())
 }
 
@@ -238,7 +237,7 @@ fn camera(args: &CameraArgs) -> CliResult<()> {
         Action::Status => print_status(cam.as_mut()),
         Action::Stop => {
             cam.stop().map_err(run_err)?;
-            println!("stopped");
+            crate::outln!("stopped")?;
             Ok(())
         }
         Action::Home { wait } => {
@@ -254,7 +253,8 @@ fn camera(args: &CameraArgs) -> CliResult<()> {
             watch_ctrl_c();
             let table = cam.table().clone();
             let (pan, tilt) = (table.pan.quantize(*pan_rate), table.tilt.quantize(*tilt_rate));
-            println!(
+            // A notice: a closed standard output must not keep the camera from driving.
+            let _ = crate::outln!(
                 "driving pan {:.3}°/s (step {:#04x}), tilt {:.3}°/s (step {:#04x}) for {:.2} s",
                 pan.degrees_per_second,
                 pan.step,
@@ -359,8 +359,8 @@ fn emulate(args: &EmulateArgs) -> CliResult<()> {
         if to_stderr {
             eprintln!("{line}");
         } else {
-            println!("{line}");
-            let _ = std::io::stdout().flush();
+            // The emulator serves on whether or not anyone reads what it says.
+            let _ = crate::outln!("{line}");
         }
     };
     say(format!("listening on {} ({:?}, table {table_name})", emulator.local_addr(), protocol));

@@ -99,7 +99,7 @@ pub fn run(args: &RenderArgs) -> CliResult<()> {
     let info = renderer.render(&loaded.scene, &w_m_c, args.time)?;
     write_gray(&args.out, renderer.image())?;
     let (w, h) = renderer.image().dimensions();
-    println!("{}: {w}x{h}, {} of {} pixels on patches", args.out.display(), info.covered_pixels, w * h);
+    crate::outln!("{}: {w}x{h}, {} of {} pixels on patches", args.out.display(), info.covered_pixels, w * h)?;
     if let (Some(path), Some(depth)) = (&args.depth, renderer.depth()) {
         let mm: Vec<u16> =
             depth
@@ -114,7 +114,7 @@ pub fn run(args: &RenderArgs) -> CliResult<()> {
                 })
                 .collect();
         write_u16(path, w, h, mm)?;
-        println!("{}: depth in millimetres (16-bit), 0 = no patch", path.display());
+        crate::outln!("{}: depth in millimetres (16-bit), 0 = no patch", path.display())?;
     }
     if let (Some(path), Some(labels)) = (&args.labels, renderer.labels()) {
         let img = vservo::image::GrayImage::from_vec(
@@ -123,7 +123,7 @@ pub fn run(args: &RenderArgs) -> CliResult<()> {
             labels.as_slice().iter().map(|&l| l.min(255) as u8).collect(),
         )?;
         write_gray(path, &img)?;
-        println!("{}: labels (patch index + 1), 0 = no patch", path.display());
+        crate::outln!("{}: labels (patch index + 1), 0 = no patch", path.display())?;
     }
     Ok(())
 }

@@ -84,7 +84,7 @@ pub fn run(args: &SynthVideoArgs) -> CliResult<()> {
         truth.len(),
         started.elapsed().as_secs_f64()
     );
-    println!("{}", video_path.display());
-    println!("{}", truth_path.display());
+    crate::outln!("{}", video_path.display())?;
+    crate::outln!("{}", truth_path.display())?;
     Ok(())
 }
