@@ -150,6 +150,31 @@ impl PtzHead {
         Ok(self.q)
     }
 
+    /// Turns the camera to the joints `q` (radians, the kinematics' convention) with an
+    /// absolute position command, waits at most `wait` until it is there, and reads the
+    /// position back: how a run puts the head at its initial joints.
+    pub fn goto_joints(&mut self, q: Vector2<f64>, wait: Duration) -> Result<Vector2<f64>> {
+        *lock(&self.shared.last_command) = Instant::now();
+        {
+            let mut device = lock(&self.shared.device);
+            // q1 = −pan.
+            device.goto(-q[0].to_degrees(), q[1].to_degrees(), wait)?;
+            self.shared.moving.store(false, Ordering::SeqCst);
+        }
+        let q = self.refresh()?;
+        self.q_at_last_rotation = q;
+        Ok(q)
+    }
+
+    /// A failure of the robot interface: stop attempted, the error names the device.
+    fn failed(&mut self, e: PtzError) -> vservo::Error {
+        let stop = match self.stop() {
+            Ok(()) => "stop sent".to_string(),
+            Err(s) => format!("stop attempted, failed: {s}"),
+        };
+        vservo::Error::Device { device: self.name.clone(), detail: format!("{e}; {stop}") }
+    }
+
     /// The joint motion `Δq` measured (from position replies) since the last call, radians.
     pub fn measured_rotation(&mut self) -> Vector2<f64> {
         let dq = self.q - self.q_at_last_rotation;
@@ -248,16 +273,12 @@ impl Robot<2> for PtzHead {
                 });
             }
         }
-        match self.try_step(joint_rates) {
-            Ok(r) => Ok(r),
-            Err(e) => {
-                let stop = match self.stop() {
-                    Ok(()) => "stop sent".to_string(),
-                    Err(s) => format!("stop attempted, failed: {s}"),
-                };
-                Err(vservo::Error::Device { device: self.name.clone(), detail: format!("{e}; {stop}") })
-            }
-        }
+        self.try_step(joint_rates).map_err(|e| self.failed(e))
+    }
+    /// Asks the camera where it is (a position inquiry): the joints of the moment, as a loop
+    /// in real time needs them. A failure is an error after a stop was attempted.
+    fn sense(&mut self) -> vservo::Result<SVector<f64, 2>> {
+        self.refresh().map_err(|e| self.failed(e))
     }
 }
 

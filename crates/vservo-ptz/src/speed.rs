@@ -177,6 +177,8 @@ pub const BUILTIN_TABLES: &[(&str, &str)] = &[
     ("sony-evi-d100", include_str!("../speed-tables/sony-evi-d100.toml")),
     ("telycam-tlc-700-s", include_str!("../speed-tables/telycam-tlc-700-s.toml")),
     ("pelco-d-linear-60", include_str!("../speed-tables/pelco-d-linear-60.toml")),
+    ("emulated-triangle-visca", include_str!("../speed-tables/emulated-triangle-visca.toml")),
+    ("emulated-triangle-pelco-d", include_str!("../speed-tables/emulated-triangle-pelco-d.toml")),
 ];
 
 impl SpeedTable {

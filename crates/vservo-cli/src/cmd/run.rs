@@ -30,6 +30,11 @@ pub struct RunArgs {
     /// Image measurement noise (normalized units, std. dev.), for scenarios that have it.
     #[arg(long)]
     pub image_noise: Option<f64>,
+    /// Run the triangle on this pan-tilt camera (a URL, e.g.
+    /// `visca-udp://127.0.0.1:52381?table=emulated-triangle-visca`) in real time, one sample
+    /// every the file's `sample_period` seconds; overrides the file's `head`.
+    #[arg(long, value_name = "URL")]
+    pub head: Option<String>,
     /// Shortened runs (fewer samples), for smoke tests.
     #[arg(long)]
     pub quick: bool,
@@ -85,6 +90,12 @@ pub fn run(args: &RunArgs) -> CliResult<()> {
     let mut jobs = Vec::new();
     for (name, text, source) in &selected {
         let runner = scenario::kind_of(text, source)?;
+        if args.head.is_some() && runner.kind() != "triangle" {
+            return Err(CliError::Input(format!(
+                "--head: only the triangle scenario runs on a head, not `{name}` (kind `{}`)",
+                runner.kind()
+            )));
+        }
         jobs.push((name, text, source, runner));
     }
     let staged = StagedDir::new(&args.out)?;
@@ -101,6 +112,7 @@ pub fn run(args: &RunArgs) -> CliResult<()> {
             image_noise: args.image_noise,
             quick: args.quick,
             progress: !args.quiet,
+            head: args.head.clone(),
         };
         let outcome = runner.run(name, text, source, &options)?;
         let summary_path = dir.join("summary.json");

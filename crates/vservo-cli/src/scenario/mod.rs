@@ -11,6 +11,7 @@ pub mod rail;
 pub mod schema;
 pub mod servo_points;
 pub mod triangle;
+pub mod triangle_head;
 
 use std::path::{Path, PathBuf};
 
@@ -34,6 +35,8 @@ pub struct RunOptions {
     pub quick: bool,
     /// Show progress bars on stderr.
     pub progress: bool,
+    /// A pan-tilt camera's URL that overrides a scenario's `head` (the triangle's).
+    pub head: Option<String>,
 }
 
 impl RunOptions {

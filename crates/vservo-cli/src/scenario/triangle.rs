@@ -15,7 +15,9 @@ use vservo::simulation::{ActiveDepth, Condition, RunRecord, TriangleConfig, COND
 use crate::bench::BenchCase;
 use crate::error::{CliError, CliResult};
 use crate::plot::{Chart, Series};
-use crate::scenario::{batch, check_range, parse_located, Figure, Metric, Outcome, RunOptions, Runner};
+use crate::scenario::{
+    batch, check_range, parse_located, triangle_head, Figure, Metric, Outcome, RunOptions, Runner,
+};
 
 /// The runner of `kind = "triangle"`.
 pub struct TriangleRunner;
@@ -64,6 +66,13 @@ struct TriangleFile {
     image_noise: f64,
     estimator: EstimatorFile,
     active_depth: ActiveDepthFile,
+    // Read, with their checks, by `triangle_head::setup`.
+    #[allow(dead_code)]
+    #[serde(default)]
+    head: Option<String>,
+    #[allow(dead_code)]
+    #[serde(default)]
+    sample_period: Option<f64>,
 }
 
 /// The typed configuration of a scenario file, ranges checked; `Some` active depth when
@@ -240,20 +249,43 @@ impl Runner for TriangleRunner {
 
     fn run(&self, name: &str, text: &str, source: &str, options: &RunOptions) -> CliResult<Outcome> {
         let (config, active) = config_from(text, source, options.image_noise)?;
+        let head = triangle_head::setup(text, source, options.head.as_deref())?;
         // Quick: the same runs (the numbers do not change), fewer seeds and one figure.
         let runs = if options.quick { options.runs.min(4) } else { options.runs };
         let mut active_config = config.clone();
         active_config.active_depth = active;
-        let per_seed = batch::run_seeds(runs, options.seed, options.progress, name, |seed| {
-            let mut out: Vec<RunRecord> = Vec::with_capacity(5);
-            for c in CONDITIONS {
-                out.push(config.run(c, seed)?);
+        // On a head: one run at a time (one camera), in real time; `head_records[i][seed]`.
+        let mut head_records: Vec<Vec<triangle_head::HeadRecord>> = Vec::new();
+        let per_seed = match &head {
+            None => batch::run_seeds(runs, options.seed, options.progress, name, |seed| {
+                let mut out: Vec<RunRecord> = Vec::with_capacity(5);
+                for c in CONDITIONS {
+                    out.push(config.run(c, seed)?);
+                }
+                if active.is_some() {
+                    out.push(active_config.run(Condition::DistanceMotion, seed)?);
+                }
+                Ok(out)
+            })?,
+            Some(h) => {
+                let mut jobs: Vec<(&TriangleConfig, Condition)> = CONDITIONS.iter().map(|&c| (&config, c)).collect();
+                if active.is_some() {
+                    jobs.push((&active_config, Condition::DistanceMotion));
+                }
+                head_records = jobs.iter().map(|_| Vec::new()).collect();
+                let mut per_seed = Vec::with_capacity(runs);
+                for seed in (0..runs as u64).map(|i| options.seed + i) {
+                    let mut out = Vec::with_capacity(jobs.len());
+                    for (i, (c, condition)) in jobs.iter().enumerate() {
+                        let (run, record) = triangle_head::run_on_head(h, c, *condition, seed)?;
+                        out.push(run);
+                        head_records[i].push(record);
+                    }
+                    per_seed.push(out);
+                }
+                per_seed
             }
-            if active.is_some() {
-                out.push(active_config.run(Condition::DistanceMotion, seed)?);
-            }
-            Ok(out)
-        })?;
+        };
         let mut conditions: Vec<ConditionRuns> = CONDITIONS
             .iter()
             .map(|c| ConditionRuns { name: c.name().to_string(), paper: c.paper_mse(), runs: Vec::new() })
@@ -347,7 +379,18 @@ impl Runner for TriangleRunner {
             ));
         }
 
-        let summary = json!({
+        let head_summary = match &head {
+            Some(h) => {
+                let rows: Vec<(&str, &[RunRecord], &[triangle_head::HeadRecord])> = conditions
+                    .iter()
+                    .zip(&head_records)
+                    .map(|(c, r)| (c.name.as_str(), c.runs.as_slice(), r.as_slice()))
+                    .collect();
+                Some(triangle_head::report(h, dir, &rows, &mut metrics, &mut files)?)
+            }
+            None => None,
+        };
+        let mut summary = json!({
             "scenario": "triangle",
             "runs": runs,
             "seed": options.seed,
@@ -366,6 +409,9 @@ impl Runner for TriangleRunner {
                 "depth_sigma_over_z_median": finite_or_null(cal.sigma_over_depth_median),
             })).collect::<Vec<_>>(),
         });
+        if let (Some(h), Some(map)) = (head_summary, summary.as_object_mut()) {
+            map.insert("head".into(), h);
+        }
         Ok(Outcome {
             name: name.to_string(),
             title: "pan-tilt tracking with distance and motion estimation (Firouzi & Najjaran 2010, Table 1)"

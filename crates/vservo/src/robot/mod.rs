@@ -47,6 +47,13 @@ pub trait Robot<const N: usize> {
     /// Applies the joint-rate command `q̇` for `dt` seconds, after saturation; returns what
     /// was applied. Refuses a non-finite command or `dt`.
     fn step(&mut self, joint_rates: &SVector<f64, N>, dt: f64) -> Result<StepReport<N>>;
+    /// Reads the joints from the robot now and returns them. A simulated robot knows them
+    /// already (the default); a real one asks its device (a camera's position inquiry), so
+    /// that a loop in real time uses the joints of the moment the image is taken, not those
+    /// read back after the last command.
+    fn sense(&mut self) -> Result<SVector<f64, N>> {
+        Ok(self.joint_positions())
+    }
 }
 
 /// The factor that scales `rates` as a whole so that no component exceeds its limit

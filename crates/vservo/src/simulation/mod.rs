@@ -3,7 +3,11 @@
 //! are Crétual & Chaumette's, from rendered images.
 
 pub mod align;
+pub mod pacing;
 pub mod rail;
 pub mod triangle;
 
-pub use triangle::{ActiveDepth, Condition, LostReason, RunRecord, Sample, TriangleConfig, CONDITIONS};
+pub use pacing::{RealTimeClock, SampleClock, SimulatedClock};
+pub use triangle::{
+    ActiveDepth, Condition, HeadRun, LostReason, RunRecord, Sample, StepTiming, TriangleConfig, CONDITIONS,
+};

@@ -11,6 +11,7 @@ use crate::control::PanTiltTracking;
 use crate::error::{finite, non_negative, positive, Error, Result};
 use crate::estimation::depth_motion::{DepthMotionConfig, DepthMotionEstimator, DepthQuality};
 use crate::robot::{PanTiltHead, Robot};
+use crate::simulation::pacing::{SampleClock, SimulatedClock};
 
 /// What the controller knows (the paper's Table 1, plus the oracle).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -381,27 +382,79 @@ pub fn median(values: &[f64]) -> f64 {
     }
 }
 
+/// The timing of one step of a run on a head (see [`TriangleConfig::run_with_head`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepTiming {
+    /// When the sample started, seconds from the run's start (the clock's).
+    pub started: f64,
+    /// Seconds from the sample's start until the head had taken the command (reading the
+    /// joints, the estimator and the law, the command's exchange): the time the previous
+    /// command still drives the head.
+    pub latency: f64,
+    /// The joint rates the law commanded (rad/sample), before the head quantized them; the
+    /// rates applied are the sample's [`Sample::joint_rates`].
+    pub commanded: Vector2<f64>,
+}
+
+/// A run on a head: the record and the timing of each of its steps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeadRun {
+    /// The run, as [`TriangleConfig::run`] gives it.
+    pub record: RunRecord,
+    /// One entry a sample of the record.
+    pub steps: Vec<StepTiming>,
+}
+
 impl TriangleConfig {
     /// Runs `condition` for `seed`: the object path comes from `seed`, the image noise from
     /// an independent stream of the same seed, so the four conditions of one seed see the
     /// same object. The estimator runs in every condition (as an observer in `none` and
     /// `oracle`). A lost object ends the run and is reported in [`RunRecord::lost`]; only an
-    /// invalid configuration is an error.
+    /// invalid configuration is an error. This is [`run_with_head`](Self::run_with_head) on
+    /// the ideal head: a simulated [`PanTiltHead`] at `initial_joints`, in simulated time.
     pub fn run(&self, condition: Condition, seed: u64) -> Result<RunRecord> {
         self.validate()?;
+        let mut head = PanTiltHead::new(self.l1, self.l2)?;
+        head.set_joint_positions(self.initial_joints)?;
+        Ok(self.run_with_head(condition, seed, &mut head, &mut SimulatedClock::default())?.record)
+    }
+
+    /// Runs `condition` for `seed` on `head`: the simulated world supplies the object, the
+    /// head its joints. At each sample the loop waits for the clock, reads the joints
+    /// ([`Robot::sense`]: a real camera's position reply), projects the object through the
+    /// camera there, and sends the law's rates converted to the head's unit (rad/s = rad/sample
+    /// / [`SampleClock::sample_period`]). The caller puts the head at (or near)
+    /// `initial_joints` first; the run starts from wherever the head says it is. The
+    /// kinematics of the law are the scenario's `L1`, `L2`.
+    ///
+    /// Errors: an invalid configuration, or a device failure ([`Error::Device`]) of the head,
+    /// after which a stop has been attempted by the head. At the end (or a loss) the head is
+    /// sent zero rates.
+    pub fn run_with_head<H: Robot<2>>(
+        &self,
+        condition: Condition,
+        seed: u64,
+        head: &mut H,
+        clock: &mut dyn SampleClock,
+    ) -> Result<HeadRun> {
+        self.validate()?;
+        let period = clock.sample_period();
+        positive("sample period", period)?;
         let (positions, motions) = self.object_path(seed);
         let mut image_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
         let image_noise = Normal::new(0.0, self.image_noise.max(f64::MIN_POSITIVE))
             .map_err(|e| Error::Estimation(format!("image noise: {e}")))?;
-        let mut head = PanTiltHead::new(self.l1, self.l2)?;
-        head.set_joint_positions(self.initial_joints)?;
+        let kinematics = PanTiltHead::new(self.l1, self.l2)?;
         let limits = Vector2::repeat(self.rate_limit);
         let mut law = PanTiltTracking::new(self.gain)?.with_rate_limits(limits)?;
         let mut estimator = DepthMotionEstimator::new(self.estimator_config())?;
         let mut samples = Vec::with_capacity(self.samples);
+        let mut steps = Vec::with_capacity(self.samples);
         let mut lost = None;
         for k in 0..self.samples {
             let object = positions[k];
+            let started = clock.wait_for_sample(k);
+            let q = head.sense()?;
             let b_m_c = head.camera_pose();
             let c_m_b = b_m_c.inverse();
             let (point, depth_true) = match project(&c_m_b, &object) {
@@ -460,26 +513,29 @@ impl TriangleConfig {
                 _ => NormalizedPoint::new(0.0, 0.0),
             };
             law.set_desired(desired)?;
-            let q = head.joint_positions();
-            let command = match law.command(&head, &q, measured, depth_used, image_motion_used) {
+            let command = match law.command(&kinematics, &q, measured, depth_used, image_motion_used) {
                 Ok(c) => c,
                 Err(e) => {
                     lost = Some((k, LostReason::Controller(e.to_string())));
                     break;
                 }
             };
-            let report = match head.step(&command.joint_rates, 1.0) {
+            let jacobian = head.camera_jacobian();
+            let report = match head.step(&(command.joint_rates / period), period) {
                 Ok(r) => r,
+                Err(e @ Error::Device { .. }) => return Err(e),
                 Err(e) => {
                     lost = Some((k, LostReason::Controller(e.to_string())));
                     break;
                 }
             };
-            let camera_twist = head.camera_jacobian_at(&q) * report.applied;
+            steps.push(StepTiming { started, latency: clock.now() - started, commanded: command.joint_rates });
+            let applied = report.applied * period;
+            let camera_twist = jacobian * applied;
             samples.push(Sample {
                 k,
                 joints: q,
-                joint_rates: report.applied,
+                joint_rates: applied,
                 camera_twist,
                 point,
                 measured,
@@ -496,7 +552,9 @@ impl TriangleConfig {
                 object,
             });
         }
-        Ok(RunRecord { condition, seed, samples, lost })
+        // Fail safe: the head does not go on turning at the last rate after the run.
+        head.step(&Vector2::zeros(), 0.0)?;
+        Ok(HeadRun { record: RunRecord { condition, seed, samples, lost }, steps })
     }
 }
 
