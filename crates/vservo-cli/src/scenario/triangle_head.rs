@@ -12,7 +12,7 @@ use serde_json::json;
 use vservo::robot::PanTiltHead;
 use vservo::simulation::triangle::median;
 use vservo::simulation::{Condition, RealTimeClock, RunRecord, StepTiming, TriangleConfig};
-use vservo_ptz::{CameraUrl, PtzHead};
+use vservo_ptz::{CameraUrl, PtzHead, SpeedTable};
 
 use crate::error::{CliError, CliResult};
 use crate::scenario::Metric;
@@ -62,7 +62,11 @@ pub fn setup(text: &str, source: &str, head_override: Option<&str>) -> CliResult
         (None, Some(u)) => (u, "head"),
         (None, None) => return Ok(None),
     };
-    CameraUrl::parse(&url).map_err(|e| CliError::input(source, format!("`{key}` = `{url}`: {e}")))?;
+    let bad = |e: &dyn std::fmt::Display| CliError::input(source, format!("`{key}` = `{url}`: {e}"));
+    let parsed = CameraUrl::parse(&url).map_err(|e| bad(&e))?;
+    if let Some(table) = &parsed.table {
+        SpeedTable::load(table).map_err(|e| bad(&e))?;
+    }
     let sample_period = period.ok_or_else(|| {
         CliError::input(source, format!("`{key}` needs `sample_period` (seconds a sample) in the file"))
     })?;
@@ -231,6 +235,8 @@ mod tests {
         assert_eq!(s.url, "pelco-d-tcp://127.0.0.1:4001");
         let e = setup(FILE, "t.toml", Some("ftp://x")).unwrap_err().to_string();
         assert!(e.contains("--head") && e.contains("ftp://x"), "{e}");
+        let e = setup(FILE, "t.toml", Some("visca-udp://127.0.0.1:1?table=nonsense")).unwrap_err().to_string();
+        assert!(e.contains("nonsense"), "{e}");
         let e = setup("head = 3\n", "t.toml", None).unwrap_err().to_string();
         assert!(e.contains("head"), "{e}");
         let e = setup("head = \"visca-udp://127.0.0.1:1\"\n", "t.toml", None).unwrap_err().to_string();
