@@ -30,7 +30,14 @@ fn short_scenario(dir: &Path) -> PathBuf {
 }
 
 fn run(scenario: &Path, out: &Path, head: &str) -> Output {
-    vservo().args(["run", "-q", "--json"]).arg(scenario).arg("--out").arg(out).args(["--head", head]).output().unwrap()
+    vservo()
+        .args(["run", "-q", "--json"])
+        .arg(scenario)
+        .arg("--out")
+        .arg(out)
+        .args(["--head", head])
+        .output()
+        .unwrap()
 }
 
 fn over(protocol: EmulatedProtocol, scheme: &str, table: &str) {
@@ -47,7 +54,8 @@ fn over(protocol: EmulatedProtocol, scheme: &str, table: &str) {
     let head = &summary["head"];
     assert_eq!(head["url"], url.as_str());
     assert_eq!(head["sample_period"], 0.05);
-    for (c, h) in summary["conditions"].as_array().unwrap().iter().zip(head["conditions"].as_array().unwrap()) {
+    for (c, h) in summary["conditions"].as_array().unwrap().iter().zip(head["conditions"].as_array().unwrap())
+    {
         assert_eq!(c["lost"], 0, "{url}: {c}");
         assert_eq!(c["name"], h["name"]);
         // Paced: the median period is the sample period (to the sleep's 5 ms), the steps
@@ -102,7 +110,12 @@ fn a_bad_or_unreachable_head_is_a_clear_error() {
     assert!(String::from_utf8_lossy(&o.stderr).contains(&url), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(started.elapsed() < Duration::from_secs(20), "{:?}", started.elapsed());
     // --head is for the triangle only.
-    let o = vservo().args(["run", "visp-point", "--head", &url]).arg("--out").arg(dir.join("o2")).output().unwrap();
+    let o = vservo()
+        .args(["run", "visp-point", "--head", &url])
+        .arg("--out")
+        .arg(dir.join("o2"))
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     let _ = std::fs::remove_dir_all(&dir);
 }

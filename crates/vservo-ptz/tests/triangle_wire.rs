@@ -12,8 +12,11 @@ use vservo_ptz::{EmulatedProtocol, Emulator, EmulatorConfig, PtzHead, SpeedTable
 /// Seconds a sample (the scenario file's `sample_period`).
 const PERIOD: f64 = 0.05;
 
+/// A run over `protocol` against a fresh emulator (its acceleration limit `acceleration`
+/// degrees/s², or its default).
 fn run_over(
     protocol: EmulatedProtocol,
+    acceleration: Option<f64>,
     config: &TriangleConfig,
     condition: Condition,
     seed: u64,
@@ -23,7 +26,11 @@ fn run_over(
         EmulatedProtocol::PelcoTcp => ("pelco-d-tcp", "emulated-triangle-pelco-d"),
         EmulatedProtocol::ViscaTcp => ("visca-tcp", "emulated-triangle-visca"),
     };
-    let camera = Emulator::start(EmulatorConfig::new(protocol, SpeedTable::load(table).unwrap())).unwrap();
+    let mut emulator = EmulatorConfig::new(protocol, SpeedTable::load(table).unwrap());
+    if let Some(a) = acceleration {
+        emulator.acceleration = a;
+    }
+    let camera = Emulator::start(emulator).unwrap();
     let url = format!("{scheme}://{}?table={table}", camera.local_addr());
     let kinematics = PanTiltHead::new(config.l1, config.l2).unwrap();
     let mut head = PtzHead::open(&url, kinematics, Duration::from_millis(250)).unwrap();
@@ -47,18 +54,28 @@ fn run_over(
 /// order), so the difference of the two runs is `d` filtered by `1 / (1 − (1 − λ) z⁻¹)`,
 /// whose impulse response sums to `1/λ`: by Young's inequality `RMS(δe) <= RMS(|L d|) / λ`,
 /// and by the triangle inequality `√MSE_wire <= √MSE_ideal + RMS(|L d|) / λ`.
-fn wire_bound(config: &TriangleConfig, ideal: &RunRecord, wire: &HeadRun) -> (f64, f64) {
+///
+/// Also returns `RMS(|L d|)` and its parts: the speed steps `a_k − u_k` (`a` the applied
+/// rate), the latency `δ_k/T · (a_k−1 − a_k)` (an upper estimate: `δ` runs to the end of the
+/// step's exchanges, after the drive has reached the camera), and the rest (the acceleration
+/// limit, the sensing's timing), each as `RMS(|L ·|)`.
+fn wire_bound(config: &TriangleConfig, ideal: &RunRecord, wire: &HeadRun) -> (f64, [f64; 4]) {
     let kinematics = PanTiltHead::new(config.l1, config.l2).unwrap();
     let s = &wire.record.samples;
-    let mut sum = 0.0;
+    let mut sums = [0.0; 4];
     for k in 0..s.len() - 1 {
         let d = (s[k + 1].joints - s[k].joints) - wire.steps[k].commanded;
+        let steps = s[k].joint_rates - wire.steps[k].commanded;
+        let previous = if k == 0 { s[k].joint_rates } else { s[k - 1].joint_rates };
+        let latency = wire.steps[k].latency / PERIOD * (previous - s[k].joint_rates);
         let l = kinematics.point_jacobian(&s[k].joints, s[k].point, s[k].depth_true).unwrap();
-        sum += (l * d).norm_squared();
+        for (sum, part) in sums.iter_mut().zip([d, steps, latency, d - steps - latency]) {
+            *sum += (l * part).norm_squared();
+        }
     }
-    let rms_ld = (sum / (s.len() - 1) as f64).sqrt();
-    let bound = (ideal.mse().sqrt() + rms_ld / config.gain).powi(2);
-    (bound, rms_ld)
+    let rms = sums.map(|v| (v / (s.len() - 1) as f64).sqrt());
+    let bound = (ideal.mse().sqrt() + rms[0] / config.gain).powi(2);
+    (bound, rms)
 }
 
 /// RMS of `|commanded − applied|` (rad/sample): the speed steps' share of `d`.
@@ -73,24 +90,34 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-fn check(protocol: EmulatedProtocol, config: &TriangleConfig, condition: Condition, seed: u64) -> [f64; 5] {
+fn check(
+    protocol: EmulatedProtocol,
+    acceleration: Option<f64>,
+    config: &TriangleConfig,
+    condition: Condition,
+    seed: u64,
+) -> [f64; 5] {
     let ideal = config.run(condition, seed).unwrap();
-    let wire = run_over(protocol, config, condition, seed);
+    let wire = run_over(protocol, acceleration, config, condition, seed);
     let r = &wire.record;
     assert!(r.lost.is_none(), "{protocol:?} {}: lost {:?}", condition.name(), r.lost);
     assert_eq!(r.samples.len(), config.samples);
     assert_eq!(wire.steps.len(), config.samples);
-    let (bound, rms_ld) = wire_bound(config, &ideal, &wire);
+    let (bound, parts) = wire_bound(config, &ideal, &wire);
     let latency = median(wire.steps.iter().map(|s| s.latency).collect());
     let q = quantization_rms(&wire);
     eprintln!(
-        "{protocol:?} {}: MSE ideal {:.5}, wire {:.5}, bound {:.5} (RMS |L d| {:.5}); quantization RMS \
-         {:.5} rad/sample, median latency {:.2} ms",
+        "{protocol:?} (acceleration {acceleration:?}) {}: MSE ideal {:.5}, wire {:.5}, bound {:.5} \
+         (RMS |L d| {:.5}: steps {:.5}, latency {:.5}, rest {:.5}); quantization RMS {:.5} \
+         rad/sample, median latency {:.2} ms",
         condition.name(),
         ideal.mse(),
         r.mse(),
         bound,
-        rms_ld,
+        parts[0],
+        parts[1],
+        parts[2],
+        parts[3],
         q,
         1e3 * latency
     );
@@ -105,29 +132,32 @@ fn check(protocol: EmulatedProtocol, config: &TriangleConfig, condition: Conditi
 fn the_triangle_runs_over_visca_ip_and_pelco_d_tcp_within_the_bound() {
     let mut config = TriangleConfig::paper();
     config.samples = 100;
-    check(EmulatedProtocol::ViscaUdp, &config, Condition::DistanceMotion, 1);
-    check(EmulatedProtocol::PelcoTcp, &config, Condition::DistanceMotion, 1);
+    check(EmulatedProtocol::ViscaUdp, None, &config, Condition::DistanceMotion, 1);
+    check(EmulatedProtocol::PelcoTcp, None, &config, Condition::DistanceMotion, 1);
 }
 
 /// The README's figures: the whole triangle (600 samples, 30 s a run), the four conditions,
-/// over both protocols (about 4 minutes):
+/// over both protocols, and over VISCA-IP with no acceleration limit (10⁶ °/s²) to separate
+/// its cost (about 6 minutes):
 /// `cargo test --release -p vservo-ptz --test triangle_wire -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn the_full_triangle_over_both_protocols() {
     let config = TriangleConfig::paper();
-    println!("| condition | MSE ideal head | MSE VISCA-IP | bound | MSE Pelco-D-TCP | bound |");
+    println!("| condition | MSE ideal head | MSE VISCA-IP | bound | MSE Pelco-D-TCP | bound | VISCA-IP, no acceleration limit |");
     for condition in CONDITIONS {
-        let v = check(EmulatedProtocol::ViscaUdp, &config, condition, 1);
-        let p = check(EmulatedProtocol::PelcoTcp, &config, condition, 1);
+        let v = check(EmulatedProtocol::ViscaUdp, None, &config, condition, 1);
+        let p = check(EmulatedProtocol::PelcoTcp, None, &config, condition, 1);
+        let f = check(EmulatedProtocol::ViscaUdp, Some(1e6), &config, condition, 1);
         println!(
-            "| {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | quantization {:.5} / {:.5} rad/sample, latency {:.2} / {:.2} ms",
+            "| {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | quantization {:.5} / {:.5} rad/sample, latency {:.2} / {:.2} ms",
             condition.name(),
             v[0],
             v[1],
             v[2],
             p[1],
             p[2],
+            f[1],
             v[3],
             p[3],
             1e3 * v[4],

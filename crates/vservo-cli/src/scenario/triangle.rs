@@ -268,7 +268,8 @@ impl Runner for TriangleRunner {
                 Ok(out)
             })?,
             Some(h) => {
-                let mut jobs: Vec<(&TriangleConfig, Condition)> = CONDITIONS.iter().map(|&c| (&config, c)).collect();
+                let mut jobs: Vec<(&TriangleConfig, Condition)> =
+                    CONDITIONS.iter().map(|&c| (&config, c)).collect();
                 if active.is_some() {
                     jobs.push((&active_config, Condition::DistanceMotion));
                 }

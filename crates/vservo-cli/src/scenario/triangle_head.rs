@@ -157,7 +157,12 @@ pub fn report(
         let stops: u32 = heads.iter().map(|h| h.watchdog_stops).sum();
         let retries: u64 = heads.iter().map(|h| h.retries).sum();
         metrics.push(Metric::new(format!("head step latency median {name}"), 1e3 * latency, None, "ms"));
-        metrics.push(Metric::new(format!("head sample period median {name}"), 1e3 * period_median, None, "ms"));
+        metrics.push(Metric::new(
+            format!("head sample period median {name}"),
+            1e3 * period_median,
+            None,
+            "ms",
+        ));
         metrics.push(Metric::new(format!("head sample period max {name}"), 1e3 * period_max, None, "ms"));
         metrics.push(Metric::new(
             format!("head quantization RMS {name} (commanded - applied)"),
@@ -235,7 +240,8 @@ mod tests {
         assert_eq!(s.url, "pelco-d-tcp://127.0.0.1:4001");
         let e = setup(FILE, "t.toml", Some("ftp://x")).unwrap_err().to_string();
         assert!(e.contains("--head") && e.contains("ftp://x"), "{e}");
-        let e = setup(FILE, "t.toml", Some("visca-udp://127.0.0.1:1?table=nonsense")).unwrap_err().to_string();
+        let e =
+            setup(FILE, "t.toml", Some("visca-udp://127.0.0.1:1?table=nonsense")).unwrap_err().to_string();
         assert!(e.contains("nonsense"), "{e}");
         let e = setup("head = 3\n", "t.toml", None).unwrap_err().to_string();
         assert!(e.contains("head"), "{e}");

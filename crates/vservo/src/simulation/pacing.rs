@@ -23,23 +23,37 @@ pub trait SampleClock {
     fn now(&self) -> f64;
 }
 
-/// Simulated time: one sample is one time unit, nothing waits, and a sample starts exactly
-/// when it is due.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// Simulated time: nothing waits, a sample starts exactly when it is due and takes no time.
+/// By default one sample is one time unit.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimulatedClock {
     k: usize,
+    period: f64,
+}
+
+impl Default for SimulatedClock {
+    fn default() -> Self {
+        Self { k: 0, period: 1.0 }
+    }
+}
+
+impl SimulatedClock {
+    /// Simulated time of `period` seconds a sample (positive and finite).
+    pub fn with_period(period: f64) -> Result<Self> {
+        Ok(Self { k: 0, period: positive("sample period", period)? })
+    }
 }
 
 impl SampleClock for SimulatedClock {
     fn sample_period(&self) -> f64 {
-        1.0
+        self.period
     }
     fn wait_for_sample(&mut self, k: usize) -> f64 {
         self.k = k;
-        k as f64
+        self.now()
     }
     fn now(&self) -> f64 {
-        self.k as f64
+        self.k as f64 * self.period
     }
 }
 
@@ -95,6 +109,9 @@ mod tests {
         assert_eq!(c.wait_for_sample(7), 7.0);
         assert_eq!(c.now(), 7.0);
         assert_eq!(c.sample_period(), 1.0);
+        let mut c = SimulatedClock::with_period(0.05).unwrap();
+        assert_eq!(c.wait_for_sample(4), 0.2);
+        assert!(SimulatedClock::with_period(-1.0).is_err());
     }
 
     #[test]

@@ -529,7 +529,11 @@ impl TriangleConfig {
                     break;
                 }
             };
-            steps.push(StepTiming { started, latency: clock.now() - started, commanded: command.joint_rates });
+            steps.push(StepTiming {
+                started,
+                latency: clock.now() - started,
+                commanded: command.joint_rates,
+            });
             let applied = report.applied * period;
             let camera_twist = jacobian * applied;
             samples.push(Sample {
@@ -596,6 +600,32 @@ mod tests {
         let mut c = TriangleConfig::paper();
         c.image_noise = f64::NAN;
         assert!(c.validate().is_err());
+    }
+
+    /// For an ideal head the sample period is only a change of unit: the same run at 0.05 s a
+    /// sample (rates sent as rad/s) gives the same joints, rates and MSE up to rounding, and
+    /// every step has zero latency in simulated time.
+    #[test]
+    fn the_sample_period_is_a_change_of_unit_on_the_ideal_head() {
+        let mut c = TriangleConfig::paper();
+        c.samples = 200;
+        let reference = c.run(Condition::DistanceMotion, 2).unwrap();
+        let mut head = PanTiltHead::new(c.l1, c.l2).unwrap();
+        head.set_joint_positions(c.initial_joints).unwrap();
+        let mut clock = SimulatedClock::with_period(0.05).unwrap();
+        let run = c.run_with_head(Condition::DistanceMotion, 2, &mut head, &mut clock).unwrap();
+        assert_eq!(run.record.samples.len(), 200);
+        assert_eq!(run.steps.len(), 200);
+        for (a, b) in reference.samples.iter().zip(&run.record.samples) {
+            assert!((a.joints - b.joints).amax() < 1e-9, "k {}", a.k);
+            assert!((a.joint_rates - b.joint_rates).amax() < 1e-9, "k {}", a.k);
+        }
+        assert!((run.record.mse() / reference.mse() - 1.0).abs() < 1e-9);
+        for (k, s) in run.steps.iter().enumerate() {
+            assert_eq!((s.started, s.latency), (k as f64 * 0.05, 0.0));
+            // The ideal head applies what it is asked (the law's limit, 1 rad/sample, holds).
+            assert!((s.commanded - run.record.samples[k].joint_rates).amax() < 1e-12);
+        }
     }
 
     /// A lost object is a reported outcome, not a panic or an error.
