@@ -46,7 +46,7 @@ pub fn library(e: vservo::Error) -> PyErr {
 pub fn scenario(e: CliError) -> PyErr {
     let class = match &e {
         CliError::Input(_) => "ScenarioInputError",
-        CliError::Run(_) | CliError::Io { .. } => "ScenarioRunError",
+        CliError::Run(_) | CliError::Io { .. } | CliError::StdoutClosed => "ScenarioRunError",
     };
     raise(class, e.to_string())
 }
