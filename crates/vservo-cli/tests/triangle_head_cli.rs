@@ -119,3 +119,59 @@ fn a_bad_or_unreachable_head_is_a_clear_error() {
     assert_eq!(o.status.code(), Some(2));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_stops_the_head_and_ends_the_run() {
+    let dir = temp("interrupt");
+    // The emulator's own watchdog off: only the client's stop can bring the head to rest.
+    let mut config =
+        EmulatorConfig::new(EmulatedProtocol::ViscaUdp, SpeedTable::load("emulated-triangle-visca").unwrap());
+    config.watchdog = None;
+    let camera = Emulator::start(config).unwrap();
+    let url = format!("visca-udp://{}?table=emulated-triangle-visca", camera.local_addr());
+    // The whole triangle (600 samples, 30 s a condition): interrupted long before its end.
+    let scenario = dir.join("triangle.toml");
+    std::fs::write(&scenario, include_str!("../scenarios/triangle.toml")).unwrap();
+    let mut child = vservo()
+        .args(["run", "-q"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .args(["--head", &url])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the head moves, and 2 s more (its turn to the initial joints takes under
+    // 1 s: the run drives it by then), then Ctrl-C.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut moving_since = None;
+    while moving_since.is_none_or(|t: Instant| t.elapsed() < Duration::from_secs(2)) {
+        assert!(Instant::now() < deadline, "the run never drove the head");
+        let s = camera.state();
+        if moving_since.is_none() && (s.pan_velocity != 0.0 || s.tilt_velocity != 0.0) {
+            moving_since = Some(Instant::now());
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let status = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
+    let started = Instant::now();
+    let exit = loop {
+        if let Some(exit) = child.try_wait().unwrap() {
+            break exit;
+        }
+        assert!(started.elapsed() < Duration::from_secs(5), "the run did not end after Ctrl-C");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+    assert_eq!(exit.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("interrupted (Ctrl-C); the head was stopped"), "{stderr}");
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while camera.state().pan_velocity != 0.0 || camera.state().tilt_velocity != 0.0 {
+        assert!(Instant::now() < deadline, "still moving: {:?}", camera.state());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

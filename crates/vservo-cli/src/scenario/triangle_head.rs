@@ -6,14 +6,17 @@
 
 use std::fmt::Write as _;
 use std::path::Path;
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
+use nalgebra::{Isometry3, SMatrix, SVector};
 use serde_json::json;
-use vservo::robot::PanTiltHead;
+use vservo::robot::{PanTiltHead, Robot, StepReport};
 use vservo::simulation::triangle::median;
 use vservo::simulation::{Condition, RealTimeClock, RunRecord, StepTiming, TriangleConfig};
 use vservo_ptz::{CameraUrl, PtzHead, SpeedTable};
 
+use crate::cmd::ptz::{watch_ctrl_c, INTERRUPTED};
 use crate::error::{CliError, CliResult};
 use crate::scenario::Metric;
 
@@ -119,12 +122,18 @@ pub fn run_on_head(
     seed: u64,
 ) -> CliResult<(RunRecord, HeadRecord)> {
     let failed = |e: &dyn std::fmt::Display| CliError::Run(format!("head `{}`: {e}", setup.url));
+    watch_ctrl_c();
+    if INTERRUPTED.load(Ordering::SeqCst) {
+        return Err(failed(&"interrupted (Ctrl-C) before the run"));
+    }
     let kinematics = PanTiltHead::new(config.l1, config.l2).map_err(|e| failed(&e))?;
     let mut head = PtzHead::open(&setup.url, kinematics, setup.watchdog()).map_err(|e| failed(&e))?;
     // Long enough for any of the shipped tables' slowest top speed (60°/s) over 340°.
     head.goto_joints(config.initial_joints, Duration::from_secs(10)).map_err(|e| failed(&e))?;
     let mut clock = RealTimeClock::new(setup.sample_period).map_err(|e| failed(&e))?;
-    let run = config.run_with_head(condition, seed, &mut head, &mut clock).map_err(|e| failed(&e))?;
+    let run = config
+        .run_with_head(condition, seed, &mut Interruptible(&mut head), &mut clock)
+        .map_err(|e| failed(&e))?;
     let record = HeadRecord {
         device: head.device_name().to_string(),
         steps: run.steps,
@@ -133,6 +142,47 @@ pub fn run_on_head(
     };
     head.stop().map_err(|e| failed(&e))?;
     Ok((run.record, record))
+}
+
+/// The head as the run drives it, with Ctrl-C caught: at the next sample the head is stopped
+/// and the run ends with an error. Killing the process instead would leave the camera moving
+/// at its last command (a camera has no watchdog of ours once we are gone).
+struct Interruptible<'a>(&'a mut PtzHead);
+
+impl Interruptible<'_> {
+    fn check(&mut self) -> vservo::Result<()> {
+        if !INTERRUPTED.load(Ordering::SeqCst) {
+            return Ok(());
+        }
+        let stop = match self.0.stop() {
+            Ok(()) => "the head was stopped".to_string(),
+            Err(e) => format!("stop attempted, failed: {e}"),
+        };
+        Err(vservo::Error::Device {
+            device: self.0.device_name().to_string(),
+            detail: format!("interrupted (Ctrl-C); {stop}"),
+        })
+    }
+}
+
+impl Robot<2> for Interruptible<'_> {
+    fn joint_positions(&self) -> SVector<f64, 2> {
+        self.0.joint_positions()
+    }
+    fn camera_pose(&self) -> Isometry3<f64> {
+        self.0.camera_pose()
+    }
+    fn camera_jacobian(&self) -> SMatrix<f64, 6, 2> {
+        self.0.camera_jacobian()
+    }
+    fn step(&mut self, joint_rates: &SVector<f64, 2>, dt: f64) -> vservo::Result<StepReport<2>> {
+        self.check()?;
+        self.0.step(joint_rates, dt)
+    }
+    fn sense(&mut self) -> vservo::Result<SVector<f64, 2>> {
+        self.check()?;
+        self.0.sense()
+    }
 }
 
 /// The head's metrics, summary and per-sample CSV (`NAME_head.csv`) of each condition (its
