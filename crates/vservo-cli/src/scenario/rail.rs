@@ -9,6 +9,7 @@ use vservo::camera::CameraIntrinsics;
 use vservo::detection::DetectionParameters;
 use vservo::motion::MotionConfig;
 use vservo::simulation::rail::{self, RailLaw, RailRecord, RailSimulation};
+use vservo::simulation::rail_metrics::{acceleration_metrics, velocity_metrics};
 use vservo::tracking::{
     KalmanParameters, ObjectMotionFilter, RegionRefinement, SupportTransport, TrackerConfig,
 };
@@ -475,243 +476,6 @@ pub fn simulate(
     Ok(RailRun { records: run.records, detected_at: run.detected_at, frames })
 }
 
-/// The changes of target speed after `from`: `(iteration, speed before, speed after)`.
-fn speed_changes(rail: &RailMotion, from: usize, until: usize) -> Vec<(usize, f64, f64)> {
-    let mut out = Vec::new();
-    let mut before = 0.0;
-    for &(k, v) in &rail.schedule {
-        if k > from && k < until && v != before {
-            out.push((k, before, v));
-        }
-        before = v;
-    }
-    out
-}
-
-/// The figures of the velocity run.
-#[derive(Debug, Clone, Serialize)]
-pub struct VelocityMetrics {
-    /// Largest |estimated − true| centre after detection (px).
-    pub max_estimation_error_px: f64,
-    /// RMS of the same (px).
-    pub rms_estimation_error_px: f64,
-    /// Largest error of the integrated displacement since detection, `(est - est0) - (true -
-    /// true0)` (px): the integration's own drift, without the detection's offset.
-    pub max_displacement_error_px: f64,
-    /// Offset of the detected centre of gravity from the true centre at detection (px).
-    pub detection_offset_px: f64,
-    /// Initial distance of the detected object from the image centre (px).
-    pub initial_error_px: f64,
-    /// Iterations from detection until the true centre is within 1 px of the image centre.
-    pub iterations_to_centre: Option<usize>,
-    /// Iterations from detection until the estimated centre (what the law regulates, the
-    /// paper's Fig. 4) is within 1 px of the image centre.
-    pub iterations_to_centre_estimated: Option<usize>,
-    /// Mean peak distance of the true centre from where it was at the change, for the changes
-    /// involving 8 cm/s-like speeds (< 0.2 m/s) (px).
-    pub overrun_slow_px: Option<f64>,
-    /// Mean iterations from those changes until back within 1 px of where it was.
-    pub absorb_slow_iterations: Option<f64>,
-    /// Same for the faster changes (px).
-    pub overrun_fast_px: Option<f64>,
-    /// Mean iterations for the faster changes.
-    pub absorb_fast_iterations: Option<f64>,
-    /// Mean |ω| over the second halves of the slow segments (deg/s).
-    pub rotation_slow_deg_s: Option<f64>,
-    /// Largest |ω| in the fast segments (deg/s).
-    pub rotation_fast_peak_deg_s: Option<f64>,
-    /// RMS distance of the true centre from the image centre over the constant-speed and
-    /// still phases, from `STEADY_AFTER` iterations after each change (and after the
-    /// detection) to the next change (px).
-    pub steady_rms_px: Option<f64>,
-    /// Whether the track was lost after the detection.
-    pub lost: bool,
-    /// Median time of a tracking iteration (ms).
-    pub iteration_ms_median: f64,
-}
-
-/// Iterations after a change of speed (or the detection) before a phase counts as steady:
-/// the paper's longest absorption (50 iterations at 30 cm/s).
-const STEADY_AFTER: usize = 50;
-
-fn mean(v: &[f64]) -> Option<f64> {
-    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-}
-
-/// The velocity run's figures.
-pub fn velocity_metrics(config: &RailConfig, run: &RailRun) -> VelocityMetrics {
-    let tracked: Vec<&RailRecord> = run.records.iter().filter(|r| r.tracking).collect();
-    let errors: Vec<f64> =
-        tracked.iter().map(|r| (r.est_x_px - r.true_x_px).hypot(r.est_y_px - r.true_y_px)).collect();
-    let max_err = errors.iter().cloned().fold(0.0, f64::max);
-    let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len().max(1) as f64).sqrt();
-    let first = tracked.first();
-    let initial = first.map_or(f64::NAN, |r| r.true_x_px.hypot(r.true_y_px));
-    let (max_disp, offset) = match first {
-        Some(f) => (
-            tracked
-                .iter()
-                .map(|r| {
-                    ((r.est_x_px - f.est_x_px) - (r.true_x_px - f.true_x_px))
-                        .hypot((r.est_y_px - f.est_y_px) - (r.true_y_px - f.true_y_px))
-                })
-                .fold(0.0, f64::max),
-            (f.est_x_px - f.true_x_px).hypot(f.est_y_px - f.true_y_px),
-        ),
-        None => (f64::NAN, f64::NAN),
-    };
-    let det = run.detected_at.unwrap_or(0);
-    let to_centre = tracked.iter().find(|r| r.true_x_px.hypot(r.true_y_px) < 1.0).map(|r| r.iteration - det);
-    let to_centre_estimated =
-        tracked.iter().find(|r| r.est_x_px.hypot(r.est_y_px) < 1.0).map(|r| r.iteration - det);
-    let last = run.records.last().map_or(0, |r| r.iteration);
-    let at = |k: usize| run.records.iter().find(|r| r.iteration == k);
-    let (mut slow_o, mut slow_t, mut fast_o, mut fast_t) = (vec![], vec![], vec![], vec![]);
-    let changes = speed_changes(&config.rail, det + 40, last);
-    for (i, &(k, before, after)) in changes.iter().enumerate() {
-        let end = changes.get(i + 1).map_or(last, |c| c.0);
-        let window: Vec<&RailRecord> =
-            run.records.iter().filter(|r| r.iteration >= k && r.iteration < end).collect();
-        // The overrun is measured from where the object was held when the change came.
-        let Some(base) = window.first().map(|r| (r.true_x_px, r.true_y_px)) else { continue };
-        let away = |r: &RailRecord| (r.true_x_px - base.0).hypot(r.true_y_px - base.1);
-        let Some(peak) = window.iter().map(|r| away(r)).reduce(f64::max) else { continue };
-        let peak_at = window.iter().position(|r| away(r) == peak).expect("the peak is in the window");
-        let absorbed = window[peak_at..].iter().find(|r| away(r) < 1.0).map(|r| (r.iteration - k) as f64);
-        let fast = before.abs().max(after.abs()) >= 0.2;
-        if fast {
-            fast_o.push(peak);
-            fast_t.extend(absorbed);
-        } else {
-            slow_o.push(peak);
-            slow_t.extend(absorbed);
-        }
-    }
-    // Rotation rates in steady motion.
-    let mut slow_rot = vec![];
-    let mut fast_peak: Option<f64> = None;
-    let sched = &config.rail.schedule;
-    for (i, &(k, v)) in sched.iter().enumerate() {
-        let end = sched.get(i + 1).map_or(last, |s| s.0);
-        if v == 0.0 || k <= det {
-            continue;
-        }
-        if v.abs() < 0.2 {
-            for j in (k + end) / 2..end {
-                if let Some(r) = at(j) {
-                    slow_rot.push(r.omega_x_deg.hypot(r.omega_y_deg));
-                }
-            }
-        } else {
-            for j in k..end {
-                if let Some(r) = at(j) {
-                    let w = r.omega_x_deg.hypot(r.omega_y_deg);
-                    fast_peak = Some(fast_peak.map_or(w, |p| p.max(w)));
-                }
-            }
-        }
-    }
-    let mut starts: Vec<usize> = sched.iter().map(|s| s.0).filter(|&k| k > det).collect();
-    starts.insert(0, det);
-    let mut steady = vec![];
-    for (i, &k) in starts.iter().enumerate() {
-        let end = starts.get(i + 1).copied().unwrap_or(last + 1);
-        for r in run.records.iter().filter(|r| r.iteration >= k + STEADY_AFTER && r.iteration < end) {
-            steady.push(r.true_x_px * r.true_x_px + r.true_y_px * r.true_y_px);
-        }
-    }
-    let steady_rms = mean(&steady).map(f64::sqrt);
-    let lost = run.records.iter().any(|r| r.iteration > det && !r.tracking);
-    let mut times: Vec<f64> = tracked.iter().map(|r| r.iteration_ms).collect();
-    times.sort_by(f64::total_cmp);
-    VelocityMetrics {
-        steady_rms_px: steady_rms,
-        lost,
-        max_estimation_error_px: max_err,
-        rms_estimation_error_px: rms,
-        max_displacement_error_px: max_disp,
-        detection_offset_px: offset,
-        initial_error_px: initial,
-        iterations_to_centre: to_centre,
-        iterations_to_centre_estimated: to_centre_estimated,
-        overrun_slow_px: mean(&slow_o),
-        absorb_slow_iterations: mean(&slow_t),
-        overrun_fast_px: mean(&fast_o),
-        absorb_fast_iterations: mean(&fast_t),
-        rotation_slow_deg_s: mean(&slow_rot),
-        rotation_fast_peak_deg_s: fast_peak,
-        iteration_ms_median: times.get(times.len() / 2).copied().unwrap_or(f64::NAN),
-    }
-}
-
-/// The figures of the acceleration run.
-#[derive(Debug, Clone, Serialize)]
-pub struct AccelerationMetrics {
-    /// Drift of the object's true image position at the end of each stop, from its
-    /// position at detection (px).
-    pub drift_at_stops_px: Vec<f64>,
-    /// Drift of the object's true image position over each stop, from the iteration the
-    /// rail starts to brake to the end of the stop (px).
-    pub drift_during_stops_px: Vec<f64>,
-    /// Distance of the object from the image centre at the end (px): the law does not centre.
-    pub final_distance_from_centre_px: f64,
-    /// Mean iterations from each speed change until |(a1, a4)| < 5 px/s.
-    pub settle_iterations: Option<f64>,
-    /// Largest |estimated − true| centre (px), the position being integrated on the side.
-    pub max_estimation_error_px: f64,
-    /// Median time of a tracking iteration (ms).
-    pub iteration_ms_median: f64,
-}
-
-/// The acceleration run's figures.
-pub fn acceleration_metrics(config: &RailConfig, run: &RailRun) -> AccelerationMetrics {
-    let det = run.detected_at.unwrap_or(0);
-    let last = run.records.last().map_or(0, |r| r.iteration);
-    let at = |k: usize| run.records.iter().find(|r| r.iteration == k);
-    let origin = at(det).map_or((0.0, 0.0), |r| (r.true_x_px, r.true_y_px));
-    let sched = &config.rail.schedule;
-    let (mut drifts, mut during) = (vec![], vec![]);
-    for (i, &(k, v)) in sched.iter().enumerate() {
-        let end = sched.get(i + 1).map_or(last, |s| s.0);
-        if v == 0.0 && k > det {
-            if let (Some(r), Some(b)) = (at(end.min(last)), at(k)) {
-                drifts.push((r.true_x_px - origin.0).hypot(r.true_y_px - origin.1));
-                during.push((r.true_x_px - b.true_x_px).hypot(r.true_y_px - b.true_y_px));
-            }
-        }
-    }
-    let mut settle = vec![];
-    let changes = speed_changes(&config.rail, det, last);
-    for (i, &(k, _, _)) in changes.iter().enumerate() {
-        let end = changes.get(i + 1).map_or(last, |c| c.0);
-        // After the transient: the first iteration past the peak of |(a1, a4)| under 5 px/s.
-        let window: Vec<&RailRecord> =
-            run.records.iter().filter(|r| r.iteration >= k && r.iteration < end).collect();
-        let speed = |r: &RailRecord| r.a1_px_s.hypot(r.a4_px_s);
-        let Some(peak) = window.iter().map(|r| speed(r)).reduce(f64::max) else { continue };
-        let p = window.iter().position(|r| speed(r) == peak).expect("peak in window");
-        if let Some(r) = window[p..].iter().find(|r| speed(r) < 5.0) {
-            settle.push((r.iteration - k) as f64);
-        }
-    }
-    let tracked: Vec<&RailRecord> = run.records.iter().filter(|r| r.tracking).collect();
-    let max_err = tracked
-        .iter()
-        .map(|r| (r.est_x_px - r.true_x_px).hypot(r.est_y_px - r.true_y_px))
-        .fold(0.0, f64::max);
-    let fin = run.records.last().map_or(f64::NAN, |r| r.true_x_px.hypot(r.true_y_px));
-    let mut times: Vec<f64> = tracked.iter().map(|r| r.iteration_ms).collect();
-    times.sort_by(f64::total_cmp);
-    AccelerationMetrics {
-        drift_at_stops_px: drifts,
-        drift_during_stops_px: during,
-        final_distance_from_centre_px: fin,
-        settle_iterations: mean(&settle),
-        max_estimation_error_px: max_err,
-        iteration_ms_median: times.get(times.len() / 2).copied().unwrap_or(f64::NAN),
-    }
-}
-
 /// The columns of `rail.csv`.
 const HEADER: [&str; 19] = [
     "iteration",
@@ -770,7 +534,7 @@ const LOST_RUNS: &str = "lost runs";
 /// The rows of one run's table: the labels every rail-type run shares (so that runs compare),
 /// then the law's own.
 pub fn table(config: &RailConfig, run: &RailRun) -> Vec<Metric> {
-    let m = velocity_metrics(config, run);
+    let m = velocity_metrics(&config.rail.schedule, &run.records, run.detected_at);
     let mut metrics = vec![
         Metric::new("max |estimated - true centre|", m.max_estimation_error_px, Some("< 0.5"), "px"),
         Metric::new("RMS |estimated - true centre|", m.rms_estimation_error_px, None, "px"),
@@ -798,7 +562,7 @@ pub fn table(config: &RailConfig, run: &RailRun) -> Vec<Metric> {
         ));
     }
     if config.control.law == "acceleration" {
-        let a = acceleration_metrics(config, run);
+        let a = acceleration_metrics(&config.rail.schedule, &run.records, run.detected_at);
         let papers = ["1-2", "10-15"];
         for (i, d) in a.drift_during_stops_px.iter().enumerate() {
             let label = format!("drift during stop {}", i + 1);
@@ -987,13 +751,19 @@ impl Runner for RailRunner {
             });
         }
         let summary = if acceleration {
-            let mut m = serde_json::to_value(acceleration_metrics(&config, &run))
-                .map_err(|e| CliError::Run(e.to_string()))?;
-            m["tracking"] = serde_json::to_value(velocity_metrics(&config, &run))
-                .map_err(|e| CliError::Run(e.to_string()))?;
+            let mut m = serde_json::to_value(acceleration_metrics(
+                &config.rail.schedule,
+                &run.records,
+                run.detected_at,
+            ))
+            .map_err(|e| CliError::Run(e.to_string()))?;
+            m["tracking"] =
+                serde_json::to_value(velocity_metrics(&config.rail.schedule, &run.records, run.detected_at))
+                    .map_err(|e| CliError::Run(e.to_string()))?;
             m
         } else {
-            serde_json::to_value(velocity_metrics(&config, &run)).map_err(|e| CliError::Run(e.to_string()))?
+            serde_json::to_value(velocity_metrics(&config.rail.schedule, &run.records, run.detected_at))
+                .map_err(|e| CliError::Run(e.to_string()))?
         };
         let metrics = median_table(&per_run);
         let summary = serde_json::json!({

@@ -5,6 +5,7 @@
 pub mod align;
 pub mod pacing;
 pub mod rail;
+pub mod rail_metrics;
 pub mod triangle;
 
 pub use pacing::{RealTimeClock, SampleClock, SimulatedClock};
