@@ -72,3 +72,12 @@ pub fn frame_strip(frames: &[(usize, u32, u32, Vec<u8>)]) -> Option<(u32, u32, V
     }
     Some((total as u32, h as u32, out))
 }
+
+/// `x` as a JSON number, or `null` where it is not finite (JSON has no NaN or infinity).
+pub fn finite_or_null(x: f64) -> serde_json::Value {
+    if x.is_finite() {
+        serde_json::json!(x)
+    } else {
+        serde_json::Value::Null
+    }
+}

@@ -9,11 +9,12 @@ use serde::Deserialize;
 use serde_json::json;
 use vservo::estimation::depth_motion::EstimatorStructure;
 use vservo::estimation::ImageMotionMode;
-use vservo::simulation::triangle::median;
+use vservo::simulation::triangle::{median, DepthCalibration, GAUSSIAN_COVERAGE};
 use vservo::simulation::{ActiveDepth, Condition, RunRecord, TriangleConfig, CONDITIONS};
 
 use crate::bench::BenchCase;
 use crate::error::{CliError, CliResult};
+use crate::output::finite_or_null;
 use crate::plot::{Chart, Series};
 use crate::scenario::{
     batch, check_range, parse_located, triangle_head, Figure, Metric, Outcome, RunOptions, Runner,
@@ -196,49 +197,8 @@ impl ConditionRuns {
         median(&all)
     }
     /// The depth's calibration, pooled over the seeds, samples from 100 on.
-    fn calibration(&self) -> Calibration {
-        Calibration::of(self.runs.iter().flat_map(|r| r.samples.iter().skip(100)))
-    }
-}
-
-/// How well the reported depth σ matches the actual errors: with `z = (Ẑ - Z) / σ`, a
-/// calibrated Gaussian estimate has the truth within 1σ, 2σ, 3σ in 68.3 / 95.4 / 99.7 % of
-/// the samples and an RMS of `z` of 1.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Calibration {
-    /// Share of the samples with `|z| <= 1`, `<= 2`, `<= 3`.
-    within: [f64; 3],
-    /// `sqrt(mean z²)`.
-    z_rms: f64,
-    /// Median of `σ / Z` (the truth's `Z`): how much the estimate claims to know.
-    sigma_over_depth_median: f64,
-}
-
-/// The Gaussian's coverage at 1σ, 2σ, 3σ.
-const GAUSSIAN_COVERAGE: [f64; 3] = [0.6827, 0.9545, 0.9973];
-
-impl Calibration {
-    fn of<'a>(samples: impl Iterator<Item = &'a vservo::simulation::Sample>) -> Self {
-        let (mut inside, mut z2, mut n) = ([0usize; 3], 0.0, 0usize);
-        let mut relative = Vec::new();
-        for s in samples {
-            n += 1;
-            let error = (s.depth_estimate - s.depth_true).abs();
-            for (k, count) in inside.iter_mut().enumerate() {
-                *count += usize::from(error <= (k + 1) as f64 * s.depth_sigma);
-            }
-            // A zero σ with an error is an infinite z: it must show, not vanish.
-            z2 += if error == 0.0 { 0.0 } else { (error / s.depth_sigma).powi(2) };
-            relative.push(s.depth_sigma / s.depth_true);
-        }
-        if n == 0 {
-            return Self { within: [f64::NAN; 3], z_rms: f64::NAN, sigma_over_depth_median: f64::NAN };
-        }
-        Self {
-            within: inside.map(|c| c as f64 / n as f64),
-            z_rms: (z2 / n as f64).sqrt(),
-            sigma_over_depth_median: median(&relative),
-        }
+    fn calibration(&self) -> DepthCalibration {
+        DepthCalibration::of(self.runs.iter().flat_map(|r| r.samples.iter().skip(100)))
     }
 }
 
@@ -398,7 +358,7 @@ impl Runner for TriangleRunner {
             "image_noise": config.image_noise,
             "conditions": conditions.iter().map(|c| (c, c.calibration())).map(|(c, cal)| json!({
                 "name": c.name,
-                "mse": c.mse().iter().map(|m| if m.is_finite() { json!(m) } else { json!(null) }).collect::<Vec<_>>(),
+                "mse": c.mse().into_iter().map(finite_or_null).collect::<Vec<_>>(),
                 "mse_median": finite_or_null(median(&c.kept())),
                 "paper_mse": c.paper,
                 "lost": c.lost(),
@@ -422,14 +382,6 @@ impl Runner for TriangleRunner {
             files,
             summary,
         })
-    }
-}
-
-fn finite_or_null(x: f64) -> serde_json::Value {
-    if x.is_finite() {
-        json!(x)
-    } else {
-        serde_json::Value::Null
     }
 }
 
@@ -654,45 +606,6 @@ mod tests {
             (paper.gain, paper.l1, paper.l2, paper.velocity_noise)
         );
         assert!(active.is_some());
-    }
-
-    /// The calibration figures on samples whose `z` is known: 0.5, -1.5, 2.5, -3.5.
-    #[test]
-    fn calibration_counts_the_samples_within_k_sigma() {
-        use nalgebra::{Vector3, Vector6};
-        use vservo::camera::NormalizedPoint;
-        use vservo::estimation::depth_motion::DepthQuality;
-        let sample = |z: f64, sigma: f64| vservo::simulation::Sample {
-            k: 0,
-            joints: Vector2::zeros(),
-            joint_rates: Vector2::zeros(),
-            camera_twist: Vector6::zeros(),
-            point: NormalizedPoint::new(0.0, 0.0),
-            measured: NormalizedPoint::new(0.0, 0.0),
-            desired: NormalizedPoint::new(0.0, 0.0),
-            depth_true: 10.0,
-            depth_estimate: 10.0 + z * sigma,
-            depth_sigma: sigma,
-            depth_quality: DepthQuality::Measured,
-            depth_used: 10.0,
-            motion_true: Vector3::zeros(),
-            motion_estimate: Vector3::zeros(),
-            image_motion_true: Vector2::zeros(),
-            image_motion_used: Vector2::zeros(),
-            object: Point3::origin(),
-        };
-        let samples = [sample(0.5, 1.0), sample(-1.5, 2.0), sample(2.5, 0.5), sample(-3.5, 4.0)];
-        let c = Calibration::of(samples.iter());
-        assert_eq!(c.within, [0.25, 0.5, 0.75]);
-        assert!((c.z_rms - (21.0f64 / 4.0).sqrt()).abs() < 1e-12, "{}", c.z_rms);
-        // σ/Z: 0.05, 0.1, 0.2, 0.4.
-        assert!((c.sigma_over_depth_median - 0.15).abs() < 1e-12);
-        assert!(Calibration::of(std::iter::empty()).z_rms.is_nan());
-        // A zero σ with an error cannot pass for calibrated.
-        assert!(Calibration::of([sample(1.0, 1.0), sample(0.0, 0.0)].iter()).z_rms.is_finite());
-        let mut wrong = sample(0.0, 0.0);
-        wrong.depth_estimate = 11.0;
-        assert!(Calibration::of([wrong].iter()).z_rms.is_infinite());
     }
 
     #[test]

@@ -18,6 +18,7 @@ use vservo_ptz::{CameraUrl, PtzHead, SpeedTable};
 
 use crate::cmd::ptz::{watch_ctrl_c, INTERRUPTED};
 use crate::error::{CliError, CliResult};
+use crate::output::finite_or_null;
 use crate::scenario::Metric;
 
 /// The head of a run and its time base.
@@ -243,14 +244,6 @@ pub fn report(
         "sample_period": setup.sample_period,
         "conditions": rows,
     }))
-}
-
-fn finite_or_null(x: f64) -> serde_json::Value {
-    if x.is_finite() {
-        json!(x)
-    } else {
-        serde_json::Value::Null
-    }
 }
 
 fn write_csv(path: &Path, run: &RunRecord, head: &HeadRecord) -> CliResult<()> {

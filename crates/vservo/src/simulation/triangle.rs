@@ -358,12 +358,49 @@ impl RunRecord {
     /// Share of the samples from `from` on whose true depth lies within two reported
     /// standard deviations of the estimate.
     pub fn depth_within_two_sigma(&self, from: usize) -> f64 {
-        let s: Vec<&Sample> = self.samples.iter().skip(from).collect();
-        if s.is_empty() {
-            return f64::NAN;
+        DepthCalibration::of(self.samples.iter().skip(from)).within[1]
+    }
+}
+
+/// How well the reported depth σ matches the actual errors: with `z = (Ẑ - Z) / σ`, a
+/// calibrated Gaussian estimate has the truth within 1σ, 2σ, 3σ in 68.3 / 95.4 / 99.7 % of
+/// the samples and an RMS of `z` of 1.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthCalibration {
+    /// Share of the samples with `|z| <= 1`, `<= 2`, `<= 3`.
+    pub within: [f64; 3],
+    /// `sqrt(mean z²)`.
+    pub z_rms: f64,
+    /// Median of `σ / Z` (the truth's `Z`): how much the estimate claims to know.
+    pub sigma_over_depth_median: f64,
+}
+
+/// The Gaussian's coverage at 1σ, 2σ, 3σ.
+pub const GAUSSIAN_COVERAGE: [f64; 3] = [0.6827, 0.9545, 0.9973];
+
+impl DepthCalibration {
+    /// The figures over `samples` (all `NaN` for none).
+    pub fn of<'a>(samples: impl Iterator<Item = &'a Sample>) -> Self {
+        let (mut inside, mut z2, mut n) = ([0usize; 3], 0.0, 0usize);
+        let mut relative = Vec::new();
+        for s in samples {
+            n += 1;
+            let error = (s.depth_estimate - s.depth_true).abs();
+            for (k, count) in inside.iter_mut().enumerate() {
+                *count += usize::from(error <= (k + 1) as f64 * s.depth_sigma);
+            }
+            // A zero σ with an error is an infinite z: it must show, not vanish.
+            z2 += if error == 0.0 { 0.0 } else { (error / s.depth_sigma).powi(2) };
+            relative.push(s.depth_sigma / s.depth_true);
         }
-        s.iter().filter(|s| (s.depth_estimate - s.depth_true).abs() <= 2.0 * s.depth_sigma).count() as f64
-            / s.len() as f64
+        if n == 0 {
+            return Self { within: [f64::NAN; 3], z_rms: f64::NAN, sigma_over_depth_median: f64::NAN };
+        }
+        Self {
+            within: inside.map(|c| c as f64 / n as f64),
+            z_rms: (z2 / n as f64).sqrt(),
+            sigma_over_depth_median: median(&relative),
+        }
     }
 }
 
@@ -631,6 +668,42 @@ mod tests {
             // The ideal head applies what it is asked (the law's limit, 1 rad/sample, holds).
             assert!((s.commanded - run.record.samples[k].joint_rates).amax() < 1e-12);
         }
+    }
+
+    /// The calibration figures on samples whose `z` is known: 0.5, -1.5, 2.5, -3.5.
+    #[test]
+    fn calibration_counts_the_samples_within_k_sigma() {
+        let sample = |z: f64, sigma: f64| Sample {
+            k: 0,
+            joints: Vector2::zeros(),
+            joint_rates: Vector2::zeros(),
+            camera_twist: Vector6::zeros(),
+            point: NormalizedPoint::new(0.0, 0.0),
+            measured: NormalizedPoint::new(0.0, 0.0),
+            desired: NormalizedPoint::new(0.0, 0.0),
+            depth_true: 10.0,
+            depth_estimate: 10.0 + z * sigma,
+            depth_sigma: sigma,
+            depth_quality: DepthQuality::Measured,
+            depth_used: 10.0,
+            motion_true: Vector3::zeros(),
+            motion_estimate: Vector3::zeros(),
+            image_motion_true: Vector2::zeros(),
+            image_motion_used: Vector2::zeros(),
+            object: Point3::origin(),
+        };
+        let samples = [sample(0.5, 1.0), sample(-1.5, 2.0), sample(2.5, 0.5), sample(-3.5, 4.0)];
+        let c = DepthCalibration::of(samples.iter());
+        assert_eq!(c.within, [0.25, 0.5, 0.75]);
+        assert!((c.z_rms - (21.0f64 / 4.0).sqrt()).abs() < 1e-12, "{}", c.z_rms);
+        // σ/Z: 0.05, 0.1, 0.2, 0.4.
+        assert!((c.sigma_over_depth_median - 0.15).abs() < 1e-12);
+        assert!(DepthCalibration::of(std::iter::empty()).z_rms.is_nan());
+        // A zero σ with an error cannot pass for calibrated.
+        assert!(DepthCalibration::of([sample(1.0, 1.0), sample(0.0, 0.0)].iter()).z_rms.is_finite());
+        let mut wrong = sample(0.0, 0.0);
+        wrong.depth_estimate = 11.0;
+        assert!(DepthCalibration::of([wrong].iter()).z_rms.is_infinite());
     }
 
     /// A lost object is a reported outcome, not a panic or an error.
