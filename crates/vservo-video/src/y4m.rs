@@ -823,15 +823,19 @@ mod tests {
         out
     }
 
-    #[test]
-    fn marked_gray_frames_equal_the_drawn_rgb_frames() {
-        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut next = move || {
+    /// A seeded xorshift64 stream: test data without a dependency.
+    fn xorshift(mut state: u64) -> impl FnMut() -> u64 {
+        move || {
             state ^= state << 13;
             state ^= state >> 7;
             state ^= state << 17;
             state
-        };
+        }
+    }
+
+    #[test]
+    fn marked_gray_frames_equal_the_drawn_rgb_frames() {
+        let mut next = xorshift(0x9e37_79b9_7f4a_7c15);
         for (w, h) in [(1, 1), (3, 2), (5, 3), (16, 9), (33, 17)] {
             for count in [0, 1, 5, 40, 400] {
                 let gray = GrayImage::from_fn(w, h, |_, _| next() as u8);
@@ -886,14 +890,8 @@ mod tests {
 
     #[test]
     fn rgb_frames_equal_the_per_pixel_conversion() {
-        // A seeded xorshift: bytes, and a coloured pixel one time in `1 / share`.
-        let mut state = 0x2545_f491_4f6c_dd1d_u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        // Bytes, and a coloured pixel one time in `1 / share`.
+        let mut next = xorshift(0x2545_f491_4f6c_dd1d);
         for (w, h) in [(1, 1), (2, 2), (5, 3), (16, 9), (33, 17)] {
             for coloured_share in [0.0, 0.02, 0.3, 1.0] {
                 let image = RgbImage::from_fn(w, h, |_, _| {
