@@ -444,7 +444,11 @@ impl Worker {
                         self.on_datagram(&datagram, peer);
                     }
                 }
-                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                    ) => {}
                 // ICMP errors from an earlier peer show up here on some systems.
                 Err(e)
                     if e.kind() == ErrorKind::ConnectionRefused || e.kind() == ErrorKind::ConnectionReset => {
@@ -473,7 +477,11 @@ impl Worker {
                         let bytes = buf[..n].to_vec();
                         self.on_stream(&bytes);
                     }
-                    Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
+                    Err(e)
+                        if matches!(
+                            e.kind(),
+                            ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                        ) => {}
                     Err(_) => self.drop_connection(),
                 }
             }

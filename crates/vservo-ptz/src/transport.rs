@@ -3,7 +3,7 @@
 
 use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs, UdpSocket};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use crate::error::{PtzError, Result};
 
@@ -32,6 +32,30 @@ fn timed_out(e: &std::io::Error) -> bool {
     matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut)
 }
 
+/// Runs one bounded read, `read(wait)`, until it returns bytes, times out, or fails, at most
+/// `timeout` in all. A signal (Ctrl-C's SIGINT) interrupts a read that has a timeout with
+/// `EINTR` even under `SA_RESTART` (signal(7)): that is no failure of the link, so the read
+/// is retried with what is left of the wait. `Ok(0)` means nothing came in time.
+fn read_within(
+    timeout: Duration,
+    mut read: impl FnMut(Duration) -> std::io::Result<usize>,
+) -> std::io::Result<usize> {
+    // A zero timeout would mean "block forever" to the socket.
+    let deadline = Instant::now() + timeout.max(Duration::from_millis(1));
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now()).max(Duration::from_millis(1));
+        match read(left) {
+            Err(e) if e.kind() == ErrorKind::Interrupted => {
+                if Instant::now() >= deadline {
+                    return Ok(0);
+                }
+            }
+            Err(e) if timed_out(&e) => return Ok(0),
+            other => return other,
+        }
+    }
+}
+
 /// A connected UDP socket.
 #[derive(Debug)]
 pub struct UdpTransport {
@@ -57,27 +81,30 @@ impl UdpTransport {
 
 impl Transport for UdpTransport {
     fn send(&mut self, bytes: &[u8]) -> Result<()> {
-        self.socket.send(bytes).map(|_| ()).map_err(|e| PtzError::Io {
+        // A datagram goes out whole or not at all; only a signal can interrupt it: send again.
+        let sent = loop {
+            match self.socket.send(bytes) {
+                Err(e) if e.kind() == ErrorKind::Interrupted => continue,
+                other => break other,
+            }
+        };
+        sent.map(|_| ()).map_err(|e| PtzError::Io {
             device: self.device.clone(),
             what: "sending a datagram",
             source: e,
         })
     }
     fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize> {
-        // A zero timeout would mean "block forever" to the socket.
-        let t = timeout.max(Duration::from_millis(1));
-        self.socket.set_read_timeout(Some(t)).map_err(|e| PtzError::Io {
+        let socket = &self.socket;
+        read_within(timeout, |wait| {
+            socket.set_read_timeout(Some(wait))?;
+            socket.recv(buf)
+        })
+        .map_err(|e| PtzError::Io {
             device: self.device.clone(),
-            what: "setting the read timeout",
+            what: "receiving a datagram",
             source: e,
-        })?;
-        match self.socket.recv(buf) {
-            Ok(n) => Ok(n),
-            Err(e) if timed_out(&e) => Ok(0),
-            Err(e) => {
-                Err(PtzError::Io { device: self.device.clone(), what: "receiving a datagram", source: e })
-            }
-        }
+        })
     }
     fn device(&self) -> &str {
         &self.device
@@ -112,24 +139,24 @@ impl Transport for TcpTransport {
         })
     }
     fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize> {
-        let t = timeout.max(Duration::from_millis(1));
-        self.stream.set_read_timeout(Some(t)).map_err(|e| PtzError::Io {
-            device: self.device.clone(),
-            what: "setting the read timeout",
-            source: e,
-        })?;
-        match self.stream.read(buf) {
-            Ok(0) => Err(PtzError::Io {
-                device: self.device.clone(),
-                what: "reading the TCP stream",
-                source: std::io::Error::new(ErrorKind::UnexpectedEof, "the camera closed the connection"),
-            }),
-            Ok(n) => Ok(n),
-            Err(e) if timed_out(&e) => Ok(0),
-            Err(e) => {
-                Err(PtzError::Io { device: self.device.clone(), what: "reading the TCP stream", source: e })
-            }
+        let stream = &mut self.stream;
+        let io =
+            |source| PtzError::Io { device: self.device.clone(), what: "reading the TCP stream", source };
+        let mut closed = false;
+        let n = read_within(timeout, |wait| {
+            stream.set_read_timeout(Some(wait))?;
+            let n = stream.read(buf)?;
+            closed = n == 0;
+            Ok(n)
+        })
+        .map_err(io)?;
+        if closed {
+            return Err(io(std::io::Error::new(
+                ErrorKind::UnexpectedEof,
+                "the camera closed the connection",
+            )));
         }
+        Ok(n)
     }
     fn device(&self) -> &str {
         &self.device
@@ -172,18 +199,70 @@ impl Transport for SerialTransport {
         })
     }
     fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize> {
-        self.port
-            .set_timeout(timeout.max(Duration::from_millis(1)))
-            .map_err(|e| PtzError::Serial { device: self.device.clone(), detail: e.to_string() })?;
-        match self.port.read(buf) {
-            Ok(n) => Ok(n),
-            Err(e) if timed_out(&e) => Ok(0),
-            Err(e) => {
-                Err(PtzError::Io { device: self.device.clone(), what: "reading the serial port", source: e })
+        let port = &mut self.port;
+        let mut setting = None;
+        let n = read_within(timeout, |wait| {
+            if let Err(e) = port.set_timeout(wait) {
+                setting = Some(e.to_string());
+                return Ok(0);
             }
+            port.read(buf)
+        })
+        .map_err(|e| PtzError::Io {
+            device: self.device.clone(),
+            what: "reading the serial port",
+            source: e,
+        })?;
+        match setting {
+            Some(detail) => Err(PtzError::Serial { device: self.device.clone(), detail }),
+            None => Ok(n),
         }
     }
     fn device(&self) -> &str {
         &self.device
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_interrupted_read_is_retried_within_its_wait() {
+        // Two signals, then the bytes: the read returns them.
+        let mut calls = 0;
+        let n = read_within(Duration::from_millis(200), |_| {
+            calls += 1;
+            if calls <= 2 {
+                Err(std::io::Error::from(ErrorKind::Interrupted))
+            } else {
+                Ok(7)
+            }
+        })
+        .unwrap();
+        assert_eq!((n, calls), (7, 3));
+        // Signals without end: nothing came, once the wait is over, and no longer.
+        let started = Instant::now();
+        let n = read_within(Duration::from_millis(30), |_| Err(std::io::Error::from(ErrorKind::Interrupted)))
+            .unwrap();
+        assert_eq!(n, 0);
+        assert!(started.elapsed() >= Duration::from_millis(30));
+        assert!(started.elapsed() < Duration::from_secs(2), "{:?}", started.elapsed());
+        // A timeout is "nothing came"; another failure is the link's.
+        assert_eq!(read_within(Duration::ZERO, |_| Err(ErrorKind::WouldBlock.into())).unwrap(), 0);
+        let e = read_within(Duration::ZERO, |_| Err(ErrorKind::ConnectionReset.into())).unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::ConnectionReset);
+        // Each try waits for what is left, never zero (a zero socket timeout blocks forever).
+        let mut waits = Vec::new();
+        let _ = read_within(Duration::from_millis(20), |wait| {
+            waits.push(wait);
+            if waits.len() < 3 {
+                std::thread::sleep(Duration::from_millis(5));
+                Err(ErrorKind::Interrupted.into())
+            } else {
+                Ok(1)
+            }
+        });
+        assert!(waits.windows(2).all(|w| w[1] < w[0]) && waits.iter().all(|w| !w.is_zero()), "{waits:?}");
     }
 }
