@@ -281,7 +281,7 @@ impl ViscaDevice {
     fn drain(&mut self) -> Result<()> {
         self.stream.clear();
         let mut buf = [0u8; 256];
-        while self.link.recv(&mut buf, Duration::from_millis(1))? > 0 {
+        while self.link.recv_pending(&mut buf)? > 0 {
             self.stats.stale_replies += 1;
         }
         Ok(())
@@ -473,7 +473,7 @@ impl PelcoDevice {
                 self.stats.retries += 1;
             }
             // Answers to an earlier attempt must not be read as this one's.
-            while self.link.recv(&mut buf, Duration::from_millis(1))? > 0 {
+            while self.link.recv_pending(&mut buf)? > 0 {
                 self.stats.stale_replies += 1;
             }
             self.decoder = StreamDecoder::new();

@@ -13,6 +13,12 @@ pub trait Transport: Send {
     fn send(&mut self, bytes: &[u8]) -> Result<()>;
     /// Waits at most `timeout` for bytes (one datagram on UDP); `Ok(0)` when none came.
     fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize>;
+    /// Bytes already received (one datagram on UDP), without waiting; `Ok(0)` when none.
+    ///
+    /// For discarding late answers before a request. A `recv` with a short timeout would
+    /// not do: the kernel counts socket timeouts in scheduler ticks, so a 1 ms wait
+    /// lasts 4–10 ms (measured: 6–8 ms a drain), paid on every exchange.
+    fn recv_pending(&mut self, buf: &mut [u8]) -> Result<usize>;
     /// The URL of the device, for messages.
     fn device(&self) -> &str;
 }
@@ -53,6 +59,21 @@ fn read_within(
             Err(e) if timed_out(&e) => return Ok(0),
             other => return other,
         }
+    }
+}
+
+/// One read that does not wait: the socket is made non-blocking around `read` (and back,
+/// whatever the read returned). `Ok(0)` when nothing is there, or a signal came.
+fn without_waiting(
+    mut set_blocking: impl FnMut(bool) -> std::io::Result<()>,
+    read: impl FnOnce() -> std::io::Result<usize>,
+) -> std::io::Result<usize> {
+    set_blocking(false)?;
+    let result = read();
+    set_blocking(true)?;
+    match result {
+        Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::Interrupted) => Ok(0),
+        other => other,
     }
 }
 
@@ -106,6 +127,12 @@ impl Transport for UdpTransport {
             source: e,
         })
     }
+    fn recv_pending(&mut self, buf: &mut [u8]) -> Result<usize> {
+        let socket = &self.socket;
+        without_waiting(|blocking| socket.set_nonblocking(!blocking), || socket.recv(buf)).map_err(|e| {
+            PtzError::Io { device: self.device.clone(), what: "receiving a datagram", source: e }
+        })
+    }
     fn device(&self) -> &str {
         &self.device
     }
@@ -155,6 +182,31 @@ impl Transport for TcpTransport {
                 ErrorKind::UnexpectedEof,
                 "the camera closed the connection",
             )));
+        }
+        Ok(n)
+    }
+    fn recv_pending(&mut self, buf: &mut [u8]) -> Result<usize> {
+        let stream = &self.stream;
+        let mut closed = false;
+        let n = without_waiting(
+            |blocking| stream.set_nonblocking(!blocking),
+            || {
+                let n = (&*stream).read(buf)?;
+                closed = n == 0;
+                Ok(n)
+            },
+        )
+        .map_err(|source| PtzError::Io {
+            device: self.device.clone(),
+            what: "reading the TCP stream",
+            source,
+        })?;
+        if closed {
+            return Err(PtzError::Io {
+                device: self.device.clone(),
+                what: "reading the TCP stream",
+                source: std::io::Error::new(ErrorKind::UnexpectedEof, "the camera closed the connection"),
+            });
         }
         Ok(n)
     }
@@ -218,6 +270,18 @@ impl Transport for SerialTransport {
             None => Ok(n),
         }
     }
+    fn recv_pending(&mut self, buf: &mut [u8]) -> Result<usize> {
+        let waiting = self
+            .port
+            .bytes_to_read()
+            .map_err(|e| PtzError::Serial { device: self.device.clone(), detail: e.to_string() })?;
+        let n = (waiting as usize).min(buf.len());
+        if n == 0 {
+            return Ok(0);
+        }
+        // The bytes are there: the read returns at once.
+        self.recv(&mut buf[..n], Duration::from_millis(100))
+    }
     fn device(&self) -> &str {
         &self.device
     }
@@ -226,6 +290,53 @@ impl Transport for SerialTransport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Asking for what is pending returns it, and returns at once when nothing is: 50 empty
+    /// asks take less than the 50 ms that even a 1 ms wait each would.
+    #[test]
+    fn pending_bytes_are_read_without_waiting() {
+        let peer = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let peer_addr = peer.local_addr().unwrap().to_string();
+        let mut udp = UdpTransport::connect("udp-test", &peer_addr).unwrap();
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let tcp_addr = listener.local_addr().unwrap().to_string();
+        let mut tcp = TcpTransport::connect("tcp-test", &tcp_addr, Duration::from_secs(2)).unwrap();
+        let (mut server, _) = listener.accept().unwrap();
+        let mut buf = [0u8; 64];
+        let started = Instant::now();
+        for _ in 0..50 {
+            assert_eq!(udp.recv_pending(&mut buf).unwrap(), 0);
+            assert_eq!(tcp.recv_pending(&mut buf).unwrap(), 0);
+        }
+        assert!(started.elapsed() < Duration::from_millis(50), "{:?}", started.elapsed());
+        // Something sent is there once it arrived (bounded wait for loopback delivery).
+        udp.send(b"hello").unwrap();
+        let (n, from) = peer.recv_from(&mut buf).unwrap();
+        peer.send_to(&buf[..n], from).unwrap();
+        server.write_all(b"abc").unwrap();
+        let deadline = Instant::now() + Duration::from_secs(2);
+        let (mut got_udp, mut got_tcp) = (Vec::new(), Vec::new());
+        while (got_udp.is_empty() || got_tcp.len() < 3) && Instant::now() < deadline {
+            let n = udp.recv_pending(&mut buf).unwrap();
+            got_udp.extend_from_slice(&buf[..n]);
+            let n = tcp.recv_pending(&mut buf).unwrap();
+            got_tcp.extend_from_slice(&buf[..n]);
+        }
+        assert_eq!((got_udp.as_slice(), got_tcp.as_slice()), (&b"hello"[..], &b"abc"[..]));
+        // The socket blocks again afterwards: a timed receive still waits for its bytes.
+        server.write_all(b"z").unwrap();
+        assert_eq!(tcp.recv(&mut buf, Duration::from_secs(2)).unwrap(), 1);
+        // A closed connection is an error, not "nothing pending".
+        drop(server);
+        let deadline = Instant::now() + Duration::from_secs(2);
+        let closed = loop {
+            match tcp.recv_pending(&mut buf) {
+                Err(e) => break e,
+                Ok(_) => assert!(Instant::now() < deadline, "the close never showed"),
+            }
+        };
+        assert!(closed.to_string().contains("closed the connection"), "{closed}");
+    }
 
     #[test]
     fn an_interrupted_read_is_retried_within_its_wait() {
