@@ -191,6 +191,45 @@ fn similarity_on_photos() {
     }
 }
 
+/// The bias of bilinear interpolation (`motion/interpolation_bias.rs`): a translation of
+/// fractional part `f` is overestimated by about `f (1 - f) (1 - 2 f) / 6 · Σ I''² / Σ I'²`,
+/// ±0.011 px on a texture with energy up to 0.45 cycles/px. Noise-free pairs at ten
+/// fractions, affine estimates at the centre: without the correction the error follows that
+/// shape (above 0.008 px at `f = 0.25` and `0.75`, with opposite signs); with it every error
+/// is under 0.004 px (measured: at most 0.0034, where the y fraction is near 0.3; 0.0017
+/// under a small rotation and scaling).
+#[test]
+fn the_interpolation_bias_is_removed() {
+    let (w, h) = (96, 96);
+    let c = [47.5, 47.5];
+    let texture = SineTexture::new(3, 40, 0.45, 35.0);
+    let i1 = texture.render_with(w, h, |u, v| (u, v)).to_u8();
+    let measure = |correction: bool, d: f64, affine: bool| {
+        let a = if affine { [0.004, -0.006, 0.006, 0.004] } else { [0.0; 4] };
+        let truth = MotionModel::new(Affine, c, [d, 0.37 * d, a[0], a[1], a[2], a[3], 0.0, 0.0]);
+        let i2 = texture.render_with(w, h, |u, v| invert(&truth, u, v)).to_u8();
+        let mut config = MotionConfig::new(Affine);
+        config.interpolation_bias_correction = correction;
+        let r = MotionEstimator::new(config).unwrap().estimate(&i1, &i2, None, None).unwrap();
+        let (ex, ey) = r.model().displacement(c[0], c[1]);
+        let (tx, ty) = truth.displacement(c[0], c[1]);
+        (ex - tx, ey - ty)
+    };
+    let (plus, _) = measure(false, 0.25, false);
+    let (minus, _) = measure(false, 0.75, false);
+    assert!(plus > 0.008 && minus < -0.008, "uncorrected: {plus:+.4} at 0.25, {minus:+.4} at 0.75");
+    for affine in [false, true] {
+        for k in 0..10 {
+            let d = 0.05 + 0.1 * f64::from(k);
+            let (ex, ey) = measure(true, d, affine);
+            assert!(
+                ex.abs() < 0.004 && ey.abs() < 0.004,
+                "d {d} affine {affine}: error ({ex:+.4}, {ey:+.4}) px"
+            );
+        }
+    }
+}
+
 /// A plane seen by a moving camera: the displacement of a homography (about the centre)
 /// `x' = (A x + t) / (1 + g x + h y)`, whose second-order terms are `q1 ≈ -g, q2 ≈ -h`.
 fn check_homography(scene: &Scene, w: usize, h: usize) {

@@ -7,7 +7,7 @@ use crate::error::{Error, Result};
 use crate::image::{GrayImage, GrayImageF32};
 use crate::motion::model::{MotionModel, MotionModelKind};
 use crate::motion::pyramid::{Level, Pyramid, PyramidSource};
-use crate::motion::MotionFailure;
+use crate::motion::{interpolation_bias, MotionFailure};
 
 /// Default number of pyramid levels: 5, so a translation of 48 px is 3 px at the coarsest
 /// level, well inside the capture range of a Gauss-Newton step (4 levels reach about 32 px).
@@ -62,6 +62,9 @@ pub struct MotionConfig {
     /// Smallest mean squared gradient along the weakest direction, (gray levels / px)², over
     /// the weighted support at level 0; below it the estimate fails as texture-less.
     pub min_texture: f64,
+    /// Remove from the estimate the bias that bilinear interpolation of image 2 puts into
+    /// it (up to ±0.01 px a frame, towards half pixels; see `motion/interpolation_bias.rs`).
+    pub interpolation_bias_correction: bool,
 }
 
 impl Default for MotionConfig {
@@ -76,6 +79,7 @@ impl Default for MotionConfig {
             max_passes: 10,
             tolerance: 0.02,
             min_texture: 0.5,
+            interpolation_bias_correction: true,
         }
     }
 }
@@ -602,6 +606,30 @@ impl MotionEstimator {
             }
         }
         let (h, energy) = last.ok_or_else(|| Error::Estimation("no pass was run".into()))?;
+        if self.config.interpolation_bias_correction {
+            // The bias the interpolation put in, -H⁻¹ Σ w J ε with the last pass's H (see
+            // `interpolation_bias`), taken out.
+            if let Some(span) = self.supports[0].span {
+                let estimate = MotionModel::new(kind, frame0.origin, theta);
+                let level1 = self.pyramid1.level(0);
+                let weights = self.weights.as_slice();
+                let illumination = self.config.illumination;
+                let moments = interpolation_bias::interpolation_error_moments(
+                    level1,
+                    weights,
+                    span,
+                    &estimate,
+                    illumination,
+                );
+                if let Some(bias) = solve(&h, &moments) {
+                    let s = frame0.half_size;
+                    let scale = [1.0, 1.0, s, s, s, s, s * s, s * s];
+                    for k in 0..kind.parameter_count() {
+                        theta[k] -= bias[k] / scale[k];
+                    }
+                }
+            }
+        }
         Ok(MotionEstimate {
             model: MotionModel::new(kind, frame0.origin, theta),
             illumination: zeta,

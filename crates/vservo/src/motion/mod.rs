@@ -24,6 +24,7 @@
 //! ```
 
 pub mod estimator;
+mod interpolation_bias;
 pub mod model;
 pub mod pyramid;
 pub mod synthetic;
