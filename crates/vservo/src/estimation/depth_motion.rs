@@ -768,9 +768,12 @@ impl DepthMotionEstimator {
         }
         let mut normal = symmetric_from_blocks(&n_pp, &n_pd, &n_dd);
         let mut b_x = stack(&b_p, &b_d);
-        let parallax = symmetric_from_blocks(&par_pp, &par_pd, &par_dd);
+        let mut parallax = symmetric_from_blocks(&par_pp, &par_pd, &par_dd);
         if let Some((a, info, x0)) = prior {
             let dx = a * x - x0;
+            // What the frames before the manoeuvre said is depth information the parallax
+            // bound must count too: the position is continuous across a corner.
+            parallax += a.transpose() * info * a;
             normal += a.transpose() * info * a;
             b_x += a.transpose() * info * dx;
             cost += (dx.transpose() * info * dx)[(0, 0)];
@@ -985,15 +988,25 @@ impl DepthMotionEstimator {
                     .count()
                     .min(self.since_manoeuvre.len());
                 // The jump δ happened during the step into the run's first frame, so it moved
-                // the position as well, by δ once a step since: P⁻ = P + ΔP + (b + 1) δ,
-                // ΔP⁻ = ΔP + δ, i.e. Σ⁻ += [(b + 1) I; I] σ_j² [(b + 1) I  I].
+                // the position as well, by δ once a step since: P⁻ = P + ΔP + m δ,
+                // ΔP⁻ = ΔP + δ, with m = b + 1 steps if that frame is the true onset. But the
+                // onset is known only to a frame either way: a jump mostly along the ray
+                // (corner 1 of the triangle) moves the first image by less than the onset
+                // threshold, and noise can put the frame before the corner above it (20
+                // noisy seeds: 10 of 20 first corners back-dated one frame late or early).
+                // With m exact, the prior ties the position's jump to the motion's, and a
+                // one-frame error puts δ itself into the depth with the confidence of the
+                // old run. So m is uniform over {lag - 1, lag, lag + 1}: E[m] = lag,
+                // E[m²] = lag² + 2/3, i.e. Σ⁻ += σ_j² [E[m²] I, E[m] I; E[m] I, I].
                 let jump = |lag: f64| {
-                    let j = SMatrix::<f64, 6, 3>::from_fn(|r, c| match (r % 3 == c, r < 3) {
-                        (true, true) => lag,
-                        (true, false) => 1.0,
-                        _ => 0.0,
-                    });
-                    j * j.transpose() * self.config.motion_jump_sigma.powi(2)
+                    let mut j = Matrix6::zeros();
+                    for i in 0..3 {
+                        j[(i, i)] = lag * lag + 2.0 / 3.0;
+                        j[(i, i + 3)] = lag;
+                        j[(i + 3, i)] = lag;
+                        j[(i + 3, i + 3)] = 1.0;
+                    }
+                    j * self.config.motion_jump_sigma.powi(2)
                 };
                 f.set_covariance(f.covariance() + jump((b + 1) as f64));
                 // The old frames no longer constrain the new motion, nor the scale; what

@@ -149,9 +149,12 @@ impl TriangleConfig {
                 // Objects here move < 0.2/sample; a direction measured worse than 1/sample
                 // says nothing.
                 max_motion_sigma: 1.0,
-                // The corners change each velocity component by up to 0.22/sample
-                // (|Δv| = 0.25 and 0.19): one sigma of 0.1 a component covers them.
-                motion_jump_sigma: 0.1,
+                // The root mean square, per component, of the velocity changes at the three
+                // corners (|Δv| = 0.247, 0.186, 0.255/sample): √(Σ|Δv|² / 9) = 0.1335. Not the
+                // largest component (0.22): a calibrated prior needs the spread, and 0.1
+                // put corner 1's jump, 0.23 along the ray, at 2.3σ of the depth carried
+                // across it (100 noisy seeds: 2σ coverage 0.90-0.91 instead of 0.94-0.95).
+                motion_jump_sigma: 0.1335,
                 image_motion: crate::estimation::ImageMotionMode::Fused,
                 overlap_inflation: true,
                 structure: crate::estimation::depth_motion::EstimatorStructure::BearingFilter,
