@@ -398,8 +398,9 @@ pub struct DepthMotionEstimate {
     /// Depth of the object in the current camera, `Z` (clamped to the depth bounds).
     pub depth: f64,
     /// Its standard deviation. With the bearing filter, never below what the parallax of
-    /// the frames since the last manoeuvre supports: along the unobservable scaling about
-    /// the tilt-axis point the filter's own variance is not trusted.
+    /// the frames since the last manoeuvre, and what the filter carried across it, support:
+    /// along the unobservable scaling about the tilt-axis point the filter's own variance is
+    /// not trusted.
     pub depth_sigma: f64,
     /// How the depth was obtained this frame.
     pub depth_quality: DepthQuality,
@@ -455,8 +456,9 @@ struct RunNormalEquations {
     normal: Matrix6<f64>,
     /// `-∇J/2`: the Gauss-Newton step is `N⁻¹` of it.
     rhs: Vector6<f64>,
-    /// The normal matrix of the parallax bound at `x` (no prior, jitter per frame), the
-    /// one [`DepthMotionEstimator::parallax_covariance`] inverts.
+    /// The normal matrix of the parallax bound at `x` (jitter per frame), plus the run
+    /// prior's information: [`DepthMotionEstimator::parallax_covariance`]'s, with what was
+    /// carried across the manoeuvre counted.
     parallax: Matrix6<f64>,
 }
 
@@ -564,7 +566,9 @@ impl DepthMotionEstimator {
     /// smaller (the extended update at a noisy estimate creates information along the
     /// scaling), but never legitimately smaller than what this parallax gives, apart from
     /// the position information carried across the corner, which this bound ignores: it is
-    /// conservative there.
+    /// conservative there. (Where the run's batch estimate is accepted, the bound used is
+    /// that of [`Self::run_map_estimate`], which counts the carried prior: without it the
+    /// bound kept σ at 0.95-0.97 within 1σ and 0.99 within 2σ, 100 noisy seeds.)
     fn parallax_covariance(&self, x: &Vector6<f64>, centre: &Point3<f64>) -> Option<Matrix6<f64>> {
         let n = self.since_manoeuvre.len();
         if n < 3 {
@@ -618,7 +622,9 @@ impl DepthMotionEstimator {
     /// bearing out of the weights (no errors-in-variables bias).
     ///
     /// Also returns, from the same pass, the parallax bound's covariance at the solution
-    /// (see [`Self::parallax_covariance`]), which the caller would otherwise compute again.
+    /// (see [`Self::parallax_covariance`]), with the prior's information added: the position
+    /// is continuous across a corner, and what the frames before it fixed is depth
+    /// information the new run's geometry does not have to supply again.
     #[allow(clippy::type_complexity)]
     fn run_map_estimate(
         &self,

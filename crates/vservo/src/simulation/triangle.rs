@@ -739,19 +739,18 @@ mod tests {
     }
 
     /// 100 seeds with image noise 0.002: nothing lost, distance_motion's median MSE within
-    /// 1.5x of the oracle's, and the depth honest in every condition (pooled over the seeds,
-    /// after sample 100, the true depth within two reported sigmas in at least 90% of the
-    /// samples), `none` included, whose constant `ẑ = 1` leaves the object 0.1-0.2 off the
-    /// axis: there the depth is observable, and the estimate must follow it, not just widen
-    /// its sigma. So the median relative depth error must also stay under 0.2 (the extended
-    /// filter alone, without the run re-linearization, measured 0.30-0.38), and under 0.045
-    /// since the manoeuvre gate back-dates a corner to its onset (measured 0.035 / 0.037 /
-    /// 0.039 / 0.042 for none / distance / distance_motion / oracle; restarting the run at the
-    /// frame the gate fires, as before, gave 0.045 / 0.046 / 0.049 / 0.057). With the gate at
-    /// χ²(2)'s 0.999 quantile instead of 0.99 (fewer false restarts, each of which cost the
-    /// run's depth information) the errors measured 0.0097 / 0.0092 / 0.0098 / 0.0092, and the
-    /// median σ/Z of the passive conditions 0.084 / 0.29 / 0.31: under half the 1.13 / 1.67 /
-    /// 0.65 of the 0.99 gate, which this test holds.
+    /// 1.5x of the oracle's, and the depth calibrated in every condition, pooled over the
+    /// seeds after sample 100: the truth within 1σ in 60-80% of the samples and within 2σ in
+    /// 93-98.5% (a Gaussian: 68.3% and 95.4%), the median relative depth error under 0.045,
+    /// `none` included (its constant `ẑ = 1` leaves the object 0.1-0.2 off the axis: there
+    /// the depth is observable, and the estimate must follow it, not just widen its sigma).
+    /// Measured since the corner's prior allows the onset a frame either way and the parallax
+    /// bound counts that prior: 1σ 0.711 / 0.740 / 0.753 / 0.761 and 2σ 0.939 / 0.948 / 0.944
+    /// / 0.942 for none / distance / distance_motion / oracle (the bound alone gave 0.95-0.97
+    /// and 0.99), the RMS of z 1.27 / 1.28 / 1.71 / 1.50, held at 1.4 for the first two only:
+    /// in the others a few samples (76 of 50000 in distance_motion, σ/Z < 0.001) carry over
+    /// half of Σz². The median σ/Z of the passive conditions, 0.016 / 0.016 / 0.021, must
+    /// stay under half of the 0.084 / 0.29 / 0.31 of the bound.
     #[test]
     fn noisy_images_over_100_seeds() {
         let runs = batch(0.002, 1..101);
@@ -761,24 +760,19 @@ mod tests {
         let med = |i: usize| median(&runs.iter().map(|r| r[i].mse()).collect::<Vec<_>>());
         assert!(med(2) <= 1.5 * med(3), "distance_motion {} vs oracle {}", med(2), med(3));
         for i in 0..4 {
-            let (mut inside, mut n) = (0usize, 0usize);
-            for s in runs.iter().flat_map(|r| r[i].samples.iter().skip(100)) {
-                n += 1;
-                inside += usize::from((s.depth_estimate - s.depth_true).abs() <= 2.0 * s.depth_sigma);
-            }
-            let share = inside as f64 / n as f64;
             let name = runs[0][i].condition.name();
-            assert!(share >= 0.9, "{name}: within 2σ {share}");
+            let cal = DepthCalibration::of(runs.iter().flat_map(|r| r[i].samples.iter().skip(100)));
+            let [one, two, _] = cal.within;
+            assert!((0.60..=0.80).contains(&one), "{name}: within 1σ {one}");
+            assert!((0.93..=0.985).contains(&two), "{name}: within 2σ {two}");
+            if i < 2 {
+                assert!(cal.z_rms <= 1.4, "{name}: z RMS {}", cal.z_rms);
+            }
             let errors: Vec<f64> = runs.iter().flat_map(|r| r[i].depth_relative_errors(100)).collect();
             let error = median(&errors);
             assert!(error < 0.045, "{name}: median relative depth error {error}");
-            if let Some(before) = [1.13, 1.67, 0.65].get(i) {
-                let relative: Vec<f64> = runs
-                    .iter()
-                    .flat_map(|r| r[i].samples.iter().skip(100))
-                    .map(|s| s.depth_sigma / s.depth_true)
-                    .collect();
-                let sigma_over_depth = median(&relative);
+            if let Some(before) = [0.084, 0.29, 0.31].get(i) {
+                let sigma_over_depth = cal.sigma_over_depth_median;
                 assert!(sigma_over_depth <= 0.5 * before, "{name}: median σ/Z {sigma_over_depth}");
             }
         }
@@ -797,26 +791,24 @@ mod tests {
 
     /// Active depth (a dithered set point, ±0.1 every 10 samples while σ_Z/Z > 2%) makes
     /// the depth observable again under image noise: over 100 noisy seeds the true depth
-    /// lies within two reported sigmas in at least 90% of the samples after 100, and the
-    /// price in MSE stays within 1.5x of the oracle.
+    /// lies within 1σ in 60-80% and within 2σ in 93-98.5% of the samples after 100
+    /// (measured 0.742 and 0.945), and the price in MSE stays within 1.5x of the oracle.
     #[test]
     fn dithered_active_depth_is_honest_under_image_noise() {
         let mut c = TriangleConfig::paper();
         c.image_noise = 0.002;
         c.active_depth =
             Some(ActiveDepth { offset: 0.1, trigger_relative_sigma: 0.02, dither_period: Some(10) });
-        let (mut inside, mut n, mut mse) = (0usize, 0usize, Vec::new());
+        let (mut runs, mut mse) = (Vec::new(), Vec::new());
         for seed in 1..101 {
             let r = c.run(Condition::DistanceMotion, seed).unwrap();
             assert!(r.lost.is_none());
             mse.push(r.mse());
-            for s in r.samples.iter().skip(100) {
-                n += 1;
-                inside += usize::from((s.depth_estimate - s.depth_true).abs() <= 2.0 * s.depth_sigma);
-            }
+            runs.push(r);
         }
-        let share = inside as f64 / n as f64;
-        assert!(share >= 0.9, "within 2σ: {share}");
+        let [one, two, _] = DepthCalibration::of(runs.iter().flat_map(|r| r.samples.iter().skip(100))).within;
+        assert!((0.60..=0.80).contains(&one), "within 1σ: {one}");
+        assert!((0.93..=0.985).contains(&two), "within 2σ: {two}");
         let oracle: Vec<f64> = (1..101).map(|s| c.run(Condition::Oracle, s).unwrap().mse()).collect();
         assert!(median(&mse) <= 1.5 * median(&oracle), "{} vs {}", median(&mse), median(&oracle));
     }
