@@ -398,8 +398,9 @@ pub struct DepthMotionEstimate {
     /// Depth of the object in the current camera, `Z` (clamped to the depth bounds).
     pub depth: f64,
     /// Its standard deviation. With the bearing filter, never below what the parallax of
-    /// the frames since the last manoeuvre supports: along the unobservable scaling about
-    /// the tilt-axis point the filter's own variance is not trusted.
+    /// the frames since the last manoeuvre, and what the filter carried across it, support:
+    /// along the unobservable scaling about the tilt-axis point the filter's own variance is
+    /// not trusted.
     pub depth_sigma: f64,
     /// How the depth was obtained this frame.
     pub depth_quality: DepthQuality,
@@ -455,8 +456,9 @@ struct RunNormalEquations {
     normal: Matrix6<f64>,
     /// `-∇J/2`: the Gauss-Newton step is `N⁻¹` of it.
     rhs: Vector6<f64>,
-    /// The normal matrix of the parallax bound at `x` (no prior, jitter per frame), the
-    /// one [`DepthMotionEstimator::parallax_covariance`] inverts.
+    /// The normal matrix of the parallax bound at `x` (jitter per frame), plus the run
+    /// prior's information: [`DepthMotionEstimator::parallax_covariance`]'s, with what was
+    /// carried across the manoeuvre counted.
     parallax: Matrix6<f64>,
 }
 
@@ -564,7 +566,9 @@ impl DepthMotionEstimator {
     /// smaller (the extended update at a noisy estimate creates information along the
     /// scaling), but never legitimately smaller than what this parallax gives, apart from
     /// the position information carried across the corner, which this bound ignores: it is
-    /// conservative there.
+    /// conservative there. (Where the run's batch estimate is accepted, the bound used is
+    /// that of [`Self::run_map_estimate`], which counts the carried prior: without it the
+    /// bound kept σ at 0.95-0.97 within 1σ and 0.99 within 2σ, 100 noisy seeds.)
     fn parallax_covariance(&self, x: &Vector6<f64>, centre: &Point3<f64>) -> Option<Matrix6<f64>> {
         let n = self.since_manoeuvre.len();
         if n < 3 {
@@ -618,7 +622,9 @@ impl DepthMotionEstimator {
     /// bearing out of the weights (no errors-in-variables bias).
     ///
     /// Also returns, from the same pass, the parallax bound's covariance at the solution
-    /// (see [`Self::parallax_covariance`]), which the caller would otherwise compute again.
+    /// (see [`Self::parallax_covariance`]), with the prior's information added: the position
+    /// is continuous across a corner, and what the frames before it fixed is depth
+    /// information the new run's geometry does not have to supply again.
     #[allow(clippy::type_complexity)]
     fn run_map_estimate(
         &self,
@@ -768,9 +774,12 @@ impl DepthMotionEstimator {
         }
         let mut normal = symmetric_from_blocks(&n_pp, &n_pd, &n_dd);
         let mut b_x = stack(&b_p, &b_d);
-        let parallax = symmetric_from_blocks(&par_pp, &par_pd, &par_dd);
+        let mut parallax = symmetric_from_blocks(&par_pp, &par_pd, &par_dd);
         if let Some((a, info, x0)) = prior {
             let dx = a * x - x0;
+            // What the frames before the manoeuvre said is depth information the parallax
+            // bound must count too: the position is continuous across a corner.
+            parallax += a.transpose() * info * a;
             normal += a.transpose() * info * a;
             b_x += a.transpose() * info * dx;
             cost += (dx.transpose() * info * dx)[(0, 0)];
@@ -985,15 +994,25 @@ impl DepthMotionEstimator {
                     .count()
                     .min(self.since_manoeuvre.len());
                 // The jump δ happened during the step into the run's first frame, so it moved
-                // the position as well, by δ once a step since: P⁻ = P + ΔP + (b + 1) δ,
-                // ΔP⁻ = ΔP + δ, i.e. Σ⁻ += [(b + 1) I; I] σ_j² [(b + 1) I  I].
+                // the position as well, by δ once a step since: P⁻ = P + ΔP + m δ,
+                // ΔP⁻ = ΔP + δ, with m = b + 1 steps if that frame is the true onset. But the
+                // onset is known only to a frame either way: a jump mostly along the ray
+                // (corner 1 of the triangle) moves the first image by less than the onset
+                // threshold, and noise can put the frame before the corner above it (20
+                // noisy seeds: 10 of 20 first corners back-dated one frame late or early).
+                // With m exact, the prior ties the position's jump to the motion's, and a
+                // one-frame error puts δ itself into the depth with the confidence of the
+                // old run. So m is uniform over {lag - 1, lag, lag + 1}: E[m] = lag,
+                // E[m²] = lag² + 2/3, i.e. Σ⁻ += σ_j² [E[m²] I, E[m] I; E[m] I, I].
                 let jump = |lag: f64| {
-                    let j = SMatrix::<f64, 6, 3>::from_fn(|r, c| match (r % 3 == c, r < 3) {
-                        (true, true) => lag,
-                        (true, false) => 1.0,
-                        _ => 0.0,
-                    });
-                    j * j.transpose() * self.config.motion_jump_sigma.powi(2)
+                    let mut j = Matrix6::zeros();
+                    for i in 0..3 {
+                        j[(i, i)] = lag * lag + 2.0 / 3.0;
+                        j[(i, i + 3)] = lag;
+                        j[(i + 3, i)] = lag;
+                        j[(i + 3, i + 3)] = 1.0;
+                    }
+                    j * self.config.motion_jump_sigma.powi(2)
                 };
                 f.set_covariance(f.covariance() + jump((b + 1) as f64));
                 // The old frames no longer constrain the new motion, nor the scale; what
