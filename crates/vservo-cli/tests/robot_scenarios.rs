@@ -76,10 +76,15 @@ fn rail_claims_hold(runs: usize) {
         assert!(err <= bound, "{name}: max |estimated - true centre| {err} px at the worst seed");
     }
     let (paper, adaptive, occluded) = (&summaries[1].1, &summaries[2].1, &summaries[3].1);
-    // The paper: ~10 px at 8 cm/s, ~25 px at 30 cm/s.
+    // The paper: ~10 px at 8 cm/s, ~25 px at 30 cm/s, within a factor two; absorbed in about
+    // 20 and 50 iterations (measured: 35 and 54), a time at each speed.
     let (slow, fast) = (median(paper, OVERRUN_SLOW), median(paper, OVERRUN_FAST));
-    assert!((4.0..20.0).contains(&slow), "overrun at 8 cm/s {slow} px");
-    assert!((12.5..50.0).contains(&fast), "overrun at 30 cm/s {fast} px");
+    assert!((5.0..=20.0).contains(&slow), "overrun at 8 cm/s {slow} px");
+    assert!((12.5..=50.0).contains(&fast), "overrun at 30 cm/s {fast} px");
+    for label in ["absorbed in (8 cm/s)", "absorbed in (30 cm/s)"] {
+        let t = median(paper, label);
+        assert!((10.0..=100.0).contains(&t), "{label} {t} iterations");
+    }
     let (a_slow, a_fast) = (median(adaptive, OVERRUN_SLOW), median(adaptive, OVERRUN_FAST));
     assert!(a_slow <= 0.7 * slow && a_fast <= 0.7 * fast, "{a_slow} / {a_fast} against {slow} / {fast}");
     let (steady, a_steady) = (median(paper, STEADY), median(adaptive, STEADY));
@@ -109,6 +114,10 @@ fn rail_robot_acceleration_keeps_the_track() {
     assert_eq!(s["law"], "acceleration");
     assert_eq!(s["metrics"]["tracking"]["lost"], false);
     assert!(s["robot"]["latency_s"].as_f64().is_some(), "{s}");
+    // The filter's sigma_q2_2 is identified from this drift (the scenario file says how):
+    // the paper's 10-15 px.
+    let drift = s["metrics"]["drift_during_stops_px"][1].as_f64().unwrap_or_else(|| panic!("{s}"));
+    assert!((10.0..=15.0).contains(&drift), "drift during stop 2: {drift} px");
 }
 
 #[test]

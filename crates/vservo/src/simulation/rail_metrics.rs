@@ -44,7 +44,9 @@ pub struct VelocityMetrics {
     /// Mean peak distance of the true centre from where it was at the change, for the changes
     /// involving 8 cm/s-like speeds (< 0.2 m/s) (px).
     pub overrun_slow_px: Option<f64>,
-    /// Mean iterations from those changes until back within 1 px of where it was.
+    /// Mean iterations from those changes until the true centre is back within 1 px of the
+    /// image centre (changes where that does not happen before the next one are left out:
+    /// the 30 cm/s starts, whose moves last 35 iterations).
     pub absorb_slow_iterations: Option<f64>,
     /// Same for the faster changes (px).
     pub overrun_fast_px: Option<f64>,
@@ -116,7 +118,13 @@ pub fn velocity_metrics(
         let away = |r: &RailRecord| (r.true_x_px - base.0).hypot(r.true_y_px - base.1);
         let Some(peak) = window.iter().map(|r| away(r)).reduce(f64::max) else { continue };
         let peak_at = window.iter().position(|r| away(r) == peak).expect("the peak is in the window");
-        let absorbed = window[peak_at..].iter().find(|r| away(r) < 1.0).map(|r| (r.iteration - k) as f64);
+        // Absorbed once the task's error is gone again: the true centre back within 1 px of
+        // the image centre (where the object was held, when it was; the stop after a short
+        // 30 cm/s move comes before the object is centred, and the base is then 5-12 px off).
+        let absorbed = window[peak_at..]
+            .iter()
+            .find(|r| r.true_x_px.hypot(r.true_y_px) < 1.0)
+            .map(|r| (r.iteration - k) as f64);
         let fast = before.abs().max(after.abs()) >= 0.2;
         if fast {
             fast_o.push(peak);
