@@ -10,6 +10,7 @@
 //! A scenario builds a [`Scene`] once, a [`Renderer`] once, then per time step calls
 //! [`Renderer::render`] with the camera pose and the time, and reads [`Renderer::image`].
 
+mod noise;
 pub mod renderer;
 pub mod scene;
 mod span;

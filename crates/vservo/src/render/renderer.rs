@@ -58,17 +58,16 @@
 //! interpolation are about half of it.
 
 use nalgebra::{Isometry3, Matrix3};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 
 use crate::camera::CameraIntrinsics;
 use crate::error::{finite, Error, Result};
 use crate::image::{GrayImage, GrayImageF32, Image};
+use crate::motion::estimator::Isa;
 
+use super::noise::NoiseStream;
 use super::scene::{check_pose, Extent, Scene};
 use super::span::{run_length, sample_span, SpanScratch};
-use super::texture::Addressing;
+use super::texture::{Addressing, Texture};
 
 /// How textures are filtered.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -160,7 +159,7 @@ pub struct Renderer {
     labels: Option<Image<u16>>,
     views: Vec<PatchView>,
     scratch: RowScratch,
-    rng: ChaCha8Rng,
+    noise: NoiseStream,
 }
 
 impl Renderer {
@@ -200,7 +199,7 @@ impl Renderer {
             labels: settings.labels.then(|| Image::new(w, h)),
             views: Vec::new(),
             scratch: RowScratch::default(),
-            rng: ChaCha8Rng::seed_from_u64(settings.noise_seed),
+            noise: NoiseStream::new(settings.noise_seed),
         })
     }
 
@@ -214,7 +213,7 @@ impl Renderer {
     }
     /// Restarts the noise stream from `seed` (e.g. one seed a frame for reproducible frames).
     pub fn reseed(&mut self, seed: u64) {
-        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.noise = NoiseStream::new(seed);
     }
     /// The last rendered image.
     pub fn image(&self) -> &GrayImage {
@@ -331,14 +330,15 @@ impl Renderer {
     /// won by one patch sampled by [`sample_span`], specialised to its addressing and
     /// filter, and last noise and the 8-bit conversion.
     fn fill(&mut self, scene: &Scene) -> FrameInfo {
-        let Self { settings, image, depth, labels, views, rng, scratch, .. } = self;
+        let Self { settings, image, depth, labels, views, noise: stream, scratch, .. } = self;
         let (w, h) = (image.width(), image.height());
         let background = settings.background as f32;
         let sigma = settings.noise_sigma as f32;
         let trilinear = settings.filter == TextureFilter::Trilinear;
         let patches = scene.patches();
         scratch.resize(w);
-        let RowScratch { winner, value, span } = scratch;
+        let RowScratch { winner, value, noise, span } = scratch;
+        let isa = Isa::detect();
         let mut covered = 0;
         for v in 0..h {
             let vf = v as f64;
@@ -379,22 +379,7 @@ impl Renderer {
                     covered += end - u;
                     let view = &views[index as usize];
                     let texture = patches[view.patch].texture();
-                    let run = &mut value[u..end];
-                    let (m, row) = (&view.m, view.row);
-                    match (view.addressing, trilinear) {
-                        (Addressing::Clamp, true) => {
-                            sample_span::<false, true>(m, row, texture, u, run, span)
-                        }
-                        (Addressing::Clamp, false) => {
-                            sample_span::<false, false>(m, row, texture, u, run, span)
-                        }
-                        (Addressing::Repeat, true) => {
-                            sample_span::<true, true>(m, row, texture, u, run, span)
-                        }
-                        (Addressing::Repeat, false) => {
-                            sample_span::<true, false>(m, row, texture, u, run, span)
-                        }
-                    }
+                    view.sample(isa, texture, trilinear, u, &mut value[u..end], span);
                 }
                 u = end;
             }
@@ -413,8 +398,11 @@ impl Renderer {
             }
             let out_row = image.row_mut(v);
             if sigma > 0.0 {
-                for (out, &x) in out_row.iter_mut().zip(value.iter()) {
-                    let n: f32 = StandardNormal.sample(rng);
+                // The row's noise first, in pixel order (the same samples as a draw a
+                // pixel, made in bulk: `super::noise`), so that the sum and rounding below
+                // vectorise.
+                stream.standard_normals(noise);
+                for ((out, &x), &n) in out_row.iter_mut().zip(value.iter()).zip(noise.iter()) {
                     *out = to_gray(x + sigma * n);
                 }
             } else {
@@ -474,6 +462,8 @@ struct RowScratch {
     winner: Vec<u32>,
     /// Gray level per pixel before noise and rounding.
     value: Vec<f32>,
+    /// The row's standard normal noise samples, in pixel order.
+    noise: Vec<f32>,
     /// The block arrays of [`sample_span`] (boxed: a few kilobytes).
     span: Box<SpanScratch>,
 }
@@ -482,10 +472,32 @@ impl RowScratch {
     fn resize(&mut self, w: usize) {
         self.winner.resize(w, NO_PATCH);
         self.value.resize(w, 0.0);
+        self.noise.resize(w, 0.0);
     }
 }
 
 impl PatchView {
+    /// The texture samples of the pixels `u0..u0 + out.len()` of the current row (all of
+    /// them seeing this patch), by [`sample_span`] specialised to the addressing and filter.
+    #[inline]
+    fn sample(
+        &self,
+        isa: Isa,
+        texture: &Texture,
+        trilinear: bool,
+        u0: usize,
+        out: &mut [f32],
+        span: &mut SpanScratch,
+    ) {
+        let (m, row) = (&self.m, self.row);
+        match (self.addressing, trilinear) {
+            (Addressing::Clamp, true) => sample_span::<false, true>(isa, m, row, texture, u0, out, span),
+            (Addressing::Clamp, false) => sample_span::<false, false>(isa, m, row, texture, u0, out, span),
+            (Addressing::Repeat, true) => sample_span::<true, true>(isa, m, row, texture, u0, out, span),
+            (Addressing::Repeat, false) => sample_span::<true, false>(isa, m, row, texture, u0, out, span),
+        }
+    }
+
     /// `q = a2 = 1 / Z` at column `u` of the current row (an i32 column, w <= MAX_WIDTH: its
     /// conversion vectorises).
     #[inline(always)]
@@ -658,6 +670,99 @@ mod tests {
         (diffs.iter().copied().max().unwrap(), mean)
     }
 
+    /// The grazing scene of `block_sampler_matches_the_per_pixel_reference`: an infinite
+    /// plane with a non-square texture up to its horizon and a clamped rectangle across it.
+    fn grazing_scene() -> (Scene, Isometry3<f64>) {
+        let odd = GrayImageF32::from_fn(100, 37, |u, v| ((u * 7 + v * 13) % 41) as f32 * 6.0 + 3.3);
+        let odd = Arc::new(Texture::from_f32(odd).unwrap());
+        let noise = Arc::new(Texture::noise(5, 64, 1.0, 60.0).unwrap());
+        let mut grazing = Scene::new();
+        let floor = Isometry3::new(Vector3::new(0.3, 0.0, 3.0), Vector3::new(1.35, 0.0, 0.0));
+        grazing.push(Patch::infinite_plane(odd, 0.2, 0.3, floor).unwrap());
+        let card = Isometry3::new(Vector3::new(-0.1, 0.05, 1.5), Vector3::new(0.3, -0.9, 0.2));
+        grazing.push(Patch::rectangle(noise, 0.5, 0.4, card).unwrap());
+        (grazing, Isometry3::new(Vector3::new(0.0, 0.0, 0.0), Vector3::new(0.05, 0.1, 0.4)))
+    }
+
+    /// The texture samples (bit patterns, before rounding) of every pixel that sees each
+    /// patch, row by row, with the sampler built for `isa`.
+    fn samples_with(renderer: &mut Renderer, scene: &Scene, isa: Isa) -> Vec<u32> {
+        let (w, h) = (renderer.image.width(), renderer.image.height());
+        let trilinear = renderer.settings.filter == TextureFilter::Trilinear;
+        let mut span = Box::<SpanScratch>::default();
+        let mut bits = Vec::new();
+        for v in 0..h {
+            let vf = v as f64;
+            for view in renderer.views.iter_mut() {
+                let m = view.m;
+                view.row = [m[1] * vf + m[2], m[4] * vf + m[5], m[7] * vf + m[8]];
+                let (lo, hi) = view.row_interval(w);
+                let mut out = vec![0f32; hi.saturating_sub(lo)];
+                let texture = scene.patches()[view.patch].texture();
+                view.sample(isa, texture, trilinear, lo, &mut out, &mut span);
+                bits.extend(out.iter().map(|x| x.to_bits()));
+            }
+        }
+        bits
+    }
+
+    #[test]
+    fn every_instruction_set_samples_the_same_bits() {
+        let isas: Vec<Isa> =
+            [Isa::Avx2Fma, Isa::Avx512].into_iter().filter(|&isa| isa <= Isa::detect()).collect();
+        println!("instruction sets compared with the baseline: {isas:?}");
+        let bench = benchmark_scene().unwrap();
+        let bench_pose = Isometry3::new(Vector3::new(0.01, 0.0, 0.0), Vector3::new(0.0, 0.02, 0.0));
+        let (grazing, rolled) = grazing_scene();
+        let trilinear = RenderSettings::default();
+        let bilinear = RenderSettings { filter: TextureFilter::Bilinear, ..trilinear };
+        let cases = [
+            (trilinear, CameraIntrinsics::centred(300.0, 256, 256).unwrap(), &bench, bench_pose),
+            (trilinear, CameraIntrinsics::centred(600.0, 640, 480).unwrap(), &bench, bench_pose),
+            (trilinear, CameraIntrinsics::centred(250.0, 200, 150).unwrap(), &grazing, rolled),
+            (bilinear, CameraIntrinsics::centred(250.0, 200, 150).unwrap(), &grazing, rolled),
+        ];
+        for (k, (settings, cam, scene, pose)) in cases.into_iter().enumerate() {
+            let mut renderer = Renderer::new(cam, settings).unwrap();
+            renderer.render(scene, &pose, 0.0).unwrap();
+            let baseline = samples_with(&mut renderer, scene, Isa::Baseline);
+            assert!(baseline.len() > 10_000, "case {k}: {} samples", baseline.len());
+            for &isa in &isas {
+                assert!(samples_with(&mut renderer, scene, isa) == baseline, "case {k}: {isa:?} differs");
+            }
+        }
+    }
+
+    #[test]
+    fn noisy_frames_are_the_per_pixel_draws_of_the_seeded_stream() {
+        use rand::SeedableRng;
+        use rand_chacha::ChaCha8Rng;
+        use rand_distr::{Distribution, StandardNormal};
+        // No patch: every pixel is the background plus its noise, in raster order, frame
+        // after frame, and again from the start after a reseed.
+        let (background, sigma, seed) = (100.3, 7.5, 9);
+        let settings =
+            RenderSettings { background, noise_sigma: sigma, noise_seed: seed, ..Default::default() };
+        let mut renderer =
+            Renderer::new(CameraIntrinsics::centred(100.0, 67, 50).unwrap(), settings).unwrap();
+        let scene = Scene::new();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for frame in 0..12 {
+            if frame == 8 {
+                renderer.reseed(seed + 1);
+                rng = ChaCha8Rng::seed_from_u64(seed + 1);
+            }
+            renderer.render(&scene, &Isometry3::identity(), 0.0).unwrap();
+            let expected: Vec<u8> = (0..67 * 50)
+                .map(|_| {
+                    let n: f32 = StandardNormal.sample(&mut rng);
+                    to_gray(background as f32 + sigma as f32 * n)
+                })
+                .collect();
+            assert_eq!(renderer.image().as_slice(), &expected[..], "frame {frame}");
+        }
+    }
+
     #[test]
     fn gray_conversion_rounds_half_up_and_clamps() {
         let mut x = -3.0f32;
@@ -679,15 +784,7 @@ mod tests {
         // A non-square, non-power-of-two texture on a plane seen at a grazing angle up to its
         // horizon (every level of detail, repeat far from the origin), rolled so that the
         // footprint's v-derivative matters, and a clamped rectangle across it.
-        let odd = GrayImageF32::from_fn(100, 37, |u, v| ((u * 7 + v * 13) % 41) as f32 * 6.0 + 3.3);
-        let odd = Arc::new(Texture::from_f32(odd).unwrap());
-        let noise = Arc::new(Texture::noise(5, 64, 1.0, 60.0).unwrap());
-        let mut grazing = Scene::new();
-        let floor = Isometry3::new(Vector3::new(0.3, 0.0, 3.0), Vector3::new(1.35, 0.0, 0.0));
-        grazing.push(Patch::infinite_plane(odd.clone(), 0.2, 0.3, floor).unwrap());
-        let card = Isometry3::new(Vector3::new(-0.1, 0.05, 1.5), Vector3::new(0.3, -0.9, 0.2));
-        grazing.push(Patch::rectangle(noise, 0.5, 0.4, card).unwrap());
-        let rolled = Isometry3::new(Vector3::new(0.0, 0.0, 0.0), Vector3::new(0.05, 0.1, 0.4));
+        let (grazing, rolled) = grazing_scene();
         let cases = [
             (settings, CameraIntrinsics::centred(300.0, 256, 256).unwrap(), &bench, bench_pose),
             (settings, CameraIntrinsics::centred(600.0, 640, 480).unwrap(), &bench, bench_pose),

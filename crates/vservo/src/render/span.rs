@@ -24,6 +24,7 @@
 //! bilinear-only filter keeps `f64` coordinates ([`exact_coordinates`]).
 
 use super::texture::{LevelView, Texture};
+use crate::motion::estimator::Isa;
 
 /// Pixels a block: enough that the per-block overhead is small (a 256-pixel row is one
 /// block; 128 costs 1.3 more instructions a pixel on the bench scene), small enough that
@@ -39,9 +40,79 @@ const ROUND_MAGIC_F32: f32 = 12_582_912.0;
 
 /// Samples the texture for the pixels `u0..u0 + out.len()` of the row whose homography
 /// terms are `row = M (0, v, 1)` (all of them see the patch), specialised to the
-/// addressing (`REPEAT`) and the filter (`TRILINEAR`; otherwise bilinear on level 0).
-#[inline(never)]
+/// addressing (`REPEAT`) and the filter (`TRILINEAR`; otherwise bilinear on level 0), with
+/// the loops compiled for the instruction set `isa` (which must come from [`Isa::detect`]).
+///
+/// The three builds are the same Rust code: Rust never contracts a multiplication and an
+/// addition into an FMA, so the wider registers change the speed, not one bit of a sample
+/// (a test checks it on every instruction set this processor has).
+#[inline]
 pub(super) fn sample_span<const REPEAT: bool, const TRILINEAR: bool>(
+    isa: Isa,
+    m: &[f64; 9],
+    row: [f64; 3],
+    texture: &Texture,
+    u0: usize,
+    out: &mut [f32],
+    scratch: &mut SpanScratch,
+) {
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Isa::Avx2Fma` is only ever produced by `Isa::detect` on a processor that
+        // has AVX2 and FMA.
+        Isa::Avx2Fma => unsafe { sample_span_avx2::<REPEAT, TRILINEAR>(m, row, texture, u0, out, scratch) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Isa::Avx512` is only ever produced by `Isa::detect` on a processor that
+        // has the features `sample_span_avx512` enables.
+        Isa::Avx512 => unsafe { sample_span_avx512::<REPEAT, TRILINEAR>(m, row, texture, u0, out, scratch) },
+        _ => sample_span_baseline::<REPEAT, TRILINEAR>(m, row, texture, u0, out, scratch),
+    }
+}
+
+/// [`sample_span_body`] for the compile target's instruction set (SSE2 on x86-64).
+#[inline(never)]
+fn sample_span_baseline<const REPEAT: bool, const TRILINEAR: bool>(
+    m: &[f64; 9],
+    row: [f64; 3],
+    texture: &Texture,
+    u0: usize,
+    out: &mut [f32],
+    scratch: &mut SpanScratch,
+) {
+    sample_span_body::<REPEAT, TRILINEAR>(m, row, texture, u0, out, scratch)
+}
+
+/// [`sample_span_body`] compiled with AVX2 and FMA (8 lanes).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn sample_span_avx2<const REPEAT: bool, const TRILINEAR: bool>(
+    m: &[f64; 9],
+    row: [f64; 3],
+    texture: &Texture,
+    u0: usize,
+    out: &mut [f32],
+    scratch: &mut SpanScratch,
+) {
+    sample_span_body::<REPEAT, TRILINEAR>(m, row, texture, u0, out, scratch)
+}
+
+/// [`sample_span_body`] compiled with AVX-512 (16 lanes, 32 registers).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma,avx512f,avx512vl,avx512bw,avx512dq")]
+unsafe fn sample_span_avx512<const REPEAT: bool, const TRILINEAR: bool>(
+    m: &[f64; 9],
+    row: [f64; 3],
+    texture: &Texture,
+    u0: usize,
+    out: &mut [f32],
+    scratch: &mut SpanScratch,
+) {
+    sample_span_body::<REPEAT, TRILINEAR>(m, row, texture, u0, out, scratch)
+}
+
+/// The body of [`sample_span`], inlined into each instruction set's build.
+#[inline(always)]
+fn sample_span_body<const REPEAT: bool, const TRILINEAR: bool>(
     m: &[f64; 9],
     row: [f64; 3],
     texture: &Texture,
