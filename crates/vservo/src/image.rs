@@ -132,6 +132,7 @@ impl GrayImageF32 {
 impl Image<u8> {
     /// The gray level at `(x, y)` by bilinear interpolation of the four pixels around it,
     /// `None` outside `[0, width - 1] × [0, height - 1]` (or for NaN).
+    #[inline]
     pub fn bilinear(&self, x: f64, y: f64) -> Option<f32> {
         let (w, h) = (self.width, self.height);
         if w == 0 || h == 0 || !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f64 && y <= (h - 1) as f64) {

@@ -217,13 +217,17 @@ fn mask_extent(mask: &[u8], w: usize) -> (usize, Option<[usize; 4]>, f64, f64) {
         }
         let Some(first) = row.iter().position(|&m| m != 0) else { continue };
         let last = row.iter().rposition(|&m| m != 0).unwrap_or(first);
+        // Integer sums (vectorised), the same numbers as adding u and v as f64 a pixel:
+        // every partial sum is an integer below 2^53, exact either way.
+        let (mut row_count, mut row_sum) = (0usize, 0usize);
         for (u, &m) in row.iter().enumerate().take(last + 1).skip(first) {
-            if m != 0 {
-                sum_u += u as f64;
-                sum_v += v as f64;
-                count += 1;
-            }
+            let set = usize::from(m != 0);
+            row_count += set;
+            row_sum += set * u;
         }
+        sum_u += row_sum as f64;
+        sum_v += (v * row_count) as f64;
+        count += row_count;
         span = Some(match span {
             None => [first, v, last, v],
             Some([a, b, c, _]) => [a.min(first), b, c.max(last), v],
@@ -1453,6 +1457,30 @@ fn median_abs(sample: &mut [f32]) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The integer row sums of `mask_extent` are the per-pixel `f64` sums, to the bit.
+    #[test]
+    fn mask_extent_equals_the_per_pixel_sums() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for (w, h, density) in [(256, 256, 0.3), (640, 480, 0.02), (7, 5, 0.9), (33, 9, 0.0)] {
+            let mask: Vec<u8> =
+                (0..w * h).map(|_| u8::from(rng.gen_bool(density)) * rng.gen_range(1..=255)).collect();
+            let (mut count, mut sum_u, mut sum_v) = (0, 0.0, 0.0);
+            let mut span: Option<[usize; 4]> = None;
+            for (i, _) in mask.iter().enumerate().filter(|(_, &m)| m != 0) {
+                let (u, v) = (i % w, i / w);
+                (count, sum_u, sum_v) = (count + 1, sum_u + u as f64, sum_v + v as f64);
+                span =
+                    Some(span.map_or([u, v, u, v], |[a, b, c, d]| [a.min(u), b.min(v), c.max(u), d.max(v)]));
+            }
+            let (n, extent, su, sv) = mask_extent(&mask, w);
+            assert_eq!(
+                (n, extent, su.to_bits(), sv.to_bits()),
+                (count, span, sum_u.to_bits(), sum_v.to_bits())
+            );
+        }
+    }
 
     #[test]
     fn gradient_of_a_ramp_is_exact() {

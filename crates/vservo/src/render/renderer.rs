@@ -306,7 +306,18 @@ impl Renderer {
                 row: [0.0; 3],
             });
         }
-        Ok(self.fill(scene))
+        let isa = Isa::detect();
+        Ok(match isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::Avx2Fma` is only ever produced by `Isa::detect` on a processor
+            // that has AVX2 and FMA.
+            Isa::Avx2Fma => unsafe { self.fill_avx2(scene, isa) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::Avx512` is only ever produced by `Isa::detect` on a processor
+            // that has the features `fill_avx512` enables.
+            Isa::Avx512 => unsafe { self.fill_avx512(scene, isa) },
+            _ => self.fill(scene, isa),
+        })
     }
 
     /// Renders like [`Renderer::render`] and copies the image into `out`, which must have
@@ -329,7 +340,11 @@ impl Renderer {
     /// comparison only where an earlier patch's interval overlaps), then each run of pixels
     /// won by one patch sampled by [`sample_span`], specialised to its addressing and
     /// filter, and last noise and the 8-bit conversion.
-    fn fill(&mut self, scene: &Scene) -> FrameInfo {
+    ///
+    /// Built for the instruction set `isa` (as [`sample_span`]): the same Rust code, so the
+    /// same bits.
+    #[inline(always)]
+    fn fill(&mut self, scene: &Scene, isa: Isa) -> FrameInfo {
         let Self { settings, image, depth, labels, views, noise: stream, scratch, .. } = self;
         let (w, h) = (image.width(), image.height());
         let background = settings.background as f32;
@@ -338,7 +353,6 @@ impl Renderer {
         let patches = scene.patches();
         scratch.resize(w);
         let RowScratch { winner, value, noise, span } = scratch;
-        let isa = Isa::detect();
         let mut covered = 0;
         for v in 0..h {
             let vf = v as f64;
@@ -412,6 +426,22 @@ impl Renderer {
             }
         }
         FrameInfo { covered_pixels: covered }
+    }
+}
+
+impl Renderer {
+    /// [`Renderer::fill`] compiled with AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn fill_avx2(&mut self, scene: &Scene, isa: Isa) -> FrameInfo {
+        self.fill(scene, isa)
+    }
+
+    /// [`Renderer::fill`] compiled with AVX-512.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,avx512f,avx512vl,avx512bw,avx512dq")]
+    unsafe fn fill_avx512(&mut self, scene: &Scene, isa: Isa) -> FrameInfo {
+        self.fill(scene, isa)
     }
 }
 

@@ -1726,7 +1726,9 @@ pub fn weighted_rotation_curvature_correction(
     let at = |u: usize, v: usize| f64::from(image.at(u, v));
     let quadratic =
         |x: f64, y: f64| (x * y * rotation.x - x * x * rotation.y, y * y * rotation.x - x * y * rotation.y);
-    let (mut normal, mut rhs) = (Matrix6::<f64>::zeros(), Vector6::<f64>::zeros());
+    // The lower triangle of the normal matrix only, which is all the Cholesky factorisation
+    // reads; each entry summed as `(wt row_i) row_j`, the terms and order of `wt row rowᵀ`.
+    let (mut normal, mut rhs) = ([[0f64; 6]; 6], [0f64; 6]);
     // The estimator's gradient: the 5-tap central difference, away from the image's rim.
     for v in v0.max(2)..=v1.min(h - 3) {
         for u in u0.max(2)..=u1.min(w - 3) {
@@ -1738,13 +1740,22 @@ pub fn weighted_rotation_curvature_correction(
             let gy = (8.0 * (at(u, v + 1) - at(u, v - 1)) - (at(u, v + 2) - at(u, v - 2))) / 12.0;
             // Offsets from s in pixels keep the system well scaled; the field in normalized units.
             let (du, dv) = (u as f64 - sp.u, v as f64 - sp.v);
-            let row = Vector6::new(gx, gx * du, gx * dv, gy, gy * du, gy * dv);
+            let row = [gx, gx * du, gx * dv, gy, gy * du, gy * dv];
             let (qx, qy) = quadratic((u as f64 - cu) / px, (v as f64 - cv) / py);
-            normal += wt * row * row.transpose();
-            rhs += wt * (gx * qx + gy * qy) * row;
+            for (i, normal) in normal.iter_mut().enumerate() {
+                let a = wt * row[i];
+                for (n, &r) in normal.iter_mut().zip(&row).take(i + 1) {
+                    *n += a * r;
+                }
+            }
+            let b = wt * (gx * qx + gy * qy);
+            for (r, &x) in rhs.iter_mut().zip(&row) {
+                *r += b * x;
+            }
         }
     }
-    let theta = normal.cholesky()?.solve(&rhs);
+    let normal = Matrix6::from_fn(|i, j| if j <= i { normal[i][j] } else { 0.0 });
+    let theta = normal.cholesky()?.solve(&Vector6::from(rhs));
     if !theta.iter().all(|t| t.is_finite()) {
         return None;
     }
