@@ -56,6 +56,13 @@
 //! (trilinear throughout) and 44 at 640×480 (mostly magnified), against 275 and 170 for
 //! the per-pixel loop this replaced; the texel reads (8 a trilinear pixel) and their
 //! interpolation are about half of it.
+//!
+//! The row loop and the sampler are also compiled for AVX2 and AVX-512 and chosen at run
+//! time (as the motion estimator's passes): the same Rust code, and Rust never fuses a
+//! multiplication and an addition, so every instruction set gives the same bits (a test
+//! compares them). The sensor noise is made a row at a time (`super::noise`: the same
+//! samples, in the same order, as a `StandardNormal` draw a pixel) and added in a
+//! vectorised loop.
 
 use nalgebra::{Isometry3, Matrix3};
 
