@@ -5,11 +5,12 @@
 //! [`StandardNormal`] is a ziggurat: one 64-bit word gives a layer `i` (its low 8 bits) and
 //! a uniform `u` in `[-1, 1)` (its high 52 bits), the candidate `x = u X[i]` is the sample
 //! when `|x| < X[i + 1]` (about 99 % of words), and otherwise a slower path reads more
-//! words. Drawn a pixel at a time that is a chain of dependent scalar steps. Here the words
-//! are drawn [`WORDS`] at a time, the candidate and its test computed for all of them in a
-//! loop that vectorises (gathers of the layer table on AVX2 and AVX-512), and a scalar walk
-//! takes accepted candidates in order and hands any other word, with the words after it,
-//! to [`StandardNormal`] itself, which then reads exactly the words it would have read.
+//! words. Drawn a pixel at a time that is some 25 scalar instructions a sample. Here the
+//! words are drawn [`WORDS`] at a time, the candidate and its test computed for all of them
+//! in a loop that vectorises (with gathers of the layer table on AVX-512), and a walk takes
+//! the accepted candidates in order (16 at a time where all are) and hands any other word,
+//! with the words after it, to [`StandardNormal`] itself, which then reads exactly the words
+//! it would have read.
 //!
 //! The layer table `X` is `rand_distr`'s, which it does not export: it is read once from
 //! [`StandardNormal`] by feeding it words whose candidate is exact (`u = -1/2`, so `x = -X[i] / 2`),
@@ -297,14 +298,14 @@ fn candidates(table: &FastPath, buffer: &mut Buffer) {
     candidates_body(table, buffer)
 }
 
-/// [`candidates_body`] compiled with AVX2 and FMA (gathers of the table).
+/// [`candidates_body`] compiled with AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn candidates_avx2(table: &FastPath, buffer: &mut Buffer) {
     candidates_body(table, buffer)
 }
 
-/// [`candidates_body`] compiled with AVX-512.
+/// [`candidates_body`] compiled with AVX-512 (gathers of the table).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma,avx512f,avx512vl,avx512bw,avx512dq")]
 unsafe fn candidates_avx512(table: &FastPath, buffer: &mut Buffer) {
