@@ -62,8 +62,8 @@ pub(crate) fn interpolation_error_moments(
     // The estimator's scaling of the coordinates (its `Frame::half_size`).
     let s = (0.5 * (u1 - u0).max(v1 - v0) as f64).max(1.0);
     // Three pixels from the borders, where the 7-tap stencils fit.
-    let (ua, ub) = (u0.max(3), v0.max(3));
-    for v in ub..=v1.min(h - 4) {
+    let (ua, va) = (u0.max(3), v0.max(3));
+    for v in va..=v1.min(h - 4) {
         let row = &image1[v * w..(v + 1) * w];
         for u in ua..=u1.min(w - 4) {
             let weight = f64::from(weights[v * w + u]);
@@ -89,6 +89,7 @@ pub(crate) fn interpolation_error_moments(
     }
     rhs
 }
+
 /// First, second and third derivatives at the middle of 7 samples: the estimator's 5-tap
 /// gradient, and the 4th-order central stencils of the others.
 fn derivatives(p: &[f64; 7]) -> (f64, f64, f64) {
