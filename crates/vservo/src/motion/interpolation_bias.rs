@@ -16,11 +16,14 @@
 //! θ̂ - θ = -H⁻¹ Σ w J ε        H = Σ w J Jᵀ        J = ∂r/∂θ = (∇I₂)ᵀ ∂w/∂θ
 //! ```
 //!
+//! (the estimator's `J` takes `∇I₁` at the pixel for `∇I₂` at the warped point, equal at the
+//! solution, and so does this correction).
 //! The even term barely matters (`Σ I' I''` is a boundary term), but the odd one does:
 //! `Σ I' I''' = -Σ I''²`, so a translation of fractional part `f` is overestimated by
 //! `f (1 - f) (1 - 2 f) / 6 · Σ I''² / Σ I'²`, away from whole pixels and towards half
-//! pixels. Measured on a sines texture with energy up to 0.2 cycles/px: +0.011 px at
-//! `f = 0.25`, -0.011 px at `f = 0.75`, in the shape of `f (1 - f) (1 - 2 f)` within 10 %. A
+//! pixels. Measured on a sines texture with energy up to 0.45 cycles/px: +0.0115 px at
+//! `f = 0.25`, -0.0115 px at `f = 0.75` (±0.010 px up to 0.2 cycles/px), in the shape of
+//! `f (1 - f) (1 - 2 f)` within 10 %. A
 //! tracker that integrates frame-to-frame motion adds these up: on the rail, objects held
 //! near the image centre move by fractions of a pixel per image for tens of images.
 //!
