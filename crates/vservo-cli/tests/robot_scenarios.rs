@@ -118,6 +118,11 @@ fn rail_robot_acceleration_keeps_the_track() {
     // the paper's 10-15 px.
     let drift = s["metrics"]["drift_during_stops_px"][1].as_f64().unwrap_or_else(|| panic!("{s}"));
     assert!((10.0..=15.0).contains(&drift), "drift during stop 2: {drift} px");
+    // (a1, a4) back to zero for good within a factor two of the paper's ~100 iterations after
+    // each stop (measured: 56 and 64); the 35-iteration move back ends before it settles.
+    let settle = s["metrics"]["settle_iterations"].as_f64().unwrap_or_else(|| panic!("{s}"));
+    assert!((50.0..=200.0).contains(&settle), "settling after a change: {settle} iterations");
+    assert_eq!(s["metrics"]["unsettled_changes"], 1, "{s}");
 }
 
 #[test]

@@ -573,10 +573,16 @@ pub fn table(config: &RailConfig, run: &RailRun) -> Vec<Metric> {
             metrics.push(Metric::new(label, *d, None, "px"));
         }
         metrics.push(Metric::new(
-            "(a1, a4) back under 5 px/s after a change",
+            "(a1, a4) back under 5 px/s for good after a change",
             opt(a.settle_iterations),
             Some("~100"),
             "iterations",
+        ));
+        metrics.push(Metric::new(
+            "changes followed by the next before (a1, a4) settle",
+            a.unsettled_changes as f64,
+            None,
+            "changes",
         ));
         metrics.push(Metric::new(
             "final distance from the image centre",

@@ -203,13 +203,25 @@ pub struct AccelerationMetrics {
     pub drift_during_stops_px: Vec<f64>,
     /// Distance of the object from the image centre at the end (px): the law does not centre.
     pub final_distance_from_centre_px: f64,
-    /// Mean iterations from each speed change until |(a1, a4)| < 5 px/s.
+    /// Mean iterations from a speed change until |(a1, a4)| is under
+    /// [`SETTLED_PX_S`] for good (until the next change), over the changes that settle.
     pub settle_iterations: Option<f64>,
+    /// Speed changes whose |(a1, a4)| is not under [`SETTLED_PX_S`] for the last
+    /// [`SETTLED_FOR`] iterations before the next change (a short move ends first).
+    pub unsettled_changes: usize,
     /// Largest |estimated − true| centre (px), the position being integrated on the side.
     pub max_estimation_error_px: f64,
     /// Median time of a tracking iteration (ms).
     pub iteration_ms_median: f64,
 }
+
+/// |(a1, a4)| under which the acceleration law has brought the object's image velocity
+/// back to zero (px/s; 5.5 % of the 90 px/s of a 30 cm/s move at 1 m and 300 px).
+pub const SETTLED_PX_S: f64 = 5.0;
+
+/// Iterations |(a1, a4)| must stay under [`SETTLED_PX_S`] before the next change for a change
+/// to count as settled (0.5 s at 20 images/s: not a zero crossing).
+pub const SETTLED_FOR: usize = 10;
 
 /// The acceleration run's figures, from the same inputs as [`velocity_metrics`].
 pub fn acceleration_metrics(
@@ -232,18 +244,21 @@ pub fn acceleration_metrics(
             }
         }
     }
-    let mut settle = vec![];
+    let (mut settle, mut unsettled) = (vec![], 0);
     let changes = speed_changes(schedule, det, last);
     for (i, &(k, _, _)) in changes.iter().enumerate() {
-        let end = changes.get(i + 1).map_or(last, |c| c.0);
-        // After the transient: the first iteration past the peak of |(a1, a4)| under 5 px/s.
+        let end = changes.get(i + 1).map_or(last + 1, |c| c.0);
+        // Settled for good, not at the first crossing: (a1, a4) swing through zero on the
+        // way back (an undershoot of 2-20 px/s follows each peak), and the paper's "back to
+        // zero" is where they stay.
         let window: Vec<&RailRecord> =
             records.iter().filter(|r| r.iteration >= k && r.iteration < end).collect();
         let speed = |r: &RailRecord| r.a1_px_s.hypot(r.a4_px_s);
-        let Some(peak) = window.iter().map(|r| speed(r)).reduce(f64::max) else { continue };
-        let p = window.iter().position(|r| speed(r) == peak).expect("peak in window");
-        if let Some(r) = window[p..].iter().find(|r| speed(r) < 5.0) {
-            settle.push((r.iteration - k) as f64);
+        let since = window.iter().rposition(|r| speed(r) >= SETTLED_PX_S).map_or(0, |p| p + 1);
+        if window.len() >= since + SETTLED_FOR {
+            settle.push(window.get(since).map_or(0, |r| r.iteration - k) as f64);
+        } else {
+            unsettled += 1;
         }
     }
     let tracked: Vec<&RailRecord> = records.iter().filter(|r| r.tracking).collect();
@@ -259,7 +274,41 @@ pub fn acceleration_metrics(
         drift_during_stops_px: during,
         final_distance_from_centre_px: fin,
         settle_iterations: mean(&settle),
+        unsettled_changes: unsettled,
         max_estimation_error_px: max_err,
         iteration_ms_median: times.get(times.len() / 2).copied().unwrap_or(f64::NAN),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(iteration: usize, a1_px_s: f64) -> RailRecord {
+        RailRecord { iteration, a1_px_s, tracking: true, ..Default::default() }
+    }
+
+    #[test]
+    fn settling_is_counted_where_the_image_velocity_stays_at_zero() {
+        // Stop at 10: a peak, a swing through zero at 20, an undershoot of -8 px/s until 29,
+        // then quiet. Move at 60 that never settles before the stop at 70. The run ends at 99.
+        let schedule = [(1, 0.3), (10, 0.0), (60, 0.3), (70, 0.0)];
+        let a1 = |k: usize| match k {
+            10..=19 => 30.0 - 3.0 * (k - 10) as f64,
+            20..=29 => -8.0,
+            60..=69 => 40.0,
+            70..=74 => 20.0,
+            _ => 1.0,
+        };
+        let records: Vec<RailRecord> = (1..100).map(|k| record(k, a1(k))).collect();
+        let m = acceleration_metrics(&schedule, &records, Some(1));
+        // Stop 10: back for good at 30 (the first crossing, at 19, would say 9); stop 70: at 75.
+        assert_eq!(m.settle_iterations, Some((20.0 + 5.0) / 2.0));
+        assert_eq!(m.unsettled_changes, 1, "the move at 60 ends above 5 px/s");
+        // A change followed by fewer than SETTLED_FOR quiet iterations is not settled.
+        let short: Vec<RailRecord> = (1..80).map(|k| record(k, a1(k))).collect();
+        let m = acceleration_metrics(&schedule, &short, Some(1));
+        assert_eq!(m.settle_iterations, Some(20.0));
+        assert_eq!(m.unsettled_changes, 2, "5 quiet iterations after 75 are too few");
     }
 }
