@@ -1,4 +1,26 @@
-//! Command-line values shared by several commands: image sizes and pixel boxes.
+//! Command-line values shared by several commands: image sizes, pixel boxes, and the input
+//! video opened with a bounded wait for each frame.
+
+use std::time::Duration;
+
+use vservo_video::{open_video, TimedSource, VideoError};
+
+use crate::error::{CliError, CliResult};
+
+/// Opens `input` (as [`open_video`] does, with `fps` for image sequences) on a reader thread
+/// that waits at most `frame_timeout` seconds (in (0, 3600]) for the stream's header and then
+/// for each frame: a pipe or stream that stops sending ends the command instead of holding
+/// it. Frames are not skipped.
+pub fn open_video_timed(input: &str, fps: Option<f64>, frame_timeout: f64) -> CliResult<TimedSource> {
+    if !(frame_timeout.is_finite() && frame_timeout > 0.0 && frame_timeout <= 3600.0) {
+        return Err(CliError::Input(format!(
+            "--frame-timeout {frame_timeout}: expected a number in (0, 3600]"
+        )));
+    }
+    let name = input.to_string();
+    TimedSource::spawn(input, Duration::from_secs_f64(frame_timeout), move || open_video(&name, fps))
+        .map_err(|e: VideoError| CliError::Input(format!("{input}: {e}")))
+}
 
 /// `WIDTHxHEIGHT` in pixels, each side 16 to 8192.
 pub fn parse_size(text: &str) -> Result<(usize, usize), String> {

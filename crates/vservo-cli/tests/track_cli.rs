@@ -1,9 +1,12 @@
 //! `vservo track` on generated videos whose truth is known (`vservo synth-video`): the track
 //! against the true centre for a translating, a turning and scaling, a partly occluded and a
-//! brightening object, a forced loss and its re-detection, and bad input.
+//! brightening object, a forced loss and its re-detection, bad input, and an input that
+//! stalls.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
 fn vservo(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_vservo")).args(args).output().expect("the vservo binary runs")
@@ -166,4 +169,86 @@ fn a_truncated_video_keeps_its_complete_frames_and_garbage_is_an_input_error() {
         "a window outside the frames: {}",
         String::from_utf8_lossy(&o.stderr)
     );
+}
+
+/// Kills and reaps the child however the test ends.
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Runs `vservo ARGS --frame-timeout 1` on a pipe that sends `bytes` and then nothing while
+/// it is held open; returns the exit status, stderr and how long the command took.
+fn on_a_stalled_pipe(args: &[&str], bytes: &[u8]) -> (std::process::ExitStatus, String, Duration) {
+    let started = Instant::now();
+    let mut child = Killed(
+        Command::new(env!("CARGO_BIN_EXE_vservo"))
+            .args(args)
+            .args(["--frame-timeout", "1"])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("the vservo binary runs"),
+    );
+    let mut stdin = child.0.stdin.take().unwrap();
+    stdin.write_all(bytes).unwrap();
+    stdin.flush().unwrap();
+    // The pipe stays open (`stdin` lives to the end): only the timeout can end the wait.
+    let status = loop {
+        if let Some(status) = child.0.try_wait().unwrap() {
+            break status;
+        }
+        assert!(started.elapsed() < Duration::from_secs(20), "no end 20 s into a 1 s frame timeout");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.0.stderr.as_mut().unwrap(), &mut err).unwrap();
+    drop(stdin);
+    (status, err, started.elapsed())
+}
+
+#[test]
+fn a_stalled_input_ends_the_run_within_the_frame_timeout() {
+    let video = temp_dir("stalled-video");
+    let o = vservo(&[
+        "synth-video",
+        "translate",
+        "--out",
+        video.to_str().unwrap(),
+        "--frames",
+        "8",
+        "--size",
+        "160x120",
+    ]);
+    assert!(o.status.success());
+    let bytes = std::fs::read(video.join("video.y4m")).unwrap();
+    // The header and the first 5 frames, then silence.
+    let header = bytes.iter().position(|&b| b == b'\n').unwrap() + 1;
+    let sent = &bytes[..header + 5 * (6 + 160 * 120)];
+    let out = temp_dir("stalled-out");
+    let (status, err, took) =
+        on_a_stalled_pipe(&["track", "-", "--quiet", "--no-video", "--out", out.to_str().unwrap()], sent);
+    // track keeps what came: the run ends, reported, with the frames before the stall.
+    assert!(status.success(), "{err}");
+    assert!(err.contains("no frame for 1.0 s from -"), "{err}");
+    assert!(took < Duration::from_secs(10), "took {took:?}");
+    let s = summary(&out);
+    assert_eq!(s["frames_read"], 5);
+    assert_eq!(s["input_error"], "no frame for 1.0 s from -");
+    // eptz: a stall is an input error; so is a pipe that never sends its header.
+    let (status, err, took) =
+        on_a_stalled_pipe(&["eptz", "-", "--no-video", "--out", out.to_str().unwrap()], sent);
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(err.contains("no frame for 1.0 s from -") && took < Duration::from_secs(10), "{err} ({took:?})");
+    let (status, err, _) =
+        on_a_stalled_pipe(&["track", "-", "--quiet", "--no-video", "--out", out.to_str().unwrap()], b"");
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(err.contains("-: no frame for 1.0 s from -"), "{err}");
+    let _ = std::fs::remove_dir_all(&video);
+    let _ = std::fs::remove_dir_all(&out);
 }

@@ -557,6 +557,22 @@ impl<W: Write> Y4mWriter<W> {
         VideoError::io(format!("writing Y4M frame {}", self.frames), e)
     }
 
+    /// Writes the frame held in `luma` (and `chroma`, in a 4:2:0 stream).
+    fn write_planes(&mut self) -> crate::Result<()> {
+        let colour = self.colour;
+        let mut write = || -> io::Result<()> {
+            self.out.write_all(b"FRAME\n")?;
+            self.out.write_all(&self.luma)?;
+            if colour == Y4mColour::Yuv420 {
+                self.out.write_all(&self.chroma)?;
+            }
+            Ok(())
+        };
+        write().map_err(|e| self.io(e))?;
+        self.frames += 1;
+        Ok(())
+    }
+
     /// Writes a gray frame (neutral chroma in a 4:2:0 stream).
     pub fn write_gray(&mut self, image: &GrayImage) -> crate::Result<()> {
         self.check(image.dimensions())?;
@@ -633,18 +649,7 @@ impl<W: Write> Y4mWriter<W> {
                 }
             }
         }
-        let colour = self.colour;
-        let mut write = || -> io::Result<()> {
-            self.out.write_all(b"FRAME\n")?;
-            self.out.write_all(&self.luma)?;
-            if colour == Y4mColour::Yuv420 {
-                self.out.write_all(&self.chroma)?;
-            }
-            Ok(())
-        };
-        write().map_err(|e| self.io(e))?;
-        self.frames += 1;
-        Ok(())
+        self.write_planes()
     }
 
     /// Writes a gray frame with some pixels drawn over it in colour (`marks`, in order: a
@@ -703,18 +708,7 @@ impl<W: Write> Y4mWriter<W> {
         for &(u, v, _) in marks {
             self.mark_of[v * w + u] = 0;
         }
-        let colour = self.colour;
-        let mut write = || -> io::Result<()> {
-            self.out.write_all(b"FRAME\n")?;
-            self.out.write_all(&self.luma)?;
-            if colour == Y4mColour::Yuv420 {
-                self.out.write_all(&self.chroma)?;
-            }
-            Ok(())
-        };
-        write().map_err(|e| self.io(e))?;
-        self.frames += 1;
-        Ok(())
+        self.write_planes()
     }
 
     /// Flushes and returns the output.

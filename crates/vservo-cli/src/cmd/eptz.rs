@@ -13,7 +13,7 @@ use vservo::tracking::{FrameSource, InitialRegion, TrackState, TrackerConfig};
 use vservo::virtual_camera::{ElectronicPanTilt, ElectronicPanTiltConfig, VirtualPanTiltConfig};
 use vservo_video::{FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
 
-use crate::args::{parse_box, parse_size};
+use crate::args::{open_video_timed, parse_box, parse_size};
 use crate::bench::BenchCase;
 use crate::error::{CliError, CliResult};
 
@@ -69,6 +69,10 @@ pub struct EptzArgs {
     /// the tracking cost), ...
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(0..=8))]
     pub track_level: u8,
+    /// The longest wait for a frame (seconds): an input that stops sending for longer (a
+    /// stalled pipe or stream) ends the run with an error.
+    #[arg(long, default_value_t = 30.0)]
+    pub frame_timeout: f64,
 }
 
 /// Where the view video goes.
@@ -210,8 +214,7 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
         return Err(CliError::Input(format!("--lambda: {} is not a positive gain (1/s)", args.lambda)));
     }
     let started = Instant::now();
-    let mut source =
-        vservo_video::open_video(&args.input, args.fps).map_err(|e| CliError::input(&args.input, e))?;
+    let mut source = open_video_timed(&args.input, args.fps, args.frame_timeout)?;
     let first = source
         .next_frame()
         .map_err(|e| CliError::input(&args.input, e))?

@@ -17,9 +17,9 @@ use vservo::tracking::{
     TrackerConfig,
 };
 use vservo_video::y4m::Mark;
-use vservo_video::{open_video, FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
+use vservo_video::{FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
 
-use crate::args::parse_box;
+use crate::args::{open_video_timed, parse_box};
 use crate::bench::BenchCase;
 use crate::error::{CliError, CliResult};
 use crate::output::cross_pixels;
@@ -63,6 +63,10 @@ pub struct TrackArgs {
     /// Keep the detected region as it is (do not grow it to the whole object).
     #[arg(long)]
     pub no_growth: bool,
+    /// The longest wait for a frame (seconds): an input that stops sending for longer (a
+    /// stalled pipe or stream) ends the run, the frames before it kept.
+    #[arg(long, default_value_t = 30.0)]
+    pub frame_timeout: f64,
     /// Do not show progress on stderr.
     #[arg(long)]
     pub quiet: bool,
@@ -192,7 +196,7 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
             return Err(CliError::Input(format!("--fps: {f} is not a positive frame rate")));
         }
     }
-    let mut source = open_video(&args.input, args.fps).map_err(|e| video_input_error(&args.input, e))?;
+    let mut source = open_video_timed(&args.input, args.fps, args.frame_timeout)?;
     std::fs::create_dir_all(&args.out).map_err(|e| CliError::io(&args.out, e))?;
     let fps = source.frame_rate().unwrap_or(25.0);
     let mut config = tracker_config(model, args.roi, !args.no_growth);
