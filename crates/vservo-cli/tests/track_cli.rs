@@ -32,6 +32,17 @@ fn track(preset: &str, extra: &[&str]) -> (PathBuf, PathBuf) {
     (video, out)
 }
 
+/// A 160×120 `translate` video of `frames` frames: its directory and the Y4M's bytes.
+fn small_video(name: &str, frames: usize) -> (PathBuf, Vec<u8>) {
+    let video = temp_dir(name);
+    let frames = frames.to_string();
+    let dir = video.to_str().unwrap();
+    let o = vservo(&["synth-video", "translate", "--out", dir, "--frames", &frames, "--size", "160x120"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(video.join("video.y4m")).unwrap();
+    (video, bytes)
+}
+
 /// `(frame, x, y)` of the truth.
 fn truth(dir: &Path) -> Vec<(usize, f64, f64)> {
     let text = std::fs::read_to_string(dir.join("truth.csv")).unwrap();
@@ -135,19 +146,7 @@ fn a_jump_is_a_loss_with_its_reason_and_the_object_is_found_again() {
 
 #[test]
 fn a_truncated_video_keeps_its_complete_frames_and_garbage_is_an_input_error() {
-    let video = temp_dir("truncated-video");
-    let o = vservo(&[
-        "synth-video",
-        "translate",
-        "--out",
-        video.to_str().unwrap(),
-        "--frames",
-        "12",
-        "--size",
-        "160x120",
-    ]);
-    assert!(o.status.success());
-    let bytes = std::fs::read(video.join("video.y4m")).unwrap();
+    let (video, bytes) = small_video("truncated-video", 12);
     let cut = video.join("cut.y4m");
     std::fs::write(&cut, &bytes[..bytes.len() - 5000]).unwrap();
     let out = temp_dir("truncated-out");
@@ -214,19 +213,7 @@ fn on_a_stalled_pipe(args: &[&str], bytes: &[u8]) -> (std::process::ExitStatus, 
 
 #[test]
 fn a_stalled_input_ends_the_run_within_the_frame_timeout() {
-    let video = temp_dir("stalled-video");
-    let o = vservo(&[
-        "synth-video",
-        "translate",
-        "--out",
-        video.to_str().unwrap(),
-        "--frames",
-        "8",
-        "--size",
-        "160x120",
-    ]);
-    assert!(o.status.success());
-    let bytes = std::fs::read(video.join("video.y4m")).unwrap();
+    let (video, bytes) = small_video("stalled-video", 8);
     // The header and the first 5 frames, then silence.
     let header = bytes.iter().position(|&b| b == b'\n').unwrap() + 1;
     let sent = &bytes[..header + 5 * (6 + 160 * 120)];
