@@ -6,34 +6,15 @@
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+mod support;
+use support::{wait, Killed};
+
 fn vservo() -> Command {
     Command::new(env!("CARGO_BIN_EXE_vservo"))
-}
-
-/// A child process killed when dropped.
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// Waits at most `limit` for the child to exit.
-fn wait(child: &mut Killed, limit: Duration) -> std::process::ExitStatus {
-    let start = Instant::now();
-    loop {
-        if let Some(status) = child.0.try_wait().unwrap() {
-            return status;
-        }
-        assert!(start.elapsed() < limit, "the process did not end within {limit:?}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 fn scene() -> PathBuf {

@@ -5,8 +5,11 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
+
+mod support;
+use support::{wait, Killed};
 
 fn vservo(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_vservo")).args(args).output().expect("the vservo binary runs")
@@ -170,16 +173,6 @@ fn a_truncated_video_keeps_its_complete_frames_and_garbage_is_an_input_error() {
     );
 }
 
-/// Kills and reaps the child however the test ends.
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 /// Runs `vservo ARGS --frame-timeout 1` on a pipe that sends `bytes` and then nothing while
 /// it is held open; returns the exit status, stderr and how long the command took.
 fn on_a_stalled_pipe(args: &[&str], bytes: &[u8]) -> (std::process::ExitStatus, String, Duration) {
@@ -198,13 +191,7 @@ fn on_a_stalled_pipe(args: &[&str], bytes: &[u8]) -> (std::process::ExitStatus, 
     stdin.write_all(bytes).unwrap();
     stdin.flush().unwrap();
     // The pipe stays open (`stdin` lives to the end): only the timeout can end the wait.
-    let status = loop {
-        if let Some(status) = child.0.try_wait().unwrap() {
-            break status;
-        }
-        assert!(started.elapsed() < Duration::from_secs(20), "no end 20 s into a 1 s frame timeout");
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let status = wait(&mut child, Duration::from_secs(20));
     let mut err = String::new();
     std::io::Read::read_to_string(child.0.stderr.as_mut().unwrap(), &mut err).unwrap();
     drop(stdin);
