@@ -524,6 +524,11 @@ fn row(r: &RailRecord) -> Vec<f64> {
     ]
 }
 
+/// `v` as JSON, for summary.json.
+fn json_value(v: impl serde::Serialize) -> CliResult<serde_json::Value> {
+    serde_json::to_value(v).map_err(|e| CliError::Run(e.to_string()))
+}
+
 fn opt(v: Option<f64>) -> f64 {
     v.unwrap_or(f64::NAN)
 }
@@ -667,9 +672,6 @@ impl Runner for RailRunner {
         let animation: Vec<(usize, u32, u32, Vec<u8>)> =
             run.frames.iter().filter(|f| (f.0 - 1) % ANIMATION_STEP == 0).cloned().collect();
         run.frames.retain(|f| strip_at.contains(&f.0));
-        if run.detected_at.is_none() {
-            return Err(CliError::Run(format!("{name}: the moving object was never detected")));
-        }
         let dir = &options.out_dir;
         let rows: Vec<Vec<f64>> = run.records.iter().map(row).collect();
         write_csv(&dir.join("rail.csv"), &HEADER, &rows)?;
@@ -756,20 +758,14 @@ impl Runner for RailRunner {
                 ),
             });
         }
+        let tracking = json_value(velocity_metrics(&config.rail.schedule, &run.records, run.detected_at))?;
         let summary = if acceleration {
-            let mut m = serde_json::to_value(acceleration_metrics(
-                &config.rail.schedule,
-                &run.records,
-                run.detected_at,
-            ))
-            .map_err(|e| CliError::Run(e.to_string()))?;
-            m["tracking"] =
-                serde_json::to_value(velocity_metrics(&config.rail.schedule, &run.records, run.detected_at))
-                    .map_err(|e| CliError::Run(e.to_string()))?;
+            let mut m =
+                json_value(acceleration_metrics(&config.rail.schedule, &run.records, run.detected_at))?;
+            m["tracking"] = tracking;
             m
         } else {
-            serde_json::to_value(velocity_metrics(&config.rail.schedule, &run.records, run.detected_at))
-                .map_err(|e| CliError::Run(e.to_string()))?
+            tracking
         };
         let metrics = median_table(&per_run);
         let summary = serde_json::json!({
@@ -782,11 +778,11 @@ impl Runner for RailRunner {
         });
         let mut summary = summary;
         if let Some(robot) = config.robot {
-            summary["robot"] = serde_json::to_value(robot).map_err(|e| CliError::Run(e.to_string()))?;
+            summary["robot"] = json_value(robot)?;
         }
         if runs > 1 {
             summary["runs"] = runs.into();
-            summary["table"] = serde_json::to_value(&metrics).map_err(|e| CliError::Run(e.to_string()))?;
+            summary["table"] = json_value(&metrics)?;
             // The worst run of each row, beside the median.
             let largest: serde_json::Map<String, serde_json::Value> = metrics
                 .iter()
