@@ -256,7 +256,7 @@ pub fn acceleration_metrics(
         let speed = |r: &RailRecord| r.a1_px_s.hypot(r.a4_px_s);
         let since = window.iter().rposition(|r| speed(r) >= SETTLED_PX_S).map_or(0, |p| p + 1);
         if window.len() >= since + SETTLED_FOR {
-            settle.push(window.get(since).map_or(0, |r| r.iteration - k) as f64);
+            settle.push((window[since].iteration - k) as f64);
         } else {
             unsettled += 1;
         }
