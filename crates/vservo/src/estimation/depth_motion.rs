@@ -36,12 +36,13 @@
 use std::collections::VecDeque;
 
 use nalgebra::{
-    Isometry3, Matrix2, Matrix3, Matrix6, Point3, SMatrix, SymmetricEigen, Vector2, Vector3, Vector6, U6,
+    Isometry3, Matrix2, Matrix3, Matrix6, Point3, SMatrix, Vector2, Vector3, Vector6,
 };
 
 use crate::camera::{project, NormalizedPoint};
 use crate::error::{finite, non_negative, positive, Error, Result};
 use crate::estimation::kalman::LinearKalmanFilter;
+use crate::estimation::symmetric_eigen::SymmetricEigen;
 
 /// One frame's bearing ray: the optical centre and the unit direction towards the object,
 /// both in the base frame.
@@ -169,7 +170,7 @@ pub fn bearing_window_least_squares(
     let normal = symmetric_from_blocks(&n_pp, &n_pd, &n_dd);
     let rhs = stack(&b_p, &b_d);
 
-    let eig = SymmetricEigen::new(normal);
+    let eig = SymmetricEigen::new(&normal);
     let lmax = eig.eigenvalues.max();
     if !(lmax.is_finite() && lmax > 0.0) {
         return Err(Error::Singular {
@@ -1353,7 +1354,7 @@ fn symmetrize<const N: usize>(m: SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
 /// `N⁻¹ g` and `N⁻¹` for a symmetric `N`, its eigenvalues floored at `1e-14 λ_max` (see
 /// [`floored_inverse`]); `None` for a zero or non-finite `N`.
 fn floored_solve(normal: &Matrix6<f64>, g: &Vector6<f64>) -> Option<(Vector6<f64>, Matrix6<f64>)> {
-    let eig = SymmetricEigen::new(symmetrize(*normal));
+    let eig = SymmetricEigen::new(normal);
     let lmax = eig.eigenvalues.max();
     if !(lmax.is_finite() && lmax > 0.0) {
         return None;
@@ -1366,7 +1367,7 @@ fn floored_solve(normal: &Matrix6<f64>, g: &Vector6<f64>) -> Option<(Vector6<f64
 /// for the solution and its covariance, so that the two stay consistent: a poorly seen
 /// direction gets a noisy value and a variance to match (cutting it out of the solution
 /// instead collapses the depth toward the head while the variance still looks moderate).
-fn floored_inverse(eig: &SymmetricEigen<f64, U6>, g: &Vector6<f64>) -> (Vector6<f64>, Matrix6<f64>) {
+fn floored_inverse(eig: &SymmetricEigen<6>, g: &Vector6<f64>) -> (Vector6<f64>, Matrix6<f64>) {
     let floor = 1e-14 * eig.eigenvalues.max();
     let mut x = Vector6::zeros();
     let mut inv = Matrix6::zeros();
@@ -1380,7 +1381,7 @@ fn floored_inverse(eig: &SymmetricEigen<f64, U6>, g: &Vector6<f64>) -> (Vector6<
 }
 
 fn symmetric_max_eigenvalue(m: &Matrix3<f64>) -> f64 {
-    SymmetricEigen::new(symmetrize(*m)).eigenvalues.max()
+    SymmetricEigen::new(m).eigenvalues.max()
 }
 
 /// Updates `filter` (which measures its state directly) with `z ~ N(x, r)` one eigen-direction
@@ -1392,7 +1393,7 @@ fn update_observable_directions(
     r: &Matrix3<f64>,
     max_sigma: f64,
 ) -> Result<()> {
-    let eig = SymmetricEigen::new(symmetrize(*r));
+    let eig = SymmetricEigen::new(r);
     for i in 0..3 {
         let var = eig.eigenvalues[i];
         if !(var.is_finite() && var > 0.0) || var.sqrt() > max_sigma {

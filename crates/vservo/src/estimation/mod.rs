@@ -3,6 +3,7 @@
 pub mod adaptive;
 pub mod depth_motion;
 pub mod kalman;
+pub mod symmetric_eigen;
 
 pub use adaptive::{AdaptiveAccelerationFilter, PredictedAhead};
 pub use depth_motion::{
