@@ -600,6 +600,8 @@ impl PyDepthMotionEstimate {
 
 /// Paper 000's distance and object-motion estimator from one tracked image point on a
 /// moving camera, with the observability handling (the defaults are the triangle's).
+/// `depth_sigma` is calibrated only if `image_sigma` is the image point's real noise
+/// (normalized units): 0 means exact, simulated points.
 #[pyclass(name = "DepthMotionEstimator", module = "vservo")]
 pub struct PyDepthMotionEstimator {
     inner: DepthMotionEstimator,

@@ -234,7 +234,11 @@ class DepthMotionEstimate:
     def image_motion_source(self) -> str: ...
 
 class DepthMotionEstimator:
-    """Paper 000's distance and object-motion estimator (defaults: the triangle's)."""
+    """Paper 000's distance and object-motion estimator (defaults: the triangle's).
+
+    ``depth_sigma`` is calibrated only if ``image_sigma`` is the image point's real noise
+    (normalized units): 0 means exact, simulated points.
+    """
 
     def __init__(
         self,

@@ -17,11 +17,13 @@
 //!    makes it observable, by the distance along the ray `C + z̃ u`;
 //!    With the bearing filter (the default structure), the filter instead measures each image
 //!    point directly, and every frame its estimate is re-linearized over all the frames since
-//!    the last manoeuvre (a batch maximum a posteriori, one Gauss-Newton step), which removes
-//!    the drift of the extended filter along the weakly observable scale; a manoeuvre (the
-//!    χ² gate on the innovation) is back-dated to the first of the preceding frames whose
-//!    innovation was already large, and the new run starts there, from the filter's
-//!    prediction at that frame;
+//!    the last manoeuvre (a batch maximum a posteriori by Gauss-Newton, each image point
+//!    weighted by what image noise does to its bearing there), which removes the drift of the
+//!    extended filter along the weakly observable scale; a manoeuvre (the χ² gate on the
+//!    innovation) is back-dated to the first of the preceding frames whose innovation was
+//!    already large, and the new run starts there, from the filter's prediction at that
+//!    frame, with three hypotheses on when within a frame the motion jumped, weighed by the
+//!    data; the covariance is the batch's (their mixture's), with nothing added or floored;
 //! 5. outputs: the depth `Z = z_cᵀ (P̂ - C)` with its standard deviation and a
 //!    [`DepthQuality`], and the image motion `dp̂/dt` with its covariance, fusing the 3-D
 //!    prediction with the image-space measurement `Δp - Lq Δq` (which needs no 3-D estimate).
@@ -35,9 +37,7 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{
-    Isometry3, Matrix2, Matrix3, Matrix6, Point3, SMatrix, Vector2, Vector3, Vector6,
-};
+use nalgebra::{Isometry3, Matrix2, Matrix3, Matrix6, Point3, SMatrix, Vector2, Vector3, Vector6};
 
 use crate::camera::{project, NormalizedPoint};
 use crate::error::{finite, non_negative, positive, Error, Result};
@@ -61,6 +61,48 @@ impl BearingObservation {
         finite("image point y", p.y)?;
         let bearing = (b_m_c.rotation * Vector3::new(p.x, p.y, 1.0)).normalize();
         Ok(Self { centre: Point3::from(b_m_c.translation.vector), bearing })
+    }
+}
+
+/// A frame as the estimator keeps it: its bearing ray and the camera's optical axis, which
+/// says how image noise turns into noise on the bearing's direction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Frame {
+    centre: Point3<f64>,
+    bearing: Vector3<f64>,
+    /// Optical axis `z_c = R_bc e_z` (base frame).
+    axis: Vector3<f64>,
+}
+
+impl Frame {
+    fn observation(&self) -> BearingObservation {
+        BearingObservation { centre: self.centre, bearing: self.bearing }
+    }
+
+    /// Information matrix (3×3, of rank 2, across the bearing) of the bearing's direction
+    /// `u`, for isotropic image noise `σ` on the normalized image point `(x, y)`.
+    ///
+    /// `u = R (x, y, 1) / ρ`, `ρ = ‖(x, y, 1)‖ = 1 / (u·z_c)`, so
+    /// `du = (I - u uᵀ) R (dx, dy, 0) / ρ`: across the ray the angle moves by `σ / ρ`
+    /// tangentially and by `σ / ρ²` radially (the image plane is tilted by the angle θ off the
+    /// axis, `cos θ = 1/ρ`). With `s = (I - u uᵀ) z_c` (`|s| = sin θ`), the covariance is
+    /// `σ²/ρ² ((I - u uᵀ) - s sᵀ)` and its inverse across the ray
+    ///
+    /// ```text
+    /// Ω = ρ² / σ² ((I - u uᵀ) + ρ² s sᵀ).
+    /// ```
+    ///
+    /// At the image centre, `Ω = (I - u uᵀ) / σ²`. Taking that everywhere undercounts a
+    /// point seen off the centre: at the triangle's start, `(-1.90, -0.75)`, `ρ² = 5.2`, and
+    /// the radial angle is 5.2 times more precise than `σ` says (noisy triangle, 100 seeds:
+    /// σ was 1.5 times the error on the first side).
+    fn bearing_information(&self, sigma: f64) -> Matrix3<f64> {
+        let u = self.bearing;
+        let p_u = Matrix3::identity() - u * u.transpose();
+        let cos = u.dot(&self.axis).clamp(1e-3, 1.0);
+        let rho2 = 1.0 / (cos * cos);
+        let s = p_u * self.axis;
+        (p_u + s * s.transpose() * rho2) * (rho2 / (sigma * sigma))
     }
 }
 
@@ -348,11 +390,12 @@ pub struct DepthMotionConfig {
     /// `W` times and the filters would be `W` times too confident.
     pub overlap_inflation: bool,
     /// Each frame, re-linearize every frame since the last manoeuvre at the current estimate
-    /// (a Gauss-Newton step on the batch maximum a posteriori over the run, the object's
-    /// velocity jitter as a random walk, the filter's knowledge from before the manoeuvre as
-    /// the prior) and, when that fixes the depth to `max_relative_range_sigma`, replace the
-    /// bearing filter's state and covariance by it. The extended filter alone drifts along
-    /// the weakly observable scaling about the tilt-axis point under image noise (see
+    /// (Gauss-Newton on the batch maximum a posteriori over the run, the object's velocity
+    /// jitter as a random walk, the filter's knowledge from before the manoeuvre as the prior,
+    /// one batch per open hypothesis on the manoeuvre's onset) and replace the bearing
+    /// filter's state and covariance by the result: the reported sigma is then the batch's.
+    /// The extended filter alone drifts along the weakly observable scaling about the
+    /// tilt-axis point under image noise, and its covariance does not know it (see
     /// `DepthMotionEstimator::run_map_estimate`). (Structure `BearingFilter` only.)
     pub relinearize_run: bool,
 }
@@ -398,10 +441,10 @@ impl DepthMotionConfig {
 pub struct DepthMotionEstimate {
     /// Depth of the object in the current camera, `Z` (clamped to the depth bounds).
     pub depth: f64,
-    /// Its standard deviation. With the bearing filter, never below what the parallax of
-    /// the frames since the last manoeuvre, and what the filter carried across it, support:
-    /// along the unobservable scaling about the tilt-axis point the filter's own variance is
-    /// not trusted.
+    /// Its standard deviation. With the bearing filter and `relinearize_run`, that of the
+    /// batch estimate over the frames since the last manoeuvre and what the filter carried
+    /// across it, with the manoeuvre's uncertain onset counted (see
+    /// `DepthMotionEstimator::run_map_estimate`): large where the data do not fix the depth.
     pub depth_sigma: f64,
     /// How the depth was obtained this frame.
     pub depth_quality: DepthQuality,
@@ -424,27 +467,24 @@ pub struct DepthMotionEstimate {
 #[derive(Debug, Clone)]
 pub struct DepthMotionEstimator {
     config: DepthMotionConfig,
-    window: VecDeque<BearingObservation>,
+    window: VecDeque<Frame>,
     motion_filter: Option<LinearKalmanFilter<3, 3>>,
     position_filter: Option<LinearKalmanFilter<3, 3>>,
     image_filter: Option<LinearKalmanFilter<2, 2>>,
     joint_filter: Option<LinearKalmanFilter<6, 6>>,
     /// Optical centres of the frames since the bearing filter started or its manoeuvre gate
     /// last fired (oldest first): the frames over which the motion is one constant `ΔP`.
-    since_manoeuvre: VecDeque<BearingObservation>,
+    since_manoeuvre: VecDeque<Frame>,
     /// The bearing filter's predictions `(x⁻, Σ⁻)` of the last frames (at most
     /// [`BACK_DATING_FRAMES`], none from before the current run's start) with each frame's
     /// normalized innovation squared: where the manoeuvre gate back-dates a corner to.
     recent: VecDeque<(Vector6<f64>, Matrix6<f64>, f64)>,
     /// Frames since the run began (not capped: the age of `run_prior`'s frame is this - 1).
     run_frames: usize,
-    /// What the filter knew at the first frame of the run, before that frame's update, from
-    /// the frames before the manoeuvre: `(x, Σ)` of `(P, ΔP)` at that frame. `None` for the
-    /// first run (the window that started the filter holds its frames).
-    run_prior: Option<(Vector6<f64>, Matrix6<f64>)>,
-    /// Variance of the depth given the geometry of those frames alone (see
-    /// [`DepthMotionEstimator::parallax_covariance`]).
-    parallax_depth_variance: Option<f64>,
+    /// What the filter knew at the first frame of the run, from the frames before the
+    /// manoeuvre. `None` for the first run (the window that started the filter holds its
+    /// frames).
+    run_prior: Option<RunPrior>,
     previous: Option<(Isometry3<f64>, NormalizedPoint, f64)>,
     last: Option<DepthMotionEstimate>,
 }
@@ -457,27 +497,54 @@ struct RunNormalEquations {
     normal: Matrix6<f64>,
     /// `-∇J/2`: the Gauss-Newton step is `N⁻¹` of it.
     rhs: Vector6<f64>,
-    /// The normal matrix of the parallax bound at `x` (jitter per frame), plus the run
-    /// prior's information: [`DepthMotionEstimator::parallax_covariance`]'s, with what was
-    /// carried across the manoeuvre counted.
-    parallax: Matrix6<f64>,
 }
 
-/// Floor of the image sigma (normalized units): 1e-4 is 0.05 px at a 500 px focal length,
-/// the sub-pixel precision of a good point detector. Noise-free simulated images are exact
-/// to ~1e-15, but no real measurement is, and weights of 1e12 only amplify round-off.
-const IMAGE_SIGMA_FLOOR: f64 = 1e-4;
+/// The prior of a run that began at a manoeuvre: the filter's prediction `(x, Σ)` of
+/// `(P, ΔP)` at the run's first frame, made with the old motion, and the hypotheses still
+/// open on how many steps `m` of the new motion that frame already holds.
+///
+/// The jump `δ ~ N(0, σ_j² I)` of the motion happened `m` steps before the first frame, so it
+/// moved the position by `m δ`: the prior is `N(x, Σ + σ_j² [m² I, m I; m I, I])`, the position
+/// and motion jumps fully correlated. The onset is known only to a frame either way (the gate
+/// fires once the innovations are beyond doubt, and the back-dating reads a noisy threshold;
+/// 20 noisy seeds: 10 of 20 first corners back-dated one frame late or early), so
+/// `m ∈ {0, 1, 2}`, equally likely a priori. Each is a batch of its own; the data weigh them by
+/// their evidence, and the estimate is their mixture until one wins.
+#[derive(Debug, Clone)]
+struct RunPrior {
+    state: Vector6<f64>,
+    /// `Σ`, before the jump.
+    covariance: Matrix6<f64>,
+    /// The values of `m` not yet ruled out.
+    onsets: Vec<f64>,
+}
 
-/// Longest run of frames kept for [`DepthMotionEstimator::parallax_covariance`] and
-/// [`DepthMotionEstimator::run_map_estimate`]: it bounds their cost (a pass over the run
+/// Onset hypotheses whose posterior weight falls below this are dropped for good: at 1e-6
+/// they change no reported moment, and each costs a batch solve a frame.
+const ONSET_WEIGHT_FLOOR: f64 = 1e-6;
+
+/// Gauss-Newton iterations of one onset hypothesis's batch a frame at most: the first step
+/// starts from the filter's estimate, which is last frame's mixture updated by one frame;
+/// the others only matter when the hypotheses differ.
+const ONSET_GAUSS_NEWTON_ITERATIONS: usize = 3;
+
+/// Step halvings tried when a Gauss-Newton step raises the cost (far from the minimum, just
+/// after a corner, a full step can overshoot along the weak scaling).
+const BACKTRACKING_HALVINGS: usize = 4;
+
+/// Numerical floor of the image sigma (normalized units), for `image_sigma = 0` (noise-free
+/// simulated images, exact to ~1e-15): it keeps the weights finite and is not a noise model.
+/// A real camera's sigma must be given in `image_sigma`. Measured on the noise-free triangle
+/// (100 seeds): floors of 1e-5, 1e-6 and 1e-7 give the same calibration (1σ coverage
+/// 0.70-0.71 in distance_motion), while 1e-4 (0.05 px at a 500 px focal length, the floor
+/// before) made σ 1.5 times too large (0.75, with a 2σ coverage of 0.987): the object's
+/// jitter, not the image, limits the depth there.
+const IMAGE_SIGMA_FLOOR: f64 = 1e-6;
+
+/// Longest run of frames kept for [`DepthMotionEstimator::run_map_estimate`]: it bounds their cost (a pass over the run
 /// each frame); a frame that old carries the object's random-walk drift `√a σ_v` and adds
 /// little.
 const MAX_SINCE_MANOEUVRE: usize = 400;
-
-/// Gauss-Newton iterations of [`DepthMotionEstimator::run_map_estimate`] a frame: it starts
-/// from the filter's estimate, which is the last frame's solution updated by one frame, so
-/// one step reaches the minimum (measured: two change the 100-seed medians by < 5%).
-const RUN_GAUSS_NEWTON_ITERATIONS: usize = 1;
 
 /// Frames of the bearing filter's recent predictions kept to back-date a manoeuvre (see
 /// `DepthMotionEstimator::recent`): a corner's innovations stand out within a few frames.
@@ -514,7 +581,6 @@ impl DepthMotionEstimator {
             recent: VecDeque::new(),
             run_frames: 0,
             run_prior: None,
-            parallax_depth_variance: None,
             previous: None,
             last: None,
         })
@@ -551,52 +617,9 @@ impl DepthMotionEstimator {
         z.clamp(self.config.depth_min, self.config.depth_max)
     }
 
-    /// Covariance of `(P, ΔP)` that the parallax of the frames since the last manoeuvre can
-    /// support, for the state `x = (P, ΔP)`; the caller projects it on the depth
-    /// `Z = z_cᵀ (P - C)`.
-    ///
-    /// The depth is observable only through the parallax of the optical centre's motion, and
-    /// along the scaling `P = H + μ (P_true - H)`, `ΔP = μ ΔP_true` (SPEC section 4) only
-    /// through the object being off the axis. Between manoeuvres the motion is one constant
-    /// `ΔP`, so all those frames constrain the same `(P, ΔP)`: their joint least squares,
-    /// evaluated on the rays from each frame's centre to where `x` puts the object then,
-    /// `P - a ΔP` (the geometry, not the noisy bearings, whose scatter the least squares would
-    /// read as depth), weighted by the per-frame sigmas, gives the information on the scale
-    /// that the data can really hold. At a manoeuvre the old frames stop constraining the new
-    /// `ΔP`, and with it the scale, so the run restarts. The filter's own covariance may be
-    /// smaller (the extended update at a noisy estimate creates information along the
-    /// scaling), but never legitimately smaller than what this parallax gives, apart from
-    /// the position information carried across the corner, which this bound ignores: it is
-    /// conservative there. (Where the run's batch estimate is accepted, the bound used is
-    /// that of [`Self::run_map_estimate`], which counts the carried prior: without it the
-    /// bound kept σ at 0.95-0.97 within 1σ and 0.99 within 2σ, 100 noisy seeds.)
-    fn parallax_covariance(&self, x: &Vector6<f64>, centre: &Point3<f64>) -> Option<Matrix6<f64>> {
-        let n = self.since_manoeuvre.len();
-        if n < 3 {
-            return None;
-        }
-        let (pos, dp) = (x.fixed_rows::<3>(0).into_owned(), x.fixed_rows::<3>(3).into_owned());
-        let range = self.clamp_depth((Point3::from(pos) - centre).norm());
-        let obs: Vec<BearingObservation> = self
-            .since_manoeuvre
-            .iter()
-            .enumerate()
-            .filter_map(|(k, o)| {
-                let d = pos - (n - 1 - k) as f64 * dp - o.centre.coords;
-                (d.norm() > 0.0).then(|| BearingObservation { centre: o.centre, bearing: d.normalize() })
-            })
-            .collect();
-        if obs.len() != n {
-            return None;
-        }
-        let sigmas: Vec<f64> = (0..n).map(|k| self.ray_sigma(range, n - 1 - k)).collect();
-        let s = bearing_window_least_squares(&obs, &sigmas).ok()?;
-        Some(s.covariance)
-    }
-
     /// The maximum a posteriori `(P, ΔP)` over the frames since the last manoeuvre, by
-    /// Gauss-Newton from `x`, with its covariance; `None` when those frames (and the run's
-    /// prior) do not fix the depth to `max_relative_range_sigma`, or the solve fails.
+    /// Gauss-Newton from `x`, with its covariance, and the onset hypotheses that survive;
+    /// `None` when the solve fails (too few frames, an estimate behind a camera).
     ///
     /// For the frame of age `a` with measured unit bearing `u_a` from the optical centre
     /// `C_a`, the object is at `P - a ΔP`, seen in the direction `w_a = d_a / ‖d_a‖`,
@@ -611,7 +634,8 @@ impl DepthMotionEstimator {
     /// ```
     ///
     /// and each Gauss-Newton step solves `N δ = g`, with `N = Σ_a J_aᵀ J_a / σ_a² + Aᵀ Σ₀⁻¹ A`,
-    /// `J_a = E_a (I - w_a w_aᵀ) / ‖d_a‖ [I  -a I]`; the covariance is `N⁻¹`.
+    /// `J_a = E_a (I - w_a w_aᵀ) / ‖d_a‖ [I  -a I]`; a step that raises `J` is halved. The
+    /// covariance is `N⁻¹` at the minimum (the Laplace approximation of the posterior).
     ///
     /// Why: the extended filter linearizes each frame once, at the estimate of that time;
     /// along the scaling about the tilt-axis point (SPEC section 4) the information per
@@ -622,65 +646,111 @@ impl DepthMotionEstimator {
     /// The angle residual, not the pseudo-linear `E_a d_a` (a length), keeps the noisy
     /// bearing out of the weights (no errors-in-variables bias).
     ///
-    /// Also returns, from the same pass, the parallax bound's covariance at the solution
-    /// (see [`Self::parallax_covariance`]), with the prior's information added: the position
-    /// is continuous across a corner, and what the frames before it fixed is depth
-    /// information the new run's geometry does not have to supply again.
+    /// After a manoeuvre, `Σ₀` depends on the onset `m` (see [`RunPrior`]): each open
+    /// hypothesis gets its own batch, weighted by its evidence, the Laplace approximation of
+    /// `p(frames | m)`,
+    ///
+    /// ```text
+    /// log p(frames | m) ≈ -J_m(x̂_m)/2 - log det Σ₀,m / 2 - log det N_m / 2 + const,
+    /// ```
+    ///
+    /// and the estimate is the mixture: `x̄ = Σ w_m x̂_m`,
+    /// `Σ = Σ w_m (N_m⁻¹ + (x̂_m - x̄)(x̂_m - x̄)ᵀ)`. Where the data cannot tell when the corner
+    /// was passed, the spread of the hypotheses is in the covariance; where they can, one
+    /// hypothesis takes all the weight and the position carried across the corner keeps its
+    /// full information.
     #[allow(clippy::type_complexity)]
-    fn run_map_estimate(
+    fn run_map_estimate(&self, x: &Vector6<f64>) -> Option<(Vector6<f64>, Matrix6<f64>, Vec<f64>)> {
+        let n = self.since_manoeuvre.len();
+        // Without a prior the run's own frames must fix the six unknowns.
+        if n < if self.run_prior.is_some() { 1 } else { 3 } {
+            return None;
+        }
+        let Some(run_prior) = &self.run_prior else {
+            let (x_hat, cov, _) = self.run_batch(x, None)?;
+            return Some((x_hat, cov, Vec::new()));
+        };
+        let a0 = (self.run_frames - 1) as f64;
+        let mut a = Matrix6::identity();
+        a.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-a0 * Matrix3::identity()));
+        // The prior is on the object's actual position then, `P - a₀ ΔP - w_a₀`: its walk
+        // since is added to the position block (marginally).
+        let mut base = run_prior.covariance;
+        let walk = Matrix3::identity() * (a0 * self.config.motion_jitter_sigma.powi(2));
+        let block = base.fixed_view::<3, 3>(0, 0) + walk;
+        base.fixed_view_mut::<3, 3>(0, 0).copy_from(&block);
+        let sj2 = self.config.motion_jump_sigma.powi(2);
+        let mut hypotheses = Vec::with_capacity(run_prior.onsets.len());
+        for &m in &run_prior.onsets {
+            let mut c0 = base;
+            for i in 0..3 {
+                c0[(i, i)] += m * m * sj2;
+                c0[(i, i + 3)] += m * sj2;
+                c0[(i + 3, i)] += m * sj2;
+                c0[(i + 3, i + 3)] += sj2;
+            }
+            let c0 = symmetrize(c0);
+            let Some(log_det_prior) = log_det(&c0) else { continue };
+            let Some(info) = c0.try_inverse() else { continue };
+            let prior = (a, symmetrize(info), run_prior.state);
+            if let Some((x_hat, cov, eq)) = self.run_batch(x, Some(&prior)) {
+                let Some(log_det_normal) = log_det(&eq.normal) else { continue };
+                let log_evidence = -0.5 * (eq.cost + log_det_prior + log_det_normal);
+                hypotheses.push((m, x_hat, cov, log_evidence));
+            }
+        }
+        let best = hypotheses.iter().map(|h| h.3).fold(f64::NEG_INFINITY, f64::max);
+        if !best.is_finite() {
+            return None;
+        }
+        let total: f64 = hypotheses.iter().map(|h| (h.3 - best).exp()).sum();
+        let weighted: Vec<(f64, Vector6<f64>, Matrix6<f64>, f64)> =
+            hypotheses.into_iter().map(|(m, x, c, l)| (m, x, c, (l - best).exp() / total)).collect();
+        let mean: Vector6<f64> = weighted.iter().map(|(_, x, _, w)| x * *w).sum();
+        let cov: Matrix6<f64> = weighted
+            .iter()
+            .map(|(_, x, c, w)| {
+                let d = x - mean;
+                (c + d * d.transpose()) * *w
+            })
+            .sum();
+        let onsets = weighted.iter().filter(|h| h.3 >= ONSET_WEIGHT_FLOOR).map(|h| h.0).collect();
+        Some((mean, symmetrize(cov), onsets))
+    }
+
+    /// One batch of [`Self::run_map_estimate`]: Gauss-Newton from `x` with step halving, and
+    /// the estimate, its covariance `N⁻¹` and the normal equations at it.
+    fn run_batch(
         &self,
         x: &Vector6<f64>,
-        z_c: &Vector3<f64>,
-    ) -> Option<(Vector6<f64>, Matrix6<f64>, Option<Matrix6<f64>>)> {
-        let n = self.since_manoeuvre.len();
-        if n < 3 {
-            return None;
-        }
-        let prior = self.run_prior.as_ref().and_then(|(x0, c0)| {
-            let a0 = (self.run_frames - 1) as f64;
-            let mut a = Matrix6::identity();
-            a.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-a0 * Matrix3::identity()));
-            // The prior is on the object's actual position then, `P - a₀ ΔP - w_a₀`: its
-            // walk since is added to the position block (marginally).
-            let mut c0 = *c0;
-            let walk = Matrix3::identity() * (a0 * self.config.motion_jitter_sigma.powi(2));
-            let block = c0.fixed_view::<3, 3>(0, 0) + walk;
-            c0.fixed_view_mut::<3, 3>(0, 0).copy_from(&block);
-            let info = symmetrize(c0).try_inverse()?;
-            Some((a, info, *x0))
-        });
+        prior: Option<&(Matrix6<f64>, Matrix6<f64>, Vector6<f64>)>,
+    ) -> Option<(Vector6<f64>, Matrix6<f64>, RunNormalEquations)> {
         let mut x = *x;
-        let mut eq = self.run_normal_equations(&x, prior.as_ref())?;
-        let mut accepted = false;
-        for _ in 0..RUN_GAUSS_NEWTON_ITERATIONS {
+        let mut eq = self.run_normal_equations(&x, prior)?;
+        'iterations: for _ in 0..ONSET_GAUSS_NEWTON_ITERATIONS {
             let (step, _) = floored_solve(&eq.normal, &eq.rhs)?;
-            let x_new = x + step;
-            if !x_new.iter().all(|v| v.is_finite()) {
+            // Converged: the step would lower J by less than a thousandth of a χ² unit.
+            if step.dot(&eq.rhs) < 1e-3 {
                 break;
             }
-            // Gauss-Newton is trusted only while it lowers the cost: far from the minimum
-            // (just after a corner) its step can overshoot along the weak scaling.
-            match self.run_normal_equations(&x_new, prior.as_ref()) {
-                Some(next) if next.cost < eq.cost => {
-                    (x, eq) = (x_new, next);
-                    accepted = true;
+            let mut t = 1.0;
+            for _ in 0..=BACKTRACKING_HALVINGS {
+                let x_new = x + step * t;
+                if x_new.iter().all(|v| v.is_finite()) {
+                    if let Some(next) = self.run_normal_equations(&x_new, prior) {
+                        if next.cost < eq.cost {
+                            (x, eq) = (x_new, next);
+                            continue 'iterations;
+                        }
+                    }
                 }
-                _ => break,
+                t *= 0.5;
             }
-        }
-        if !accepted {
-            // Not even one step helped: keep the filter's own estimate.
-            return None;
+            // No step along the Gauss-Newton direction lowers J: x is the minimum to rounding.
+            break;
         }
         let (_, cov) = floored_solve(&eq.normal, &eq.rhs)?;
-        // The depth must be fixed by the run, else the estimate along the scaling is noise.
-        let newest = self.since_manoeuvre[n - 1].centre;
-        let z = z_c.dot(&(Point3::from(x.fixed_rows::<3>(0).into_owned()) - newest)).abs();
-        let cpp: Matrix3<f64> = cov.fixed_view::<3, 3>(0, 0).into_owned();
-        let depth_sigma = (z_c.transpose() * cpp * z_c)[(0, 0)].max(0.0).sqrt();
-        // (A NaN sigma fails the test too.)
-        let parallax = floored_solve(&eq.parallax, &Vector6::zeros()).map(|(_, c)| c);
-        (depth_sigma <= self.config.max_relative_range_sigma * z).then(|| (x, symmetrize(cov), parallax))
+        Some((x, symmetrize(cov), eq))
     }
 
     /// The cost `J(x)`, normal matrix `N` and the right-hand side `-∇J/2` of
@@ -700,7 +770,6 @@ impl DepthMotionEstimator {
     ) -> Option<RunNormalEquations> {
         let n = self.since_manoeuvre.len();
         let s_img = self.image_sigma();
-        let iw = 1.0 / (s_img * s_img);
         let sv2 = self.config.motion_jitter_sigma.powi(2);
         // A walk too small to matter (or none) is left out: its information 1/σ_v² would
         // only be round-off.
@@ -716,8 +785,6 @@ impl DepthMotionEstimator {
         let (mut c_next_p, mut c_next_d) = (Matrix3::zeros(), Matrix3::zeros());
         let mut b_next = Vector3::zeros();
         let (pos, dp) = (x.fixed_rows::<3>(0).into_owned(), x.fixed_rows::<3>(3).into_owned());
-        let range = self.clamp_depth((Point3::from(pos) - self.since_manoeuvre[n - 1].centre).norm());
-        let (mut par_pp, mut par_pd, mut par_dd) = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
         for (k, o) in self.since_manoeuvre.iter().enumerate() {
             let age = n - 1 - k;
             let a = age as f64;
@@ -734,23 +801,20 @@ impl DepthMotionEstimator {
                 return None;
             }
             let p_w = Matrix3::identity() - w * w.transpose();
-            // The parallax bound's terms: the projector across the ray to where x puts the
-            // object, weighted as in `parallax_covariance`.
-            let across = p_w / self.ray_sigma(range, age).powi(2);
-            par_pp += across;
-            par_pd -= a * across;
-            par_dd += a * a * across;
-            // With `E_aᵀ E_a = I - u uᵀ` and `q = (I - w wᵀ) u`: `J_Pᵀ J_P = (I - w wᵀ - q qᵀ)
-            // / ‖d‖²`, `J_Pᵀ r = -(u·w) q / ‖d‖`, `‖r‖² = 1 - (u·w)²`: no basis needed.
-            let q = u - w * cos;
-            let m = (p_w - q * q.transpose()) * (iw / (dist * dist));
-            let v = q * (-cos * iw / dist);
+            // The residual across the measured bearing, `r = (I - u uᵀ) w`, with the
+            // information `Ω` of the bearing (`Frame::bearing_information`, which lives
+            // across `u`): `J_P = (I - u uᵀ)(I - w wᵀ) / ‖d‖`, so `J_Pᵀ Ω J_P = P_w Ω P_w / ‖d‖²`
+            // and `J_Pᵀ Ω r = P_w Ω r / ‖d‖`.
+            let omega = o.bearing_information(s_img);
+            let r = w - u * cos;
+            let m = symmetrize(p_w * omega * p_w) / (dist * dist);
+            let v = p_w * (omega * r) / dist;
             n_pp += m;
             n_pd -= a * m;
             n_dd += a * a * m;
             b_p += v;
             b_d -= a * v;
-            cost += (1.0 - cos * cos).max(0.0) * iw;
+            cost += r.dot(&(omega * r));
             if walk && age >= 1 {
                 // This frame's w_a: ∂r/∂w_a = -J_P. Its walk prior: the increments to the
                 // neighbours (one only for the oldest, whose older side is not in the run).
@@ -775,17 +839,13 @@ impl DepthMotionEstimator {
         }
         let mut normal = symmetric_from_blocks(&n_pp, &n_pd, &n_dd);
         let mut b_x = stack(&b_p, &b_d);
-        let mut parallax = symmetric_from_blocks(&par_pp, &par_pd, &par_dd);
         if let Some((a, info, x0)) = prior {
             let dx = a * x - x0;
-            // What the frames before the manoeuvre said is depth information the parallax
-            // bound must count too: the position is continuous across a corner.
-            parallax += a.transpose() * info * a;
             normal += a.transpose() * info * a;
             b_x += a.transpose() * info * dx;
             cost += (dx.transpose() * info * dx)[(0, 0)];
         }
-        Some(RunNormalEquations { cost, normal: symmetrize(normal), rhs: -b_x, parallax })
+        Some(RunNormalEquations { cost, normal: symmetrize(normal), rhs: -b_x })
     }
 
     /// The direction of `(P, ΔP)` the window cannot see, if the window's frames do not fix
@@ -855,7 +915,7 @@ impl DepthMotionEstimator {
         if self.window.len() >= 3 {
             let w = self.window.len();
             let sigmas: Vec<f64> = (0..w).map(|k| self.ray_sigma(range_hint, w - 1 - k)).collect();
-            let obs_vec: Vec<BearingObservation> = self.window.iter().copied().collect();
+            let obs_vec: Vec<BearingObservation> = self.window.iter().map(Frame::observation).collect();
             if let Ok(sol) = bearing_window_least_squares(&obs_vec, &sigmas) {
                 let inflate = if self.config.overlap_inflation { w as f64 } else { 1.0 };
                 let cov = sol.covariance * inflate;
@@ -966,7 +1026,6 @@ impl DepthMotionEstimator {
                     self.recent.clear();
                     self.run_frames = 0;
                     self.run_prior = None;
-                    self.parallax_depth_variance = None;
                     return Ok((false, None));
                 }
             };
@@ -1003,8 +1062,10 @@ impl DepthMotionEstimator {
                 // noisy seeds: 10 of 20 first corners back-dated one frame late or early).
                 // With m exact, the prior ties the position's jump to the motion's, and a
                 // one-frame error puts δ itself into the depth with the confidence of the
-                // old run. So m is uniform over {lag - 1, lag, lag + 1}: E[m] = lag,
-                // E[m²] = lag² + 2/3, i.e. Σ⁻ += σ_j² [E[m²] I, E[m] I; E[m] I, I].
+                // old run. The filter (which only gives the batch its starting point) takes m
+                // uniform over {lag - 1, lag, lag + 1}: E[m] = lag, E[m²] = lag² + 2/3, i.e.
+                // Σ⁻ += σ_j² [E[m²] I, E[m] I; E[m] I, I]; the run's batch keeps the three
+                // apart and lets the data weigh them (see `RunPrior`).
                 let jump = |lag: f64| {
                     let mut j = Matrix6::zeros();
                     for i in 0..3 {
@@ -1015,28 +1076,34 @@ impl DepthMotionEstimator {
                     }
                     j * self.config.motion_jump_sigma.powi(2)
                 };
+                let before_jump = (*f.state(), *f.covariance());
                 f.set_covariance(f.covariance() + jump((b + 1) as f64));
                 // The old frames no longer constrain the new motion, nor the scale; what
                 // they said is carried by the filter's prediction at the run's first frame,
-                // the new run's prior.
-                if b > 0 {
+                // the new run's prior, with the jump one step before it, give or take one.
+                let (state, covariance) = if b > 0 {
                     let (x_s, p_s, _) = self.recent[self.recent.len() - b];
                     let keep = self.since_manoeuvre.len() - b;
                     self.since_manoeuvre.drain(..keep);
                     self.run_frames = b;
-                    self.run_prior = Some((x_s, p_s + jump(1.0)));
+                    (x_s, p_s)
                 } else {
                     self.since_manoeuvre.clear();
                     self.run_frames = 0;
-                    self.run_prior = Some((*f.state(), *f.covariance()));
-                }
+                    before_jump
+                };
+                self.run_prior = Some(RunPrior { state, covariance, onsets: vec![0.0, 1.0, 2.0] });
                 self.recent.clear();
             }
             self.recent.push_back(prediction);
             while self.recent.len() > BACK_DATING_FRAMES {
                 self.recent.pop_front();
             }
-            self.since_manoeuvre.push_back(*obs);
+            self.since_manoeuvre.push_back(Frame {
+                centre: obs.centre,
+                bearing: obs.bearing,
+                axis: b_m_c.rotation * Vector3::z(),
+            });
             self.run_frames += 1;
             while self.since_manoeuvre.len() > MAX_SINCE_MANOEUVRE {
                 self.since_manoeuvre.pop_front();
@@ -1085,7 +1152,7 @@ impl DepthMotionEstimator {
             // Start from the window least squares once it sees the distance (5 frames: the
             // paper's minimal 3 are too fragile with a jittering object).
             let w = self.window.len();
-            let obs_vec: Vec<BearingObservation> = self.window.iter().copied().collect();
+            let obs_vec: Vec<BearingObservation> = self.window.iter().map(Frame::observation).collect();
             // Two passes: the weights need the range, which the first pass gives.
             let mut range_hint = self.clamp_depth(self.config.prior_depth);
             let mut solution = None;
@@ -1129,7 +1196,7 @@ impl DepthMotionEstimator {
                         Matrix6::identity(),
                         Matrix6::identity(),
                     )?);
-                    self.since_manoeuvre = self.window.iter().copied().collect();
+                    self.since_manoeuvre = self.window.clone();
                     self.recent.clear();
                     self.run_frames = self.since_manoeuvre.len();
                     self.run_prior = None;
@@ -1137,29 +1204,19 @@ impl DepthMotionEstimator {
                 }
             }
         }
-        let z_c = b_m_c.rotation * Vector3::z();
-        let mut parallax_at_map = None;
         if self.config.relinearize_run {
             if let Some(x) = self.joint_filter.as_ref().map(|f| *f.state()) {
-                if let Some((x_map, c_map, parallax)) = self.run_map_estimate(&x, &z_c) {
+                if let Some((x_map, c_map, onsets)) = self.run_map_estimate(&x) {
                     if let Some(f) = self.joint_filter.as_mut() {
                         f.set_state(x_map);
                         f.set_covariance(c_map);
                     }
-                    parallax_at_map = parallax;
+                    if let Some(prior) = self.run_prior.as_mut() {
+                        prior.onsets = onsets;
+                    }
                 }
             }
         }
-        let parallax = match parallax_at_map {
-            Some(c) => Some(Some(c)),
-            None => self.joint_filter.as_ref().map(|f| self.parallax_covariance(f.state(), &obs.centre)),
-        };
-        self.parallax_depth_variance = parallax.map(|c| {
-            c.map_or(f64::INFINITY, |c| {
-                let cpp: Matrix3<f64> = c.fixed_view::<3, 3>(0, 0).into_owned();
-                (z_c.transpose() * cpp * z_c)[(0, 0)]
-            })
-        });
         Ok((measured, self.joint_filter.as_ref().map(|f| (*f.state(), *f.covariance()))))
     }
 
@@ -1171,7 +1228,11 @@ impl DepthMotionEstimator {
             finite("camera pose", *v)?;
         }
         let obs = BearingObservation::from_image(b_m_c, p)?;
-        self.window.push_back(obs);
+        self.window.push_back(Frame {
+            centre: obs.centre,
+            bearing: obs.bearing,
+            axis: b_m_c.rotation * Vector3::z(),
+        });
         while self.window.len() > self.config.window {
             self.window.pop_front();
         }
@@ -1189,14 +1250,7 @@ impl DepthMotionEstimator {
                 let pos = Point3::from(x.fixed_rows::<3>(0).into_owned());
                 let z = z_c.dot(&(pos - obs.centre));
                 let cpp: Matrix3<f64> = cov.fixed_view::<3, 3>(0, 0).into_owned();
-                let mut var = (z_c.transpose() * cpp * z_c)[(0, 0)];
-                // The bearing filter's variance along the unobservable scaling is not to be
-                // trusted below what the parallax since the last manoeuvre supports.
-                if let (EstimatorStructure::BearingFilter, Some(v)) =
-                    (self.config.structure, self.parallax_depth_variance)
-                {
-                    var = var.max(v);
-                }
+                let var = (z_c.transpose() * cpp * z_c)[(0, 0)];
                 let quality = if depth_measured { DepthQuality::Measured } else { DepthQuality::Held };
                 // The clamp is a bound on the truth: the standard deviation never needs to
                 // exceed the width of the bounds.
@@ -1360,6 +1414,13 @@ fn floored_solve(normal: &Matrix6<f64>, g: &Vector6<f64>) -> Option<(Vector6<f64
         return None;
     }
     Some(floored_inverse(&eig, g))
+}
+
+/// `log det A` of a symmetric positive definite `A` (by Cholesky); `None` if it is not.
+fn log_det(a: &Matrix6<f64>) -> Option<f64> {
+    let l = symmetrize(*a).cholesky()?;
+    let d: f64 = l.l_dirty().diagonal().iter().map(|v| v.ln()).sum();
+    d.is_finite().then_some(2.0 * d)
 }
 
 /// `N⁻¹ g` and `N⁻¹` from the eigen-decomposition of `N` (whose largest eigenvalue is
@@ -1578,16 +1639,14 @@ mod tests {
                 ray(c, object + Vector3::new(0.0, 0.03 * noise.sample(&mut rng), 0.0))
             })
             .collect();
-        est.since_manoeuvre = frames.iter().copied().collect();
+        // Each seen on its camera's axis, where the bearing's information is isotropic.
+        est.since_manoeuvre =
+            frames.iter().map(|o| Frame { centre: o.centre, bearing: o.bearing, axis: o.bearing }).collect();
         let mut x = Vector6::zeros();
         x.fixed_rows_mut::<3>(0).copy_from(&Vector3::new(12.3, -4.2, 8.1));
         x.fixed_rows_mut::<3>(3).copy_from(&Vector3::new(0.01, 0.12, -0.01));
         let eq = est.run_normal_equations(&x, None).unwrap();
         let (cost, normal, rhs) = (eq.cost, eq.normal, eq.rhs);
-        // The parallax bound accumulated in the same pass is the one computed on its own.
-        let alone = est.parallax_covariance(&x, &frames[n - 1].centre).unwrap();
-        let (_, together) = floored_solve(&eq.parallax, &Vector6::zeros()).unwrap();
-        assert!((together - alone).amax() <= 1e-6 * alone.amax(), "{together} vs {alone}");
 
         // The residual of frame k (age a) in any orthonormal basis across its bearing.
         let residual = |k: usize, x: &Vector6<f64>, w: &Vector3<f64>| -> Vector2<f64> {

@@ -176,7 +176,10 @@ mod tests {
             got.sort_by(f64::total_cmp);
             want.sort_by(f64::total_cmp);
             for (g, w) in got.iter().zip(&want) {
-                assert!((g - w).abs() <= 1e-9 * w.abs() + 1e-12 * a.norm(), "case {case}: {got:?} vs {want:?}");
+                assert!(
+                    (g - w).abs() <= 1e-9 * w.abs() + 1e-12 * a.norm(),
+                    "case {case}: {got:?} vs {want:?}"
+                );
             }
         }
     }

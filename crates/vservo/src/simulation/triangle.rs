@@ -164,10 +164,11 @@ impl TriangleConfig {
                 // depth error after the corners grows (median 0.31 -> 0.57) and without
                 // noise seed 3's `none` falls to 0.86 coverage: not on by default yet.
                 hold_unobservable_depth: false,
-                // Measured (100 seeds, image noise 0.002): the 2σ coverage after sample 100
-                // in `none` goes from 0.82 to 0.99 (0.94-1.00 to 0.99-1.00 in the others) and
-                // the median relative depth error from 0.30-0.38 to 0.045-0.057, MSEs within
-                // 0.5%; the cost is ~3.3x the instructions of a whole run.
+                // Measured when it came in (100 seeds, image noise 0.002, with the parallax
+                // bound then on σ): the 2σ coverage after sample 100 in `none` went from 0.82
+                // to 0.99 (0.94-1.00 to 0.99-1.00 in the others) and the median relative depth
+                // error from 0.30-0.38 to 0.045-0.057, MSEs within 0.5%; the cost was ~3.3x
+                // the instructions of a whole run. The reported σ is now the batch's own.
                 relinearize_run: true,
             },
             active_depth: None,
@@ -738,61 +739,71 @@ mod tests {
         assert!(mse[2] <= 1.15 * mse[3], "distance_motion {} vs oracle {}", mse[2], mse[3]);
     }
 
-    /// 100 seeds with image noise 0.002: nothing lost, distance_motion's median MSE within
-    /// 1.5x of the oracle's, and the depth calibrated in every condition, pooled over the
-    /// seeds after sample 100: the truth within 1σ in 60-80% of the samples and within 2σ in
-    /// 93-98.5% (a Gaussian: 68.3% and 95.4%), the median relative depth error under 0.045,
-    /// `none` included (its constant `ẑ = 1` leaves the object 0.1-0.2 off the axis: there
-    /// the depth is observable, and the estimate must follow it, not just widen its sigma).
-    /// Measured since the corner's prior allows the onset a frame either way and the parallax
-    /// bound counts that prior: 1σ 0.711 / 0.740 / 0.753 / 0.761 and 2σ 0.939 / 0.948 / 0.944
-    /// / 0.942 for none / distance / distance_motion / oracle (the bound alone gave 0.95-0.97
-    /// and 0.99), the RMS of z 1.27 / 1.28 / 1.71 / 1.50, held at 1.4 for the first two only:
-    /// in the others a few samples (76 of 50000 in distance_motion, σ/Z < 0.001) carry over
-    /// half of Σz². The median σ/Z of the passive conditions, 0.016 / 0.016 / 0.021, must
-    /// stay under half of the 0.084 / 0.29 / 0.31 of the bound.
-    #[test]
-    fn noisy_images_over_100_seeds() {
-        let runs = batch(0.002, 1..101);
+    /// The depth's calibration over 100 seeds, pooled after sample 100, in every condition:
+    /// the truth within 1σ in 60-80% of the samples and within 2σ in 93-98.5% (a Gaussian:
+    /// 68.3% and 95.4%), the RMS of `z = (Ẑ - Z)/σ` in 0.7-1.4; nothing lost; the median MSE
+    /// within 2% of the one measured before the onset hypotheses and the bearing information
+    /// (`mse_before`, same seeds); `None` or the median σ/Z.
+    fn assert_calibrated(runs: &[[RunRecord; 4]], mse_before: [f64; 4]) -> [f64; 4] {
         for r in runs.iter().flatten() {
             assert!(r.lost.is_none(), "{} seed {} lost: {:?}", r.condition.name(), r.seed, r.lost);
         }
-        let med = |i: usize| median(&runs.iter().map(|r| r[i].mse()).collect::<Vec<_>>());
-        assert!(med(2) <= 1.5 * med(3), "distance_motion {} vs oracle {}", med(2), med(3));
+        let mut sigma_over_depth = [0.0; 4];
         for i in 0..4 {
             let name = runs[0][i].condition.name();
             let cal = DepthCalibration::of(runs.iter().flat_map(|r| r[i].samples.iter().skip(100)));
             let [one, two, _] = cal.within;
             assert!((0.60..=0.80).contains(&one), "{name}: within 1σ {one}");
             assert!((0.93..=0.985).contains(&two), "{name}: within 2σ {two}");
-            if i < 2 {
-                assert!(cal.z_rms <= 1.4, "{name}: z RMS {}", cal.z_rms);
-            }
+            assert!((0.7..=1.4).contains(&cal.z_rms), "{name}: z RMS {}", cal.z_rms);
+            let mse = median(&runs.iter().map(|r| r[i].mse()).collect::<Vec<_>>());
+            assert!(mse <= 1.02 * mse_before[i], "{name}: median MSE {mse} against {}", mse_before[i]);
+            sigma_over_depth[i] = cal.sigma_over_depth_median;
+        }
+        sigma_over_depth
+    }
+
+    /// 100 seeds with image noise 0.002: calibrated (see `assert_calibrated`; measured 1σ
+    /// 0.688 / 0.690 / 0.699 / 0.701, 2σ 0.958 / 0.952 / 0.950 / 0.948, z RMS 0.99 / 1.01 /
+    /// 1.02 / 1.02 for none / distance / distance_motion / oracle), distance_motion's median
+    /// MSE within 1.5x of the oracle's, and the median relative depth error under 0.045,
+    /// `none` included (its constant `ẑ = 1` leaves the object 0.1-0.2 off the axis: there
+    /// the depth is observable, and the estimate must follow it, not just widen its sigma).
+    /// The median σ/Z of the passive conditions must stay under half of the 0.084 / 0.29 /
+    /// 0.31 of the parallax bound the estimator used before (measured 0.0076 / 0.0064 /
+    /// 0.0061).
+    #[test]
+    fn noisy_images_over_100_seeds() {
+        let runs = batch(0.002, 1..101);
+        let sigma_over_depth = assert_calibrated(&runs, [0.08006, 0.04187, 0.02949, 0.02659]);
+        let med = |i: usize| median(&runs.iter().map(|r| r[i].mse()).collect::<Vec<_>>());
+        assert!(med(2) <= 1.5 * med(3), "distance_motion {} vs oracle {}", med(2), med(3));
+        for i in 0..4 {
+            let name = runs[0][i].condition.name();
             let errors: Vec<f64> = runs.iter().flat_map(|r| r[i].depth_relative_errors(100)).collect();
             let error = median(&errors);
             assert!(error < 0.045, "{name}: median relative depth error {error}");
             if let Some(before) = [0.084, 0.29, 0.31].get(i) {
-                let sigma_over_depth = cal.sigma_over_depth_median;
-                assert!(sigma_over_depth <= 0.5 * before, "{name}: median σ/Z {sigma_over_depth}");
+                assert!(sigma_over_depth[i] <= 0.5 * before, "{name}: median σ/Z {}", sigma_over_depth[i]);
             }
         }
     }
 
-    /// Depth honesty without image noise: after sample 100 the true depth lies within two
-    /// reported sigmas in at least 90% of the samples, in the conditions that use it.
+    /// 100 seeds without image noise: calibrated as well (measured 1σ 0.671 / 0.696 / 0.702 /
+    /// 0.703, 2σ 0.973 / 0.973 / 0.979 / 0.979, z RMS 0.96 / 0.94 / 0.92 / 0.92). The only
+    /// randomness is the object's velocity jitter: the sigma must follow it, not the floor of
+    /// the image noise.
     #[test]
-    fn depth_is_honest_without_image_noise() {
-        let runs = &batch(0.0, 1..4);
-        for r in runs.iter().flatten() {
-            let share = r.depth_within_two_sigma(100);
-            assert!(share >= 0.9, "{} seed {}: {share}", r.condition.name(), r.seed);
-        }
+    fn noise_free_images_over_100_seeds() {
+        let runs = batch(0.0, 1..101);
+        assert_calibrated(&runs, [0.08006, 0.03853, 0.02880, 0.02659]);
     }
 
     /// Active depth (a dithered set point, ±0.1 every 10 samples while σ_Z/Z > 2%) makes
     /// the depth observable again under image noise: over 100 noisy seeds the true depth
-    /// lies within 1σ in 60-80% and within 2σ in 93-98.5% of the samples after 100
-    /// (measured 0.742 and 0.945), and the price in MSE stays within 1.5x of the oracle.
+    /// lies within 1σ in 60-80% and within 2σ in 93-98.5% of the samples after 100, the RMS
+    /// of z in 0.7-1.4 (measured 0.680, 0.943, 1.03), and the price in MSE stays within 1.5x
+    /// of the oracle.
     #[test]
     fn dithered_active_depth_is_honest_under_image_noise() {
         let mut c = TriangleConfig::paper();
@@ -806,9 +817,11 @@ mod tests {
             mse.push(r.mse());
             runs.push(r);
         }
-        let [one, two, _] = DepthCalibration::of(runs.iter().flat_map(|r| r.samples.iter().skip(100))).within;
+        let cal = DepthCalibration::of(runs.iter().flat_map(|r| r.samples.iter().skip(100)));
+        let [one, two, _] = cal.within;
         assert!((0.60..=0.80).contains(&one), "within 1σ: {one}");
         assert!((0.93..=0.985).contains(&two), "within 2σ: {two}");
+        assert!((0.7..=1.4).contains(&cal.z_rms), "z RMS: {}", cal.z_rms);
         let oracle: Vec<f64> = (1..101).map(|s| c.run(Condition::Oracle, s).unwrap().mse()).collect();
         assert!(median(&mse) <= 1.5 * median(&oracle), "{} vs {}", median(&mse), median(&oracle));
     }
