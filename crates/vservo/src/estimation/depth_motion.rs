@@ -64,23 +64,23 @@ impl BearingObservation {
     }
 }
 
-/// A frame as the estimator keeps it: its bearing ray and the camera's optical axis, which
-/// says how image noise turns into noise on the bearing's direction.
+/// A frame as the estimator keeps it: its bearing ray and what image noise leaves known of
+/// the bearing's direction.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Frame {
     centre: Point3<f64>,
     bearing: Vector3<f64>,
-    /// Optical axis `z_c = R_bc e_z` (base frame).
-    axis: Vector3<f64>,
+    /// The information of the bearing's direction is `weight ((I - u uᵀ) + radial radialᵀ)`
+    /// (see [`Frame::new`]).
+    weight: f64,
+    /// See `weight`.
+    radial: Vector3<f64>,
 }
 
 impl Frame {
-    fn observation(&self) -> BearingObservation {
-        BearingObservation { centre: self.centre, bearing: self.bearing }
-    }
-
-    /// Information matrix (3×3, of rank 2, across the bearing) of the bearing's direction
-    /// `u`, for isotropic image noise `σ` on the normalized image point `(x, y)`.
+    /// The frame of `obs`, seen by a camera of optical axis `z_c` (base frame), with
+    /// isotropic image noise `σ` on the normalized image point `(x, y)`, and the information
+    /// (3×3, of rank 2, across the bearing) of the bearing's direction `u`.
     ///
     /// `u = R (x, y, 1) / ρ`, `ρ = ‖(x, y, 1)‖ = 1 / (u·z_c)`, so
     /// `du = (I - u uᵀ) R (dx, dy, 0) / ρ`: across the ray the angle moves by `σ / ρ`
@@ -96,13 +96,16 @@ impl Frame {
     /// point seen off the centre: at the triangle's start, `(-1.90, -0.75)`, `ρ² = 5.2`, and
     /// the radial angle is 5.2 times more precise than `σ` says (noisy triangle, 100 seeds:
     /// σ was 1.5 times the error on the first side).
-    fn bearing_information(&self, sigma: f64) -> Matrix3<f64> {
-        let u = self.bearing;
-        let p_u = Matrix3::identity() - u * u.transpose();
-        let cos = u.dot(&self.axis).clamp(1e-3, 1.0);
-        let rho2 = 1.0 / (cos * cos);
-        let s = p_u * self.axis;
-        (p_u + s * s.transpose() * rho2) * (rho2 / (sigma * sigma))
+    fn new(obs: &BearingObservation, z_c: &Vector3<f64>, sigma: f64) -> Self {
+        let u = obs.bearing;
+        let cos = u.dot(z_c).clamp(1e-3, 1.0);
+        let rho = 1.0 / cos;
+        let s = z_c - u * cos;
+        Self { centre: obs.centre, bearing: u, weight: rho * rho / (sigma * sigma), radial: s * rho }
+    }
+
+    fn observation(&self) -> BearingObservation {
+        BearingObservation { centre: self.centre, bearing: self.bearing }
     }
 }
 
@@ -523,10 +526,12 @@ struct RunPrior {
 /// they change no reported moment, and each costs a batch solve a frame.
 const ONSET_WEIGHT_FLOOR: f64 = 1e-6;
 
-/// Gauss-Newton iterations of one onset hypothesis's batch a frame at most: the first step
-/// starts from the filter's estimate, which is last frame's mixture updated by one frame;
-/// the others only matter when the hypotheses differ.
-const ONSET_GAUSS_NEWTON_ITERATIONS: usize = 3;
+/// Gauss-Newton iterations of one onset hypothesis's batch a frame at most. The step starts
+/// from the filter's estimate, which is last frame's mixture updated by one frame, so one
+/// reaches the minimum: measured on the triangle (100 seeds, noisy and noise-free), 1, 2 and
+/// 3 iterations give the same coverages to ±0.002 and MSEs to ±0.1 %, and 3 cost 20 % more
+/// time (`vservo bench --filter loop/triangle`: 22.8-23.3 against 19.2 ms).
+const ONSET_GAUSS_NEWTON_ITERATIONS: usize = 1;
 
 /// Step halvings tried when a Gauss-Newton step raises the cost (far from the minimum, just
 /// after a corner, a full step can overshoot along the weak scaling).
@@ -769,7 +774,6 @@ impl DepthMotionEstimator {
         prior: Option<&(Matrix6<f64>, Matrix6<f64>, Vector6<f64>)>,
     ) -> Option<RunNormalEquations> {
         let n = self.since_manoeuvre.len();
-        let s_img = self.image_sigma();
         let sv2 = self.config.motion_jitter_sigma.powi(2);
         // A walk too small to matter (or none) is left out: its information 1/σ_v² would
         // only be round-off.
@@ -800,21 +804,25 @@ impl DepthMotionEstimator {
             if cos <= 0.0 {
                 return None;
             }
-            let p_w = Matrix3::identity() - w * w.transpose();
             // The residual across the measured bearing, `r = (I - u uᵀ) w`, with the
-            // information `Ω` of the bearing (`Frame::bearing_information`, which lives
-            // across `u`): `J_P = (I - u uᵀ)(I - w wᵀ) / ‖d‖`, so `J_Pᵀ Ω J_P = P_w Ω P_w / ‖d‖²`
-            // and `J_Pᵀ Ω r = P_w Ω r / ‖d‖`.
-            let omega = o.bearing_information(s_img);
+            // information `Ω = c ((I - u uᵀ) + e eᵀ)` of the bearing (`Frame::new`, `c` its
+            // weight, `e` its radial vector): `J_P = (I - u uᵀ) P_w / ‖d‖`, `P_w = I - w wᵀ`, so
+            // with `q = P_w u` and `t = P_w e`: `J_Pᵀ Ω J_P = c (P_w - q qᵀ + t tᵀ) / ‖d‖²`,
+            // `J_Pᵀ Ω r = c (-(u·w) q + (e·r) t) / ‖d‖` and `rᵀ Ω r = c (1 - (u·w)² + (e·r)²)`.
+            let p_w = Matrix3::identity() - w * w.transpose();
             let r = w - u * cos;
-            let m = symmetrize(p_w * omega * p_w) / (dist * dist);
-            let v = p_w * (omega * r) / dist;
+            let q = u - w * cos;
+            let t = o.radial - w * w.dot(&o.radial);
+            let er = o.radial.dot(&r);
+            let c = o.weight;
+            let m = (p_w - q * q.transpose() + t * t.transpose()) * (c / (dist * dist));
+            let v = (t * er - q * cos) * (c / dist);
             n_pp += m;
             n_pd -= a * m;
             n_dd += a * a * m;
             b_p += v;
             b_d -= a * v;
-            cost += r.dot(&(omega * r));
+            cost += c * ((1.0 - cos * cos).max(0.0) + er * er);
             if walk && age >= 1 {
                 // This frame's w_a: ∂r/∂w_a = -J_P. Its walk prior: the increments to the
                 // neighbours (one only for the oldest, whose older side is not in the run).
@@ -1099,11 +1107,7 @@ impl DepthMotionEstimator {
             while self.recent.len() > BACK_DATING_FRAMES {
                 self.recent.pop_front();
             }
-            self.since_manoeuvre.push_back(Frame {
-                centre: obs.centre,
-                bearing: obs.bearing,
-                axis: b_m_c.rotation * Vector3::z(),
-            });
+            self.since_manoeuvre.push_back(Frame::new(obs, &(b_m_c.rotation * Vector3::z()), s_img));
             self.run_frames += 1;
             while self.since_manoeuvre.len() > MAX_SINCE_MANOEUVRE {
                 self.since_manoeuvre.pop_front();
@@ -1228,11 +1232,7 @@ impl DepthMotionEstimator {
             finite("camera pose", *v)?;
         }
         let obs = BearingObservation::from_image(b_m_c, p)?;
-        self.window.push_back(Frame {
-            centre: obs.centre,
-            bearing: obs.bearing,
-            axis: b_m_c.rotation * Vector3::z(),
-        });
+        self.window.push_back(Frame::new(&obs, &(b_m_c.rotation * Vector3::z()), self.image_sigma()));
         while self.window.len() > self.config.window {
             self.window.pop_front();
         }
@@ -1640,8 +1640,7 @@ mod tests {
             })
             .collect();
         // Each seen on its camera's axis, where the bearing's information is isotropic.
-        est.since_manoeuvre =
-            frames.iter().map(|o| Frame { centre: o.centre, bearing: o.bearing, axis: o.bearing }).collect();
+        est.since_manoeuvre = frames.iter().map(|o| Frame::new(o, &o.bearing, config.image_sigma)).collect();
         let mut x = Vector6::zeros();
         x.fixed_rows_mut::<3>(0).copy_from(&Vector3::new(12.3, -4.2, 8.1));
         x.fixed_rows_mut::<3>(3).copy_from(&Vector3::new(0.01, 0.12, -0.01));

@@ -764,8 +764,8 @@ mod tests {
     }
 
     /// 100 seeds with image noise 0.002: calibrated (see `assert_calibrated`; measured 1σ
-    /// 0.688 / 0.690 / 0.699 / 0.701, 2σ 0.958 / 0.952 / 0.950 / 0.948, z RMS 0.99 / 1.01 /
-    /// 1.02 / 1.02 for none / distance / distance_motion / oracle), distance_motion's median
+    /// 0.688 / 0.692 / 0.699 / 0.698, 2σ 0.957 / 0.954 / 0.950 / 0.952, z RMS 0.99 / 1.01 /
+    /// 1.02 / 1.01 for none / distance / distance_motion / oracle), distance_motion's median
     /// MSE within 1.5x of the oracle's, and the median relative depth error under 0.045,
     /// `none` included (its constant `ẑ = 1` leaves the object 0.1-0.2 off the axis: there
     /// the depth is observable, and the estimate must follow it, not just widen its sigma).
@@ -789,8 +789,8 @@ mod tests {
         }
     }
 
-    /// 100 seeds without image noise: calibrated as well (measured 1σ 0.671 / 0.696 / 0.702 /
-    /// 0.703, 2σ 0.973 / 0.973 / 0.979 / 0.979, z RMS 0.96 / 0.94 / 0.92 / 0.92). The only
+    /// 100 seeds without image noise: calibrated as well (measured 1σ 0.672 / 0.697 / 0.703 /
+    /// 0.726, 2σ 0.973 / 0.973 / 0.979 / 0.973, z RMS 0.96 / 0.94 / 0.92 / 0.91). The only
     /// randomness is the object's velocity jitter: the sigma must follow it, not the floor of
     /// the image noise.
     #[test]
@@ -802,7 +802,7 @@ mod tests {
     /// Active depth (a dithered set point, ±0.1 every 10 samples while σ_Z/Z > 2%) makes
     /// the depth observable again under image noise: over 100 noisy seeds the true depth
     /// lies within 1σ in 60-80% and within 2σ in 93-98.5% of the samples after 100, the RMS
-    /// of z in 0.7-1.4 (measured 0.680, 0.943, 1.03), and the price in MSE stays within 1.5x
+    /// of z in 0.7-1.4 (measured 0.681, 0.943, 1.03), and the price in MSE stays within 1.5x
     /// of the oracle.
     #[test]
     fn dithered_active_depth_is_honest_under_image_noise() {
