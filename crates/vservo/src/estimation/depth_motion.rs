@@ -546,9 +546,9 @@ const BACKTRACKING_HALVINGS: usize = 4;
 /// jitter, not the image, limits the depth there.
 const IMAGE_SIGMA_FLOOR: f64 = 1e-6;
 
-/// Longest run of frames kept for [`DepthMotionEstimator::run_map_estimate`]: it bounds their cost (a pass over the run
-/// each frame); a frame that old carries the object's random-walk drift `√a σ_v` and adds
-/// little.
+/// Longest run of frames kept for [`DepthMotionEstimator::run_map_estimate`]: it bounds its
+/// cost (a pass over the run each frame); a frame that old carries the object's random-walk
+/// drift `√a σ_v` and adds little.
 const MAX_SINCE_MANOEUVRE: usize = 400;
 
 /// Frames of the bearing filter's recent predictions kept to back-date a manoeuvre (see
@@ -627,20 +627,22 @@ impl DepthMotionEstimator {
     /// `None` when the solve fails (too few frames, an estimate behind a camera).
     ///
     /// For the frame of age `a` with measured unit bearing `u_a` from the optical centre
-    /// `C_a`, the object is at `P - a ΔP`, seen in the direction `w_a = d_a / ‖d_a‖`,
-    /// `d_a = P - a ΔP - C_a`; the residual is the angle between `w_a` and `u_a`, its two
-    /// components `E_a w_a` on the unit vectors `E_a` across `u_a`, with the standard
-    /// deviation `σ_a = ray_sigma(‖d_a‖, a) / ‖d_a‖` (image noise, and the object's
-    /// random-walk drift off the constant-velocity line). With the prior `N(x₀, Σ₀)` on the
-    /// run's first frame (age `a₀`), i.e. on `A x`, `A = [I  -a₀ I; 0  I]`, the cost is
+    /// `C_a`, the object is at `P - a ΔP` (plus its random-walk drift off the
+    /// constant-velocity line, eliminated in [`Self::run_normal_equations`]), seen in the
+    /// direction `w_a = d_a / ‖d_a‖`, `d_a = P - a ΔP - C_a`; the residual is the part of
+    /// `w_a` across `u_a`, `r_a = (I - u_a u_aᵀ) w_a` (to first order the angle between them),
+    /// with the information `Ω_a` of the measured bearing (`Frame::new`: image noise seen
+    /// through the lens at that point). With the prior `N(x₀, Σ₀)` on the run's first frame
+    /// (age `a₀`), i.e. on `A x`, `A = [I  -a₀ I; 0  I]`, the cost is
     ///
     /// ```text
-    /// J(x) = Σ_a ‖E_a w_a(x)‖² / σ_a²  +  (A x - x₀)ᵀ Σ₀⁻¹ (A x - x₀)
+    /// J(x) = Σ_a r_aᵀ Ω_a r_a  +  (A x - x₀)ᵀ Σ₀⁻¹ (A x - x₀)
     /// ```
     ///
-    /// and each Gauss-Newton step solves `N δ = g`, with `N = Σ_a J_aᵀ J_a / σ_a² + Aᵀ Σ₀⁻¹ A`,
-    /// `J_a = E_a (I - w_a w_aᵀ) / ‖d_a‖ [I  -a I]`; a step that raises `J` is halved. The
-    /// covariance is `N⁻¹` at the minimum (the Laplace approximation of the posterior).
+    /// and each Gauss-Newton step solves `N δ = g`, with `N = Σ_a J_aᵀ Ω_a J_a + Aᵀ Σ₀⁻¹ A`,
+    /// `J_a = (I - u_a u_aᵀ)(I - w_a w_aᵀ) / ‖d_a‖ [I  -a I]`; a step that raises `J` is
+    /// halved. The covariance is `N⁻¹` at the minimum (the Laplace approximation of the
+    /// posterior).
     ///
     /// Why: the extended filter linearizes each frame once, at the estimate of that time;
     /// along the scaling about the tilt-axis point (SPEC section 4) the information per
@@ -648,8 +650,8 @@ impl DepthMotionEstimator {
     /// a bias its covariance does not know (the well-known drift of Cartesian bearing-only
     /// filters). Re-linearizing every frame of the run at the current estimate removes that
     /// accumulation: the estimate becomes the batch one, with the batch's covariance.
-    /// The angle residual, not the pseudo-linear `E_a d_a` (a length), keeps the noisy
-    /// bearing out of the weights (no errors-in-variables bias).
+    /// The direction residual, not the pseudo-linear `(I - u_a u_aᵀ) d_a` (a length), keeps
+    /// the noisy bearing out of the weights (no errors-in-variables bias).
     ///
     /// After a manoeuvre, `Σ₀` depends on the onset `m` (see [`RunPrior`]): each open
     /// hypothesis gets its own batch, weighted by its evidence, the Laplace approximation of
@@ -1710,6 +1712,101 @@ mod tests {
         // information than the truth.
         let independent = j.transpose() * &j / s2;
         assert!((independent - dense_normal).amax() > 0.01 * normal.amax());
+    }
+
+    /// The bearing's information is the inverse, across the ray, of the covariance that
+    /// image noise gives the bearing's direction, `σ² G Gᵀ` with `G = ∂u/∂(x, y)` (by finite
+    /// differences), for points on and far off the axis of a rotated camera.
+    #[test]
+    fn bearing_information_inverts_the_bearing_covariance() {
+        let sigma = 2e-3;
+        let rotation = nalgebra::Rotation3::from_euler_angles(0.3, -0.7, 1.1);
+        let camera = Isometry3::from_parts(Vector3::new(1.0, 2.0, 3.0).into(), rotation.into());
+        let z_c = rotation * Vector3::z();
+        for (x, y) in [(0.0, 0.0), (-1.9, -0.75), (0.4, 1.3), (2.5, 0.1)] {
+            let bearing = |x: f64, y: f64| {
+                BearingObservation::from_image(&camera, NormalizedPoint::new(x, y)).unwrap().bearing
+            };
+            let h = 1e-6;
+            let gx = (bearing(x + h, y) - bearing(x - h, y)) / (2.0 * h);
+            let gy = (bearing(x, y + h) - bearing(x, y - h)) / (2.0 * h);
+            let cov = (gx * gx.transpose() + gy * gy.transpose()) * (sigma * sigma);
+            let obs = BearingObservation::from_image(&camera, NormalizedPoint::new(x, y)).unwrap();
+            let f = Frame::new(&obs, &z_c, sigma);
+            let u = obs.bearing;
+            let p_u = Matrix3::identity() - u * u.transpose();
+            let omega = (p_u + f.radial * f.radial.transpose()) * f.weight;
+            // A pseudo-inverse pair: Ω Σ is the projector across the ray.
+            let product = omega * cov;
+            assert!((product - p_u).amax() < 1e-6, "({x}, {y}): Ω Σ = {product}");
+            assert!((omega * u).norm() < 1e-9 * f.weight, "({x}, {y}): Ω u = {}", omega * u);
+        }
+    }
+
+    /// With bearings seen off the camera's axis (an anisotropic `Ω`), the normal equations'
+    /// right-hand side is `-∇J/2` and the normal matrix `Jᵀ Ω J`, both against finite
+    /// differences of the cost and of the residuals, without the walk and with a prior.
+    #[test]
+    fn off_axis_normal_equations_match_finite_differences() {
+        let config = DepthMotionConfig { image_sigma: 2e-3, motion_jitter_sigma: 0.0, ..test_config() };
+        let mut est = DepthMotionEstimator::new(config).unwrap();
+        let n = 6;
+        let frames: Vec<Frame> = (0..n)
+            .map(|k| {
+                let t = 0.25 * k as f64;
+                let c = Point3::new(2.0 * t.cos(), 2.0 * t.sin(), 10.0);
+                let object = Point3::new(12.0, -5.0 + 0.1 * k as f64 + 0.01 * (k % 2) as f64, 8.0);
+                // The camera looks 0.3-0.8 rad away from the object.
+                let off = Vector3::new(0.1 * k as f64, 0.5, -0.2);
+                let axis = ((object - c).normalize() + off).normalize();
+                Frame::new(&ray(c, object), &axis, config.image_sigma)
+            })
+            .collect();
+        est.since_manoeuvre = frames.iter().copied().collect();
+        let mut x = Vector6::zeros();
+        x.fixed_rows_mut::<3>(0).copy_from(&Vector3::new(12.3, -4.2, 8.1));
+        x.fixed_rows_mut::<3>(3).copy_from(&Vector3::new(0.01, 0.12, -0.01));
+        let mut a = Matrix6::identity();
+        a.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-3.0 * Matrix3::identity()));
+        let prior = (a, Matrix6::identity() * 50.0, x * 1.001);
+        let eq = est.run_normal_equations(&x, Some(&prior)).unwrap();
+        let cost = |x: &Vector6<f64>| est.run_normal_equations(x, Some(&prior)).unwrap().cost;
+        let residuals = |x: &Vector6<f64>| -> Vec<Vector3<f64>> {
+            frames
+                .iter()
+                .enumerate()
+                .map(|(k, f)| {
+                    let age = (n - 1 - k) as f64;
+                    let d = x.fixed_rows::<3>(0) - age * x.fixed_rows::<3>(3) - f.centre.coords;
+                    let w = d.normalize();
+                    w - f.bearing * f.bearing.dot(&w)
+                })
+                .collect()
+        };
+        let h = 1e-6;
+        let mut normal = a.transpose() * prior.1 * a;
+        let mut jac: Vec<SMatrix<f64, 3, 6>> = vec![SMatrix::zeros(); n];
+        for i in 0..6 {
+            let mut e = Vector6::zeros();
+            e[i] = h;
+            let g = (cost(&(x + e)) - cost(&(x - e))) / (2.0 * h);
+            assert!(
+                (-g / 2.0 - eq.rhs[i]).abs() <= 1e-5 * eq.rhs.amax(),
+                "rhs {i}: {} vs {}",
+                -g / 2.0,
+                eq.rhs[i]
+            );
+            let (rp, rm) = (residuals(&(x + e)), residuals(&(x - e)));
+            for k in 0..n {
+                jac[k].set_column(i, &((rp[k] - rm[k]) / (2.0 * h)));
+            }
+        }
+        for (k, f) in frames.iter().enumerate() {
+            let p_u = Matrix3::identity() - f.bearing * f.bearing.transpose();
+            let omega = (p_u + f.radial * f.radial.transpose()) * f.weight;
+            normal += jac[k].transpose() * omega * jac[k];
+        }
+        assert!((normal - eq.normal).amax() <= 1e-5 * eq.normal.amax(), "{normal} vs {}", eq.normal);
     }
 
     #[test]
