@@ -27,7 +27,8 @@ pub struct SymmetricEigen<const N: usize> {
 const MAX_SWEEPS: usize = 60;
 
 impl<const N: usize> SymmetricEigen<N> {
-    /// The decomposition of the symmetric part of `a`, `(a + aᵀ)/2`.
+    /// The decomposition of the symmetric part of `a`, `(a + aᵀ)/2`. A matrix with a NaN or
+    /// infinite entry gives NaN eigenvalues (and the identity), without iterating.
     ///
     /// ```
     /// use nalgebra::Matrix3;
@@ -45,8 +46,11 @@ impl<const N: usize> SymmetricEigen<N> {
     pub fn new(a: &SMatrix<f64, N, N>) -> Self {
         let mut a = (a + a.transpose()) * 0.5;
         let mut v = SMatrix::<f64, N, N>::identity();
+        if a.iter().any(|x| !x.is_finite()) {
+            return Self { eigenvalues: SVector::repeat(f64::NAN), eigenvectors: v };
+        }
         let scale = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-        if scale > 0.0 && scale.is_finite() {
+        if scale > 0.0 {
             for _ in 0..MAX_SWEEPS {
                 let mut off = 0.0;
                 for p in 0..N {
@@ -181,6 +185,19 @@ mod tests {
                     "case {case}: {got:?} vs {want:?}"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn a_non_finite_matrix_gives_nan_eigenvalues() {
+        for bad in [f64::NAN, f64::INFINITY] {
+            let mut a = Matrix6::<f64>::identity();
+            a[(2, 4)] = bad;
+            let e = SymmetricEigen::new(&a);
+            assert!(e.eigenvalues.iter().all(|l| l.is_nan()), "{bad}: {}", e.eigenvalues);
+            // What the depth estimator's solves test before using a decomposition.
+            let lmax = e.eigenvalues.max();
+            assert!(!(lmax.is_finite() && lmax > 0.0), "{bad}: λ_max = {lmax}");
         }
     }
 
