@@ -7,9 +7,10 @@
 //! one noisy triangle run a 6×6 normal matrix came back with its weakest direction (the depth)
 //! labelled as a well-measured one, `‖A v − λ v‖ = 4.5·10⁴` for `λ = 12.7`, and the reported
 //! depth sigma fell sixty-fold between two frames. The matrix is kept in this module's tests.
-//! Jacobi rotations are slower (a few microseconds at 6×6) but each one is exact to rounding,
-//! and the eigenvalues of a positive definite matrix come out to high relative accuracy, the
-//! small ones included, which is what a covariance needs.
+//! Jacobi rotations cost more (68 M instructions in a triangle run against nalgebra's 46 M, see
+//! BENCHMARKS.md), but each one is exact to rounding, and with a relative stopping test the
+//! small eigenvalues of a positive definite matrix keep their relative accuracy (Demmel and
+//! Veselić, 1992), which is what a covariance needs.
 
 use nalgebra::{SMatrix, SVector};
 
@@ -22,8 +23,9 @@ pub struct SymmetricEigen<const N: usize> {
     pub eigenvectors: SMatrix<f64, N, N>,
 }
 
-/// Sweeps after which the iteration stops even if not converged (it converges quadratically;
-/// 6×6 matrices take 5 to 8 sweeps).
+/// Sweeps after which the iteration stops even if not converged: a bound on the work, far
+/// above what cyclic Jacobi's quadratic convergence needs (the 500 random 6×6 matrices of the
+/// tests, eigenvalues over 12 decades, take 5 to 8 sweeps, the last finding nothing to do).
 const MAX_SWEEPS: usize = 60;
 
 impl<const N: usize> SymmetricEigen<N> {
@@ -58,8 +60,8 @@ impl<const N: usize> SymmetricEigen<N> {
                         off += a[(p, q)] * a[(p, q)];
                     }
                 }
-                // Converged when the off-diagonal part is at rounding level of each diagonal
-                // pair it couples (checked per element below); this is the cheap global test.
+                // Every element is set to zero once negligible (below), so this is the test
+                // that all of them are.
                 if off == 0.0 {
                     break;
                 }

@@ -743,7 +743,7 @@ mod tests {
     /// the truth within 1σ in 60-80% of the samples and within 2σ in 93-98.5% (a Gaussian:
     /// 68.3% and 95.4%), the RMS of `z = (Ẑ - Z)/σ` in 0.7-1.4; nothing lost; the median MSE
     /// within 2% of the one measured before the onset hypotheses and the bearing information
-    /// (`mse_before`, same seeds); `None` or the median σ/Z.
+    /// (`mse_before`, same seeds). Returns each condition's median σ/Z.
     fn assert_calibrated(runs: &[[RunRecord; 4]], mse_before: [f64; 4]) -> [f64; 4] {
         for r in runs.iter().flatten() {
             assert!(r.lost.is_none(), "{} seed {} lost: {:?}", r.condition.name(), r.seed, r.lost);
