@@ -686,17 +686,9 @@ impl DepthMotionEstimator {
         let walk = Matrix3::identity() * (a0 * self.config.motion_jitter_sigma.powi(2));
         let block = base.fixed_view::<3, 3>(0, 0) + walk;
         base.fixed_view_mut::<3, 3>(0, 0).copy_from(&block);
-        let sj2 = self.config.motion_jump_sigma.powi(2);
         let mut hypotheses = Vec::with_capacity(run_prior.onsets.len());
         for &m in &run_prior.onsets {
-            let mut c0 = base;
-            for i in 0..3 {
-                c0[(i, i)] += m * m * sj2;
-                c0[(i, i + 3)] += m * sj2;
-                c0[(i + 3, i)] += m * sj2;
-                c0[(i + 3, i + 3)] += sj2;
-            }
-            let c0 = symmetrize(c0);
+            let c0 = symmetrize(base + jump_covariance(m, m * m, self.config.motion_jump_sigma));
             let Some(log_det_prior) = log_det(&c0) else { continue };
             let Some(info) = c0.try_inverse() else { continue };
             let prior = (a, symmetrize(info), run_prior.state);
@@ -996,7 +988,7 @@ impl DepthMotionEstimator {
     #[allow(clippy::type_complexity)]
     fn bearing_filter(
         &mut self,
-        obs: &BearingObservation,
+        frame: &Frame,
         b_m_c: &Isometry3<f64>,
         p: NormalizedPoint,
     ) -> Result<(bool, Option<(Vector6<f64>, Matrix6<f64>)>)> {
@@ -1011,7 +1003,7 @@ impl DepthMotionEstimator {
                 let moved = x.fixed_rows::<3>(0) + x.fixed_rows::<3>(3);
                 x.fixed_rows_mut::<3>(0).copy_from(&moved);
                 let pos = Point3::from(moved);
-                self.window_blind_direction(&x, self.clamp_depth((pos - obs.centre).norm()))
+                self.window_blind_direction(&x, self.clamp_depth((pos - frame.centre).norm()))
             }
             _ => None,
         };
@@ -1076,18 +1068,10 @@ impl DepthMotionEstimator {
                 // uniform over {lag - 1, lag, lag + 1}: E[m] = lag, E[m²] = lag² + 2/3, i.e.
                 // Σ⁻ += σ_j² [E[m²] I, E[m] I; E[m] I, I]; the run's batch keeps the three
                 // apart and lets the data weigh them (see `RunPrior`).
-                let jump = |lag: f64| {
-                    let mut j = Matrix6::zeros();
-                    for i in 0..3 {
-                        j[(i, i)] = lag * lag + 2.0 / 3.0;
-                        j[(i, i + 3)] = lag;
-                        j[(i + 3, i)] = lag;
-                        j[(i + 3, i + 3)] = 1.0;
-                    }
-                    j * self.config.motion_jump_sigma.powi(2)
-                };
+                let lag = (b + 1) as f64;
                 let before_jump = (*f.state(), *f.covariance());
-                f.set_covariance(f.covariance() + jump((b + 1) as f64));
+                let jump = jump_covariance(lag, lag * lag + 2.0 / 3.0, self.config.motion_jump_sigma);
+                f.set_covariance(f.covariance() + jump);
                 // The old frames no longer constrain the new motion, nor the scale; what
                 // they said is carried by the filter's prediction at the run's first frame,
                 // the new run's prior, with the jump one step before it, give or take one.
@@ -1109,12 +1093,13 @@ impl DepthMotionEstimator {
             while self.recent.len() > BACK_DATING_FRAMES {
                 self.recent.pop_front();
             }
-            self.since_manoeuvre.push_back(Frame::new(obs, &(b_m_c.rotation * Vector3::z()), s_img));
+            // The frame `update` put into the window, with its bearing information.
+            self.since_manoeuvre.push_back(*frame);
             self.run_frames += 1;
             while self.since_manoeuvre.len() > MAX_SINCE_MANOEUVRE {
                 self.since_manoeuvre.pop_front();
             }
-            let before = ray_variance(f, &obs.bearing);
+            let before = ray_variance(f, &frame.bearing);
             // The extended Kalman update, in Joseph form so that the covariance stays the
             // true one for the gain actually used. When the window is blind along a direction
             // `v`, the gain is projected off it (a Schmidt, or consider, update): this frame
@@ -1139,16 +1124,17 @@ impl DepthMotionEstimator {
             // (a constrained filter); the collapse toward the optical centre that a
             // bearing-only filter drifts into on noisy data stops there.
             let pos = Point3::from(f.state().fixed_rows::<3>(0).into_owned());
-            let along = obs.bearing.dot(&(pos - obs.centre));
+            let along = frame.bearing.dot(&(pos - frame.centre));
             let bounded = along.clamp(self.config.depth_min, self.config.depth_max);
             if bounded != along {
                 let mut x = *f.state();
-                let moved = pos.coords + obs.bearing * (bounded - along);
+                let moved = pos.coords + frame.bearing * (bounded - along);
                 x.fixed_rows_mut::<3>(0).copy_from(&moved);
                 f.set_state(x);
             }
-            let after = ray_variance(f, &obs.bearing);
-            let z = obs.bearing.dot(&(Point3::from(f.state().fixed_rows::<3>(0).into_owned()) - obs.centre));
+            let after = ray_variance(f, &frame.bearing);
+            let z =
+                frame.bearing.dot(&(Point3::from(f.state().fixed_rows::<3>(0).into_owned()) - frame.centre));
             // The frame measured the distance when it shrank the variance along the ray and
             // what is left is informative.
             measured = window_observable
@@ -1181,7 +1167,7 @@ impl DepthMotionEstimator {
                     // The window's covariance, inflated by W for its correlated errors.
                     let mut p0 = sol.covariance * w as f64;
                     // Not tighter than the image noise across the ray at that range.
-                    let u = obs.bearing;
+                    let u = frame.bearing;
                     let floor = (Matrix3::identity() - u * u.transpose()) * (s_img * sol.range).powi(2);
                     let block = p0.fixed_view::<3, 3>(0, 0) + floor;
                     p0.fixed_view_mut::<3, 3>(0, 0).copy_from(&block);
@@ -1234,7 +1220,8 @@ impl DepthMotionEstimator {
             finite("camera pose", *v)?;
         }
         let obs = BearingObservation::from_image(b_m_c, p)?;
-        self.window.push_back(Frame::new(&obs, &(b_m_c.rotation * Vector3::z()), self.image_sigma()));
+        let frame = Frame::new(&obs, &(b_m_c.rotation * Vector3::z()), self.image_sigma());
+        self.window.push_back(frame);
         while self.window.len() > self.config.window {
             self.window.pop_front();
         }
@@ -1242,7 +1229,7 @@ impl DepthMotionEstimator {
 
         let (depth_measured, state) = match self.config.structure {
             EstimatorStructure::WindowLeastSquares => self.window_pipeline(&obs)?,
-            EstimatorStructure::BearingFilter => self.bearing_filter(&obs, b_m_c, p)?,
+            EstimatorStructure::BearingFilter => self.bearing_filter(&frame, b_m_c, p)?,
         };
 
         // --- Depth output: Z = z_cᵀ (P̂ - C), σ² = z_cᵀ Σ_P z_c.
@@ -1416,6 +1403,20 @@ fn floored_solve(normal: &Matrix6<f64>, g: &Vector6<f64>) -> Option<(Vector6<f64
         return None;
     }
     Some(floored_inverse(&eig, g))
+}
+
+/// Covariance that a motion jump `δ ~ N(0, σ_j² I)`, `m` steps before a frame, adds to
+/// `(P, ΔP)` at that frame: the position moved by `m δ`, so
+/// `σ_j² [E[m²] I, E[m] I; E[m] I, I]` (for an exact onset, `E[m²] = m²`).
+fn jump_covariance(mean: f64, mean_square: f64, sigma_jump: f64) -> Matrix6<f64> {
+    let mut j = Matrix6::zeros();
+    for i in 0..3 {
+        j[(i, i)] = mean_square;
+        j[(i, i + 3)] = mean;
+        j[(i + 3, i)] = mean;
+        j[(i + 3, i + 3)] = 1.0;
+    }
+    j * sigma_jump.powi(2)
 }
 
 /// `log det A` of a symmetric positive definite `A` (by Cholesky); `None` if it is not.
