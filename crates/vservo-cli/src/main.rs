@@ -35,6 +35,9 @@ enum Command {
     SynthVideo(cmd::synth_video::SynthVideoArgs),
     /// Follow a moving object in a video (still camera): its centre, support and motion, frame by frame.
     Track(cmd::track::TrackArgs),
+    /// Score a tracker's CSV (frame,x,y,state) against a generated video's truth: frames on
+    /// the target, false `tracking` frames, frames to get back on it, centre error.
+    Score(cmd::score::ScoreArgs),
     /// Drive a pan-tilt camera (VISCA over IP, VISCA or Pelco-D over serial or TCP), or run
     /// a camera emulator: `vservo ptz URL status|home|goto|drive|stop`, `vservo ptz emulate`.
     Ptz(cmd::ptz::PtzArgs),
@@ -72,6 +75,7 @@ fn dispatch(cli: Cli) -> CliResult<()> {
         Command::Motion(args) => cmd::motion::run(&args),
         Command::SynthVideo(args) => cmd::synth_video::run(&args),
         Command::Track(args) => cmd::track::run(&args),
+        Command::Score(args) => cmd::score::run(&args),
         Command::Ptz(args) => cmd::ptz::run(&args),
         Command::Eptz(args) => cmd::eptz::run(&args),
         Command::Follow(args) => cmd::follow::run(&args),

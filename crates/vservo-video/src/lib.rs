@@ -1,13 +1,15 @@
 //! Video in and out for vservo, without system libraries: YUV4MPEG2 streams ([`y4m`]),
 //! directories and globs of still images ([`sequence`]), any other container through the
 //! `ffmpeg` program when it is installed ([`ffmpeg`]), and generated test videos whose
-//! truth is known ([`synthetic`]); a bounded wait on live inputs ([`timed`]).
+//! truth is known ([`synthetic`]), and the scoring of a tracker against that truth
+//! ([`score`]); a bounded wait on live inputs ([`timed`]).
 //!
 //! Every source implements the library's [`vservo::tracking::FrameSource`]; [`open_video`]
 //! picks one from the form of the input's name.
 
 pub mod error;
 pub mod ffmpeg;
+pub mod score;
 pub mod sequence;
 pub mod synthetic;
 pub mod timed;

@@ -25,6 +25,12 @@ use vservo::render::{Patch, RenderSettings, Renderer, Scene, Texture};
 use crate::error::{check_fps, VideoError};
 use crate::y4m::Y4mWriter;
 
+pub mod scenes;
+
+pub use scenes::{
+    Outline, Photos, Post, SceneTruth, SceneVideo, Walker, Waypoint, IN_SIGHT_SHARE, SCENE_PRESETS,
+};
+
 /// A still occluder in front of the object during some frames.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Occluder {
@@ -429,7 +435,10 @@ impl SyntheticVideo {
                 turn_deg: turn.to_degrees(),
                 scale,
                 occluded,
+                in_sight: false,
+                scene: None,
             };
+            let row = TruthRow { in_sight: row.visible_share >= IN_SIGHT_SHARE, ..row };
             sink(&image, &row)?;
             truth.push(row);
         }
@@ -528,7 +537,7 @@ impl SyntheticVideo {
 }
 
 /// Area of a polygon (pixels²).
-fn shoelace(corners: &[(f64, f64)]) -> f64 {
+pub(crate) fn shoelace(corners: &[(f64, f64)]) -> f64 {
     let n = corners.len();
     let twice: f64 = (0..n)
         .map(|k| {
@@ -560,26 +569,45 @@ pub struct TruthRow {
     pub turn_deg: f64,
     /// Scale relative to the nominal depth.
     pub scale: f64,
-    /// Whether the occluder is there in this frame.
+    /// Whether the occluder is there in this frame (scene presets: whether something in
+    /// front hides more than 2 % of the target, see [`SceneTruth`]).
     pub occluded: bool,
+    /// Whether the target is in sight: `visible_share >= IN_SIGHT_SHARE`
+    /// ([`IN_SIGHT_SHARE`]).
+    pub in_sight: bool,
+    /// The scene presets' extra truth ([`SceneVideo`]); `None` for [`SyntheticVideo`].
+    pub scene: Option<SceneTruth>,
 }
 
 /// The CSV header of [`write_truth_csv`].
 pub const TRUTH_HEADER: &str =
     "frame,time,cx,cy,x1,y1,x2,y2,x3,y3,x4,y4,area_px,visible_px,visible_share,turn_deg,scale,occluded";
 
-/// Writes `truth.csv`: `# ` comment lines, then [`TRUTH_HEADER`] and a row a frame.
+/// The columns the scene presets ([`SceneVideo`]) append to [`TRUTH_HEADER`]: `in_sight`
+/// (0/1), `in_image_share` (share of the target's outline inside the image), `standing`
+/// (0/1: the target's torso did not move since the previous frame), and the distractor's
+/// centre and outline corners (`d_cx ... d_y4`, empty where there is none).
+pub const SCENE_TRUTH_COLUMNS: &str =
+    "in_sight,in_image_share,standing,d_cx,d_cy,d_x1,d_y1,d_x2,d_y2,d_x3,d_y3,d_x4,d_y4";
+
+/// Writes `truth.csv`: `# ` comment lines, then [`TRUTH_HEADER`] and a row a frame; when the
+/// first row has scene truth ([`TruthRow::scene`]), [`SCENE_TRUTH_COLUMNS`] are appended.
 pub fn write_truth_csv(out: &mut impl Write, comments: &[String], rows: &[TruthRow]) -> io::Result<()> {
     for c in comments {
         writeln!(out, "# {c}")?;
     }
-    writeln!(out, "{TRUTH_HEADER}")?;
+    let extended = rows.first().is_some_and(|r| r.scene.is_some());
+    if extended {
+        writeln!(out, "{TRUTH_HEADER},{SCENE_TRUTH_COLUMNS}")?;
+    } else {
+        writeln!(out, "{TRUTH_HEADER}")?;
+    }
     for r in rows {
         write!(out, "{},{:.6},{:.4},{:.4}", r.frame, r.time, r.centre.0, r.centre.1)?;
         for (x, y) in r.corners {
             write!(out, ",{x:.4},{y:.4}")?;
         }
-        writeln!(
+        write!(
             out,
             ",{:.2},{},{:.5},{:.4},{:.5},{}",
             r.area_px,
@@ -589,6 +617,20 @@ pub fn write_truth_csv(out: &mut impl Write, comments: &[String], rows: &[TruthR
             r.scale,
             u8::from(r.occluded)
         )?;
+        if extended {
+            let s = r.scene.clone().unwrap_or_default();
+            write!(out, ",{},{:.5},{}", u8::from(r.in_sight), s.in_image_share, u8::from(s.standing))?;
+            match s.distractor {
+                Some(d) => {
+                    write!(out, ",{:.4},{:.4}", d.centre.0, d.centre.1)?;
+                    for (x, y) in d.corners {
+                        write!(out, ",{x:.4},{y:.4}")?;
+                    }
+                }
+                None => write!(out, "{}", ",".repeat(10))?,
+            }
+        }
+        writeln!(out)?;
     }
     Ok(())
 }

@@ -7,5 +7,6 @@ pub mod motion;
 pub mod ptz;
 pub mod render;
 pub mod run;
+pub mod score;
 pub mod synth_video;
 pub mod track;
