@@ -70,7 +70,10 @@ fn the_second_walker_crosses_in_front_of_the_target() {
     let (_, _, truth) = render("crossing", 100);
     consistent("crossing", &truth);
     let gap = |r: &TruthRow| r.scene.as_ref().unwrap().distractor.unwrap().centre.0 - r.centre.0;
-    // It starts on the right, ends on the left, and passes at the middle frame.
+    // It comes in by the right edge after the first frames (a detector sees the target
+    // alone first), ends on the left, and passes at the middle frame.
+    let d0 = truth[0].scene.as_ref().unwrap().distractor.unwrap();
+    assert!(d0.corners[0].0 > 320.0, "{d0:?}");
     assert!(gap(&truth[0]) > 100.0 && gap(&truth[99]) < -100.0);
     let cross = truth.iter().position(|r| gap(r) < 0.0).unwrap();
     assert!((48..=52).contains(&cross), "{cross}");

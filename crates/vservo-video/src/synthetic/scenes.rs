@@ -53,7 +53,12 @@ pub const SCENE_PRESETS: &[(&str, &str, usize)] = &[
         "a walker (torso, swinging legs and arms) walks right, stands still from 35 % to 50 % of the run, walks on",
         360,
     ),
-    ("crossing", "a second walker, nearer the camera, walks left and crosses in front of the target mid-run", 300),
+    (
+        "crossing",
+        "a second walker, nearer the camera, comes in by the right edge, walks left and crosses in front of the \
+         target mid-run, leaves by the left edge",
+        300,
+    ),
     (
         "post",
         "the walker passes behind a still post at 84 % of the width (the eptz view's pan limit), leaves by the \
@@ -289,7 +294,7 @@ impl SceneVideo {
                     torso: photos.distractor.clone().unwrap_or_else(|| noise(121, 128, 3.0, 50.0)),
                     limbs: noise(131, 64, 1.5, 40.0),
                     depth: 1.3,
-                    path: vec![at(0.0, 0.90, 0.45), at(1.0, 0.10, 0.45)],
+                    path: vec![at(0.0, 1.12, 0.45), at(1.0, -0.10, 0.45)],
                     ..video.target.clone()
                 });
             }
