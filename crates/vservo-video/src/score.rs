@@ -150,6 +150,24 @@ pub fn inside_polygon(p: (f64, f64), polygon: &[(f64, f64)]) -> bool {
 
 /// Scores `track` against `truth` (definitions in the module doc). Errors: a track frame
 /// that appears twice or has no truth row, or truth frames out of order.
+///
+/// ```
+/// use vservo_video::score::{score, TargetTruth, TrackSample};
+/// let square = vec![(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)];
+/// let truth: Vec<TargetTruth> = (0..3)
+///     .map(|frame| TargetTruth { frame, centre: (5.0, 5.0), outline: square.clone(), in_sight: frame != 1 })
+///     .collect();
+/// // On target at 0, `tracking` while the target is out of sight at 1, lost at 2.
+/// let track = vec![
+///     TrackSample { frame: 0, state: "tracking".into(), centre: Some((6.0, 5.0)), tracking: true },
+///     TrackSample { frame: 1, state: "tracking".into(), centre: Some((6.0, 5.0)), tracking: true },
+///     TrackSample { frame: 2, state: "lost".into(), centre: None, tracking: false },
+/// ];
+/// let s = score(&truth, &track).unwrap();
+/// assert_eq!((s.on_target, s.false_out_of_sight, s.lost_episodes), (1, 1, 1));
+/// assert_eq!(s.centre_error_median, Some(1.0));
+/// assert_eq!(s.reacquisitions[0].frames_to_target, None); // back in sight at 2, not on target
+/// ```
 pub fn score(truth: &[TargetTruth], track: &[TrackSample]) -> Result<Score, ScoreError> {
     if truth.windows(2).any(|w| w[1].frame <= w[0].frame) {
         return Err(ScoreError::Mismatch("truth frames are not in increasing order".into()));
