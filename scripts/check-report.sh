@@ -3,8 +3,15 @@
 # writes a screenshot (`scripts/check-report.sh docs/report.png`). Installs Debian's
 # chromium when it is missing and apt-get can install it; skips (exit 0, with a note)
 # when it cannot. Runs `vservo run --quick` to produce the report.
+#
+# `scripts/check-report.sh --triangle docs/report-triangle.png` instead runs the default
+# `vservo run triangle` (the README's main command's first scenario: its calibration
+# pooled over 100 seeds; a release build), checks it the same way, and
+# screenshots the triangle section alone: its table and, below it, its figures.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+triangle=""
+if [ "${1:-}" = "--triangle" ]; then triangle=1; shift; fi
 screenshot="${1:-}"
 
 browser=""
@@ -25,7 +32,12 @@ fi
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 # The dev profile (dependencies optimised) reuses what the tests built: no release build in CI.
-cargo run --locked -q -p vservo-cli -- run --quick --quiet --out "$work/out" >/dev/null
+if [ -n "$triangle" ]; then
+  # Release, as the README runs it (a docs step, not CI).
+  cargo run --locked -q --release -p vservo-cli -- run triangle --quiet --out "$work/out" >/dev/null
+else
+  cargo run --locked -q -p vservo-cli -- run --quick --quiet --out "$work/out" >/dev/null
+fi
 
 flags=(--headless --no-sandbox --disable-gpu --disable-quic --no-first-run
        --disable-background-networking --disable-component-update --disable-sync
@@ -45,7 +57,17 @@ esac
 
 if [ -n "$screenshot" ]; then
   mkdir -p "$(dirname "$screenshot")"
-  "$browser" "${flags[@]}" --hide-scrollbars --window-size=1200,1800 --screenshot="$screenshot" \
-    "file://$work/out/report.html" >/dev/null 2>&1
+  page="$work/out/report.html"
+  size=1200,1800
+  if [ -n "$triangle" ]; then
+    # The triangle section alone, from its heading: the page header and navigation hidden.
+    page="$work/out/triangle-only.html"
+    sed 's|</style>|body>h1,body>p,nav{display:none}section:not(#triangle){display:none}h2{margin-top:0}</style>|' \
+      "$work/out/report.html" > "$page"
+    size=1200,2600
+  fi
+  "$browser" "${flags[@]}" --hide-scrollbars --window-size="$size" --screenshot="$screenshot" \
+    "file://$page" >/dev/null 2>&1
+  test -s "$screenshot" || { echo "check-report: no screenshot written"; exit 1; }
   echo "screenshot: $screenshot"
 fi

@@ -26,6 +26,7 @@ pub mod embed;
 pub mod error;
 pub mod imageio;
 pub mod output;
+pub mod overlay;
 pub mod plot;
 pub mod report;
 pub mod scenario;

@@ -141,12 +141,63 @@ fn eptz_writes_the_view_its_homographies_and_a_summary() {
     let video_path = summary["video"].as_str().unwrap();
     let len = std::fs::metadata(video_path).unwrap().len();
     if video_path.ends_with(".y4m") {
-        // Header, then 75 frames of "FRAME\n" and 320x240 luma.
-        assert!(len > 75 * (6 + 320 * 240), "{len} bytes");
+        // Header, then 75 frames of "FRAME\n", 320x240 luma and its 4:2:0 chroma.
+        assert!(len > 75 * (6 + 320 * 240 * 3 / 2), "{len} bytes");
     } else {
         assert!(video_path.ends_with(".mp4") && len > 1000, "{video_path}: {len} bytes");
     }
+    // The overlay: the red cross on the centre eptz.csv reports, every frame.
+    let (y4m, exact) = if video_path.ends_with(".y4m") {
+        (std::fs::read(video_path).unwrap(), true)
+    } else {
+        // Through ffmpeg (it wrote the MP4): compressed, so the colours are near, not exact.
+        let y4m = out.join("decoded.y4m");
+        let status = Command::new("ffmpeg")
+            .args(["-loglevel", "error", "-y", "-i", video_path, "-pix_fmt", "yuv420p"])
+            .arg(&y4m)
+            .status()
+            .unwrap();
+        assert!(status.success());
+        (std::fs::read(&y4m).unwrap(), false)
+    };
+    let frames = y4m_420_frames(&y4m, 320, 240);
+    assert_eq!(frames.len(), 75);
+    // The red cross (230, 30, 30): luma 90, and red chroma (Cr > 128) in its 2x2 blocks.
+    let red_luma = 90i32;
+    for (row, (luma, cr)) in rows.iter().zip(&frames) {
+        let (vx, vy): (f64, f64) = (row[3].parse().unwrap(), row[4].parse().unwrap());
+        let (cx, cy) = (vx.round() as usize, vy.round() as usize);
+        let arm = [(cx, cy), (cx - 3, cy), (cx + 3, cy), (cx, cy - 3), (cx, cy + 3)];
+        for (x, y) in arm {
+            let l = i32::from(luma[y * 320 + x]);
+            let tolerance = if exact { 0 } else { 40 };
+            assert!((l - red_luma).abs() <= tolerance, "frame {}: luma {l} at ({x}, {y})", row[0]);
+        }
+        let red = i32::from(cr[(cy / 2) * 160 + cx / 2]);
+        assert!(red > if exact { 150 } else { 140 }, "frame {}: Cr {red} at the centre ({cx}, {cy})", row[0]);
+        // 8 pixels off the cross's arms, no red.
+        let off = i32::from(cr[((cy + 8) / 2) * 160 + (cx + 8) / 2]);
+        assert!(off < 150, "frame {}: Cr {off} beside the cross", row[0]);
+    }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The frames of a 4:2:0 Y4M stream of `w × h`: each frame's luma and Cr planes.
+fn y4m_420_frames(bytes: &[u8], w: usize, h: usize) -> Vec<(Vec<u8>, Vec<u8>)> {
+    let header_end = bytes.iter().position(|&b| b == b'\n').unwrap() + 1;
+    assert!(std::str::from_utf8(&bytes[..header_end]).unwrap().contains(&format!("W{w} H{h}")));
+    let (luma, chroma) = (w * h, w.div_ceil(2) * h.div_ceil(2));
+    let mut frames = Vec::new();
+    let mut at = header_end;
+    while at < bytes.len() {
+        // "FRAME" and its parameters, to the line's end.
+        at += bytes[at..].iter().position(|&b| b == b'\n').unwrap() + 1;
+        let y = bytes[at..at + luma].to_vec();
+        let cr = bytes[at + luma + chroma..at + luma + 2 * chroma].to_vec();
+        frames.push((y, cr));
+        at += luma + 2 * chroma;
+    }
+    frames
 }
 
 #[test]

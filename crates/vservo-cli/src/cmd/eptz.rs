@@ -11,6 +11,7 @@ use vservo::image::GrayImage;
 use vservo::motion::MotionModelKind;
 use vservo::tracking::{FrameSource, InitialRegion, TrackState, TrackerConfig};
 use vservo::virtual_camera::{ElectronicPanTilt, ElectronicPanTiltConfig, VirtualPanTiltConfig};
+use vservo_video::y4m::Mark;
 use vservo_video::{FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
 
 use crate::args::{open_video_timed, parse_box, parse_size};
@@ -29,7 +30,9 @@ pub enum ModelChoice {
 /// Arguments of `vservo eptz`.
 #[derive(Debug, Args)]
 #[command(after_help = "\
-Writes DIR/eptz.mp4 (through ffmpeg when it is installed) or DIR/eptz.y4m, DIR/eptz.csv \
+Writes DIR/eptz.mp4 (through ffmpeg when it is installed) or DIR/eptz.y4m (the view, with \
+the support's outline in green, the tracked centre as a red cross, the view's centre as a \
+blue square and the state at the top left), DIR/eptz.csv \
 (frame, pan and tilt in degrees, the object's centre in the view, the tracker's state, and \
 H row-major: input pixels to view pixels) and DIR/summary.json. Pan turns the view right, \
 tilt up; both are limited to keep the view inside the input.")]
@@ -90,15 +93,16 @@ impl ViewWriter {
         }
         let path = dir.join("eptz.y4m");
         let file = std::fs::File::create(&path).map_err(|e| CliError::io(&path, e))?;
-        let writer = Y4mWriter::new(BufWriter::new(file), w, h, fps, Y4mColour::Mono)
+        let writer = Y4mWriter::new(BufWriter::new(file), w, h, fps, Y4mColour::Yuv420)
             .map_err(|e| CliError::input(&path, e))?;
         Ok((ViewWriter::Y4m(writer), path))
     }
 
-    fn write(&mut self, image: &GrayImage) -> Result<(), VideoError> {
+    /// Writes the view with the overlay's `marks` drawn over it.
+    fn write(&mut self, image: &GrayImage, marks: &[Mark]) -> Result<(), VideoError> {
         match self {
-            ViewWriter::Y4m(w) => w.write_gray(image),
-            ViewWriter::Mp4(w) => w.write_gray(image),
+            ViewWriter::Y4m(w) => w.write_gray_marked(image, marks),
+            ViewWriter::Mp4(w) => w.write_gray_marked(image, marks),
         }
     }
 
@@ -240,6 +244,7 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
     let (mut frames, mut tracked, mut lost_episodes) = (0usize, 0usize, 0usize);
     let (mut first_tracked, mut offsets) = (None::<f64>, Vec::new());
     let (mut max_pan, mut max_tilt) = (0.0f64, 0.0f64);
+    let mut overlay = crate::overlay::ViewOverlay::default();
     let mut next = Some(first);
     while let Some(frame) = next {
         let update = eptz
@@ -280,7 +285,13 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
         }
         writeln!(csv, "{line}").map_err(|e| CliError::io(&csv_path, e))?;
         if let Some(w) = &mut writer {
-            w.write(eptz.view_image()).map_err(|e| CliError::Run(format!("writing the view: {e}")))?;
+            // What the view follows: the support and centre through this frame's H, the
+            // view's centre, and the state the CSV names.
+            let support = eptz.tracker().support().map(|m| (m, usize::from(args.track_level)));
+            let centre = update.track.centre.map(|c| (c.u, c.v));
+            let marks = overlay.marks(args.view, h, support, centre, update.track.state.name());
+            w.write(eptz.view_image(), &marks)
+                .map_err(|e| CliError::Run(format!("writing the view: {e}")))?;
         }
         bar.inc(1);
         next = source.next_frame().map_err(|e| CliError::input(&args.input, e))?;

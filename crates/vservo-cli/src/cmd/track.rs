@@ -16,13 +16,12 @@ use vservo::tracking::{
     FrameSource, InitialRegion, RegionRefinement, SupportGrowth, TrackState, TrackUpdate, Tracker,
     TrackerConfig,
 };
-use vservo_video::y4m::Mark;
 use vservo_video::{FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
 
 use crate::args::{open_video_timed, parse_box};
 use crate::bench::BenchCase;
 use crate::error::{CliError, CliResult};
-use crate::output::cross_pixels;
+use crate::overlay::annotation_marks;
 use crate::scenario::batch::progress_bar;
 
 /// Arguments of `vservo track`.
@@ -355,7 +354,8 @@ impl AnnotatedVideo {
         Ok(AnnotatedVideo::Y4m(writer, path))
     }
 
-    /// Writes the frame as [`annotate`] draws it (without making the RGB image).
+    /// Writes the frame as [`annotate`](crate::overlay::annotate) draws it (without making the
+    /// RGB image).
     fn write(&mut self, image: &GrayImage, support: Option<&SupportMask>, u: &TrackUpdate) -> CliResult<()> {
         let (w, h) = image.dimensions();
         let marks = annotation_marks(w, h, support, u);
@@ -374,57 +374,6 @@ impl AnnotatedVideo {
         result.map_err(|e| CliError::Run(format!("{}: {e}", path.display())))?;
         Ok(path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())
     }
-}
-
-/// The frame in RGB with the support's outline (green) and the centre (red cross).
-pub fn annotate(image: &GrayImage, support: Option<&SupportMask>, u: &TrackUpdate) -> image::RgbImage {
-    let (w, h) = image.dimensions();
-    let mut rgb = vec![0u8; w * h * 3];
-    for (p, &g) in rgb.chunks_exact_mut(3).zip(image.as_slice()) {
-        p.copy_from_slice(&[g, g, g]);
-    }
-    for (x, y, colour) in annotation_marks(w, h, support, u) {
-        rgb[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&colour);
-    }
-    image::RgbImage::from_raw(w as u32, h as u32, rgb).expect("w * h * 3 bytes")
-}
-
-/// The pixels [`annotate`] draws over a `w × h` frame, in drawing order: the support's
-/// outline (green) while tracking, then the centre (red cross).
-pub fn annotation_marks(w: usize, h: usize, support: Option<&SupportMask>, u: &TrackUpdate) -> Vec<Mark> {
-    let mut marks = Vec::new();
-    if let (Some(mask), TrackState::Tracking) = (support, &u.state) {
-        for v in 0..h {
-            // Only the row's span from its first to its last support pixel can hold an edge.
-            let row = &mask.as_slice()[v * w..(v + 1) * w];
-            // Most rows hold none: passed over in one vectorised pass.
-            if !row.iter().fold(false, |a, &b| a | b) {
-                continue;
-            }
-            let (Some(first), Some(last)) = (row.iter().position(|&m| m), row.iter().rposition(|&m| m))
-            else {
-                continue;
-            };
-            for x in first..=last {
-                let edge = row[x]
-                    && (x == 0
-                        || v == 0
-                        || x + 1 == w
-                        || v + 1 == h
-                        || !row[x - 1]
-                        || !row[x + 1]
-                        || !mask.at(x, v - 1)
-                        || !mask.at(x, v + 1));
-                if edge {
-                    marks.push((x, v, [40, 230, 40]));
-                }
-            }
-        }
-    }
-    if let Some(c) = u.centre {
-        marks.extend(cross_pixels(w, h, c.u, c.v).map(|(x, y)| (x, y, [230, 30, 30])));
-    }
-    marks
 }
 
 /// `vservo bench` case `track/640x480`: the whole tracking of a generated 640×480 video held

@@ -175,31 +175,69 @@ fn config_from(
     Ok((c, active))
 }
 
+/// Seeds the depth's calibration rows and reliability figure are pooled over, at least (in
+/// simulation): one run's depth errors are correlated along its path, so one run alone is no
+/// test of the reported σ against the Gaussian's coverage; 100 seeds are (the library's
+/// `assert_calibrated` tests). About 5 s on two cores in release.
+pub const CALIBRATION_SEEDS: usize = 100;
+
+/// The sample the calibration figures start at (the estimator's start-up excluded).
+const CALIBRATION_FROM: usize = 100;
+
 /// One row of the results: a condition's runs.
 struct ConditionRuns {
     name: String,
     paper: Option<f64>,
+    /// Every seed's run: the first `table` are Table 1's, all of them the calibration's.
     runs: Vec<RunRecord>,
+    /// How many of `runs` Table 1's rows (MSE, ratios, lost runs) are computed over.
+    table: usize,
 }
 
 impl ConditionRuns {
     fn mse(&self) -> Vec<f64> {
-        self.runs.iter().map(RunRecord::mse).collect()
+        self.runs[..self.table].iter().map(RunRecord::mse).collect()
     }
     fn kept(&self) -> Vec<f64> {
         self.mse().into_iter().filter(|m| m.is_finite()).collect()
     }
     fn lost(&self) -> usize {
+        self.runs[..self.table].iter().filter(|r| r.lost.is_some()).count()
+    }
+    /// Lost runs among all the calibration's seeds.
+    fn lost_pooled(&self) -> usize {
         self.runs.iter().filter(|r| r.lost.is_some()).count()
     }
     fn depth_rel_error_median(&self) -> f64 {
-        let all: Vec<f64> = self.runs.iter().flat_map(|r| r.depth_relative_errors(100)).collect();
+        let all: Vec<f64> =
+            self.runs.iter().flat_map(|r| r.depth_relative_errors(CALIBRATION_FROM)).collect();
         median(&all)
     }
-    /// The depth's calibration, pooled over the seeds, samples from 100 on.
+    /// The depth's calibration, pooled over all the seeds, samples from 100 on.
     fn calibration(&self) -> DepthCalibration {
-        DepthCalibration::of(self.runs.iter().flat_map(|r| r.samples.iter().skip(100)))
+        DepthCalibration::of(self.runs.iter().flat_map(|r| r.samples.iter().skip(CALIBRATION_FROM)))
     }
+}
+
+/// "seed 1" or "median of 4 seeds from 1": what Table 1's rows are computed over.
+fn table_scope(runs: usize, seed: u64) -> String {
+    if runs == 1 {
+        format!("seed {seed}")
+    } else {
+        format!("median of {runs} seeds from {seed}")
+    }
+}
+
+/// "pooled over 100 seeds from 1, k >= 100": what the calibration rows are computed over;
+/// fewer than [`CALIBRATION_SEEDS`] say that they are no calibration test.
+fn calibration_scope(seeds: usize, seed: u64) -> String {
+    let few = if seeds < CALIBRATION_SEEDS { ": too few seeds for a calibration test" } else { "" };
+    let seeds = if seeds == 1 {
+        format!("seed {seed} alone")
+    } else {
+        format!("pooled over {seeds} seeds from {seed}")
+    };
+    format!("{seeds}, k >= {CALIBRATION_FROM}{few}")
 }
 
 impl Runner for TriangleRunner {
@@ -210,14 +248,19 @@ impl Runner for TriangleRunner {
     fn run(&self, name: &str, text: &str, source: &str, options: &RunOptions) -> CliResult<Outcome> {
         let (config, active) = config_from(text, source, options.image_noise)?;
         let head = triangle_head::setup(text, source, options.head.as_deref())?;
-        // Quick: the same runs (the numbers do not change), fewer seeds and one figure.
+        // Quick: the same runs (the numbers do not change), fewer seeds and two figures.
         let runs = if options.quick { options.runs.min(4) } else { options.runs };
+        // The calibration's seeds: Table 1's and more, up to CALIBRATION_SEEDS (in simulation;
+        // on a head, in real time, and quick, only Table 1's: then the rows say so and have no
+        // Gaussian beside them).
+        let seeds = if head.is_some() || options.quick { runs } else { runs.max(CALIBRATION_SEEDS) };
+        let gaussian = |g: f64| (seeds >= CALIBRATION_SEEDS).then(|| format!("{g}"));
         let mut active_config = config.clone();
         active_config.active_depth = active;
         // On a head: one run at a time (one camera), in real time; `head_records[i][seed]`.
         let mut head_records: Vec<Vec<triangle_head::HeadRecord>> = Vec::new();
         let per_seed = match &head {
-            None => batch::run_seeds(runs, options.seed, options.progress, name, |seed| {
+            None => batch::run_seeds(seeds, options.seed, options.progress, name, |seed| {
                 let mut out: Vec<RunRecord> = Vec::with_capacity(5);
                 for c in CONDITIONS {
                     out.push(config.run(c, seed)?);
@@ -249,13 +292,19 @@ impl Runner for TriangleRunner {
         };
         let mut conditions: Vec<ConditionRuns> = CONDITIONS
             .iter()
-            .map(|c| ConditionRuns { name: c.name().to_string(), paper: c.paper_mse(), runs: Vec::new() })
+            .map(|c| ConditionRuns {
+                name: c.name().to_string(),
+                paper: c.paper_mse(),
+                runs: Vec::new(),
+                table: runs,
+            })
             .collect();
         if active.is_some() {
             conditions.push(ConditionRuns {
                 name: "distance_motion_active".into(),
                 paper: None,
                 runs: Vec::new(),
+                table: runs,
             });
         }
         for seed_runs in per_seed {
@@ -271,7 +320,8 @@ impl Runner for TriangleRunner {
             write_csv(&dir.join(&file), &c.runs[0])?;
             files.push(file);
         }
-        let figures = write_figures(dir, &conditions, options.quick)?;
+        let (table, pooled) = (table_scope(runs, options.seed), calibration_scope(seeds, options.seed));
+        let figures = write_figures(dir, &conditions, options.quick, options.seed, &pooled)?;
         files.push("summary.json".into());
 
         let none_median = median(&conditions[0].kept());
@@ -280,60 +330,75 @@ impl Runner for TriangleRunner {
         for c in &conditions {
             let m = median(&c.kept());
             let paper = c.paper.map(|p| format!("{p}"));
-            let label = if runs > 1 {
-                format!("MSE {} (median of {runs})", c.name)
-            } else {
-                format!("MSE {}", c.name)
-            };
+            let label = format!("MSE {} ({table})", c.name);
             metrics.push(Metric::new(label, m, paper.as_deref(), "normalized²"));
         }
         // Spread over seeds: only meaningful for a batch.
         for c in conditions.iter().filter(|_| runs > 1) {
             if let Some((_, p90, max)) = batch::quantiles(&c.kept()) {
                 metrics.push(Metric::new(
-                    format!("MSE {} 90th percentile", c.name),
+                    format!("MSE {} 90th percentile ({runs} seeds from {})", c.name, options.seed),
                     p90,
                     None,
                     "normalized²",
                 ));
-                metrics.push(Metric::new(format!("MSE {} max", c.name), max, None, "normalized²"));
+                metrics.push(Metric::new(
+                    format!("MSE {} max ({runs} seeds from {})", c.name, options.seed),
+                    max,
+                    None,
+                    "normalized²",
+                ));
             }
         }
         let paper_ratio = [1.0, 0.58, 0.34];
         for (i, c) in conditions.iter().enumerate().skip(1) {
             let ratio = median(&c.kept()) / none_median;
             let paper = paper_ratio.get(i).map(|p| format!("{p}"));
-            metrics.push(Metric::new(format!("ratio {} / none", c.name), ratio, paper.as_deref(), ""));
+            metrics.push(Metric::new(
+                format!("ratio {} / none ({table})", c.name),
+                ratio,
+                paper.as_deref(),
+                "",
+            ));
         }
         metrics.push(Metric::new(
-            "ratio distance_motion / oracle",
+            format!("ratio distance_motion / oracle ({table})"),
             median(&conditions[2].kept()) / oracle_median,
             None,
             "",
         ));
         for c in &conditions {
-            metrics.push(Metric::new(format!("lost runs {}", c.name), c.lost() as f64, None, "runs"));
+            metrics.push(Metric::new(
+                format!("lost runs {} (of {seeds} seeds from {})", c.name, options.seed),
+                c.lost_pooled() as f64,
+                None,
+                "runs",
+            ));
         }
         for c in &conditions {
             metrics.push(Metric::new(
-                format!("depth rel. error median {} (k >= 100)", c.name),
+                format!("depth rel. error median {} ({pooled})", c.name),
                 c.depth_rel_error_median(),
                 None,
                 "",
             ));
             let cal = c.calibration();
             for (k, share) in cal.within.iter().enumerate() {
-                let nominal = format!("{}", GAUSSIAN_COVERAGE[k]);
                 metrics.push(Metric::new(
-                    format!("depth within {}σ {} (k >= 100)", k + 1, c.name),
+                    format!("depth within {}σ {} ({pooled})", k + 1, c.name),
                     *share,
-                    Some(nominal.as_str()),
+                    gaussian(GAUSSIAN_COVERAGE[k]).as_deref(),
                     "share",
                 ));
             }
-            metrics.push(Metric::new(format!("depth z RMS {} (k >= 100)", c.name), cal.z_rms, Some("1"), ""));
             metrics.push(Metric::new(
-                format!("depth σ/Z median {} (k >= 100)", c.name),
+                format!("depth z RMS {} ({pooled})", c.name),
+                cal.z_rms,
+                gaussian(1.0).as_deref(),
+                "",
+            ));
+            metrics.push(Metric::new(
+                format!("depth σ/Z median {} ({pooled})", c.name),
                 cal.sigma_over_depth_median,
                 None,
                 "",
@@ -355,6 +420,11 @@ impl Runner for TriangleRunner {
             "scenario": "triangle",
             "runs": runs,
             "seed": options.seed,
+            // The depth_* figures of each condition are pooled over these seeds (seed, seed +
+            // 1, ...), samples from `calibration_from` on; mse, mse_median and lost are over
+            // the first `runs`.
+            "calibration_seeds": seeds,
+            "calibration_from": CALIBRATION_FROM,
             "image_noise": config.image_noise,
             "conditions": conditions.iter().map(|c| (c, c.calibration())).map(|(c, cal)| json!({
                 "name": c.name,
@@ -362,6 +432,7 @@ impl Runner for TriangleRunner {
                 "mse_median": finite_or_null(median(&c.kept())),
                 "paper_mse": c.paper,
                 "lost": c.lost(),
+                "lost_of_calibration_seeds": c.lost_pooled(),
                 "depth_rel_error_median": finite_or_null(c.depth_rel_error_median()),
                 "depth_within_1sigma": finite_or_null(cal.within[0]),
                 "depth_within_2sigma": finite_or_null(cal.within[1]),
@@ -446,7 +517,16 @@ fn chart<'a>(title: &'a str, y: &'a str) -> Chart<'a> {
     Chart { title, x_label: "sample", y_label: y, equal_axes: false, y_down: false }
 }
 
-fn write_figures(dir: &Path, conditions: &[ConditionRuns], quick: bool) -> CliResult<Vec<Figure>> {
+/// The figures: the paper's of one run, the first seed's (`seed`), and the reliability of
+/// the calibration's pool (`pooled` says which).
+fn write_figures(
+    dir: &Path,
+    conditions: &[ConditionRuns],
+    quick: bool,
+    seed: u64,
+    pooled: &str,
+) -> CliResult<Vec<Figure>> {
+    let first = format!("seed {seed}");
     let mut figures = Vec::new();
     let mut add = |stem: &str, caption: &str, c: &Chart, series: Vec<Series>| -> CliResult<()> {
         figures.push(Figure::chart(dir, stem, c, &series, caption)?);
@@ -462,7 +542,7 @@ fn write_figures(dir: &Path, conditions: &[ConditionRuns], quick: bool) -> CliRe
         .collect();
     add(
         "image_path",
-        "Image-plane path of the object, each condition (paper Fig. 10)",
+        &format!("Image-plane path of the object, each condition, {first} (paper Fig. 10)"),
         &Chart { title: "image-plane path", x_label: "x", y_label: "y", equal_axes: true, y_down: true },
         paths,
     )?;
@@ -480,8 +560,10 @@ fn write_figures(dir: &Path, conditions: &[ConditionRuns], quick: bool) -> CliRe
     ));
     add(
         "depth_reliability",
-        "Depth reliability: share of the samples (k >= 100, all seeds) with the truth within 1σ, \
-         2σ, 3σ against the Gaussian's 68.3 / 95.4 / 99.7 % (dashed)",
+        &format!(
+            "Depth reliability ({pooled}): share of the samples with the truth within 1σ, 2σ, 3σ \
+             against the Gaussian's 68.3 / 95.4 / 99.7 % (dashed)"
+        ),
         &Chart {
             title: "depth reliability (1σ, 2σ, 3σ)",
             x_label: "nominal coverage (Gaussian)",
@@ -497,7 +579,7 @@ fn write_figures(dir: &Path, conditions: &[ConditionRuns], quick: bool) -> CliRe
     let dm = &conditions[2].runs[0];
     add(
         "object_trajectory",
-        "Object trajectory in the base frame, side (y, z) and top (y, x) projections (paper Fig. 3)",
+        &format!("Object trajectory in the base frame, side (y, z) and top (y, x) projections, {first} (paper Fig. 3)"),
         &Chart {
             title: "object trajectory (projections)",
             x_label: "y",
@@ -512,7 +594,9 @@ fn write_figures(dir: &Path, conditions: &[ConditionRuns], quick: bool) -> CliRe
     )?;
     add(
         "object_velocity",
-        "True (solid) and estimated (dashed) object velocity, distance_motion (paper Figs. 4-5)",
+        &format!(
+            "True (solid) and estimated (dashed) object velocity, distance_motion, {first} (paper Figs. 4-5)"
+        ),
         &chart("object velocity", "length/sample"),
         vec![
             series_k(dm, "true vx", |s| s.motion_true[0]),
@@ -534,7 +618,7 @@ fn write_figures(dir: &Path, conditions: &[ConditionRuns], quick: bool) -> CliRe
     )?;
     add(
         "distance",
-        "True and estimated distance with ±2σ, distance_motion (paper Fig. 6)",
+        &format!("True and estimated distance with ±2σ, distance_motion, {first} (paper Fig. 6)"),
         &chart("object distance", "length"),
         vec![
             series_k(dm, "true Z", |s| s.depth_true),
@@ -551,7 +635,7 @@ fn write_figures(dir: &Path, conditions: &[ConditionRuns], quick: bool) -> CliRe
     )?;
     add(
         "camera_velocity",
-        "Camera linear and angular velocity, distance_motion (paper Fig. 7)",
+        &format!("Camera linear and angular velocity, distance_motion, {first} (paper Fig. 7)"),
         &chart("camera velocity", "per sample"),
         ["vx", "vy", "vz", "wx", "wy", "wz"]
             .iter()
@@ -561,13 +645,13 @@ fn write_figures(dir: &Path, conditions: &[ConditionRuns], quick: bool) -> CliRe
     )?;
     add(
         "joint_rates",
-        "Joint rates, distance_motion (paper Fig. 8)",
+        &format!("Joint rates, distance_motion, {first} (paper Fig. 8)"),
         &chart("joint rates", "rad/sample"),
         vec![series_k(dm, "q1'", |s| s.joint_rates[0]), series_k(dm, "q2'", |s| s.joint_rates[1])],
     )?;
     add(
         "joint_angles",
-        "Joint angles, distance_motion (paper Fig. 9)",
+        &format!("Joint angles, distance_motion, {first} (paper Fig. 9)"),
         &chart("joint angles", "degree"),
         vec![
             series_k(dm, "q1", |s| s.joints[0].to_degrees()),
