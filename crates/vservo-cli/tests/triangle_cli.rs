@@ -69,8 +69,8 @@ fn quick_triangle_run_writes_its_summary() {
 /// The default `vservo run triangle` (what `vservo run` runs first, and the README's main
 /// command): each condition's depth calibration, as its own summary.json reports it, within
 /// the Gaussian's target bands: 1σ in 0.60-0.80, 2σ in 0.93-0.985, z RMS in 0.7-1.4. Table 1's
-/// MSE is the paper's seed's (seed 1) and says so. About 6 s in the test profile on the
-/// 2-core machine (100 seeds × 5 conditions and the figures).
+/// MSE is the paper's seed's (seed 1) and says so. 100 seeds × 5 conditions and the figures:
+/// 18 s of CPU in the test profile (measured), spread over the cores.
 #[test]
 fn default_triangle_run_reports_calibrated_depth() {
     let dir = std::env::temp_dir().join(format!("vservo-triangle-default-{}", std::process::id()));

@@ -178,7 +178,8 @@ fn config_from(
 /// Seeds the depth's calibration rows and reliability figure are pooled over, at least (in
 /// simulation): one run's depth errors are correlated along its path, so one run alone is no
 /// test of the reported σ against the Gaussian's coverage; 100 seeds are (the library's
-/// `assert_calibrated` tests). About 5 s on two cores in release.
+/// `assert_calibrated` tests). Their cost in `vservo run`: 13 s of CPU in release (measured, see
+/// BENCHMARKS.md), spread over the cores.
 pub const CALIBRATION_SEEDS: usize = 100;
 
 /// The sample the calibration figures start at (the estimator's start-up excluded).
