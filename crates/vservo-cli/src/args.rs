@@ -1,24 +1,181 @@
-//! Command-line values shared by several commands: image sizes, pixel boxes, and the input
-//! video opened with a bounded wait for each frame.
+//! Command-line values shared by several commands: image sizes, pixel boxes, the input
+//! video opened with a bounded wait for each frame, and the input and tracker options that
+//! `vservo track`, `eptz` and `follow` share ([`InputArgs`], [`TrackerArgs`], flattened into
+//! each, so the three take the same flags with the same meaning).
 
+use std::path::PathBuf;
 use std::time::Duration;
 
+use clap::{Args, ValueEnum};
+use vservo::motion::MotionModelKind;
 use vservo_video::{open_video, TimedSource, VideoError};
 
 use crate::error::{CliError, CliResult};
+
+/// `--frame-timeout` when a command has not said otherwise (seconds).
+pub const DEFAULT_FRAME_TIMEOUT: f64 = 30.0;
+
+/// The input options of `vservo track`, `eptz` and `follow`: which frames, which part of
+/// them, and the camera that took them.
+#[derive(Debug, Clone, Args)]
+pub struct InputArgs {
+    /// Look for the moving object only in this window, X,Y,W,H pixels of the input (where
+    /// several move).
+    #[arg(long, value_parser = parse_box, conflicts_with = "start_box")]
+    pub roi: Option<(usize, usize, usize, usize)>,
+    /// Track this box, X,Y,W,H pixels of the input, from the start frame on, without
+    /// detection.
+    #[arg(long, value_parser = parse_box)]
+    pub start_box: Option<(usize, usize, usize, usize)>,
+    /// The first frame to process (the frames before it are read and skipped).
+    #[arg(long, default_value_t = 0)]
+    pub start: usize,
+    /// Frames per second, for image sequences and to override a video's header.
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// The longest wait for a frame (seconds): an input that stops sending for longer (a
+    /// stalled pipe or stream) ends the run [default: 30; `follow`: 5, a live camera whose
+    /// head must not run on].
+    #[arg(long)]
+    pub frame_timeout: Option<f64>,
+    /// Horizontal field of view of the input camera (degrees): the focal length in
+    /// normalized units (square pixels, principal point at the image centre).
+    #[arg(long, default_value_t = 60.0)]
+    pub hfov: f64,
+    /// A camera calibration file (ROS `camera_info` or OpenCV YAML) instead of --hfov: its
+    /// K, distortion and size (reserved: not supported yet).
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+    /// The image topic of a recording (MCAP, ROS 2 bag) to read (reserved: not supported
+    /// yet).
+    #[arg(long)]
+    pub topic: Option<String>,
+    /// Do not show progress on stderr.
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+impl InputArgs {
+    /// Checks what does not depend on the frames: `--fps` positive, `--frame-timeout` in
+    /// (0, 3600], and refuses `--camera` and `--topic` until recordings and calibration
+    /// files are read.
+    pub fn check(&self) -> CliResult<()> {
+        if let Some(f) = self.fps {
+            if !(f.is_finite() && f > 0.0) {
+                return Err(CliError::Input(format!("--fps: {f} is not a positive frame rate")));
+            }
+        }
+        if let Some(path) = &self.camera {
+            return Err(CliError::Input(format!(
+                "--camera {}: calibration files are not supported yet (give --hfov)",
+                path.display()
+            )));
+        }
+        if let Some(topic) = &self.topic {
+            return Err(CliError::Input(format!(
+                "--topic {topic}: recordings (MCAP, ROS 2 bags) are not supported yet"
+            )));
+        }
+        check_frame_timeout(self.frame_timeout_or(DEFAULT_FRAME_TIMEOUT)).map(|_| ())
+    }
+
+    /// `--frame-timeout`, or the command's `default` (seconds).
+    pub fn frame_timeout_or(&self, default: f64) -> f64 {
+        self.frame_timeout.unwrap_or(default)
+    }
+
+    /// Refuses a `--roi` or `--start-box` that leaves the `width × height` frames.
+    pub fn check_boxes(&self, (width, height): (usize, usize)) -> CliResult<()> {
+        for (flag, b) in [("--roi", self.roi), ("--start-box", self.start_box)] {
+            if let Some((u, v, w, h)) = b {
+                if u.checked_add(w).is_none_or(|r| r > width) || v.checked_add(h).is_none_or(|b| b > height) {
+                    return Err(CliError::Input(format!(
+                        "{flag} {u},{v},{w},{h} is not inside the {width}x{height} frames"
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The tracker's motion model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModelChoice {
+    /// A translation.
+    Constant,
+    /// An affine motion (translation, rotation, scaling, shear).
+    Affine,
+}
+
+impl ModelChoice {
+    /// The library's model.
+    pub fn kind(self) -> MotionModelKind {
+        match self {
+            ModelChoice::Constant => MotionModelKind::Constant,
+            ModelChoice::Affine => MotionModelKind::Affine,
+        }
+    }
+
+    /// `constant` or `affine`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelChoice::Constant => "constant",
+            ModelChoice::Affine => "affine",
+        }
+    }
+}
+
+/// The tracker options of `vservo track`, `eptz` and `follow`: all three build their tracker
+/// with [`vservo::video_tracking::video_tracker_config`] from these.
+#[derive(Debug, Clone, Args)]
+pub struct TrackerArgs {
+    /// The motion model of the object.
+    #[arg(long, value_enum, default_value_t = ModelChoice::Affine)]
+    pub model: ModelChoice,
+    /// Keep the detected region as it is (do not grow it to the whole object).
+    #[arg(long)]
+    pub no_growth: bool,
+}
+
+impl TrackerArgs {
+    /// The tracker of a video for these options, on level `pyramid_level` of the frames
+    /// (0: the frames themselves), with the detection window `roi` and the start region
+    /// `start_box` (input pixels) and the frame period `period` (s).
+    pub fn config(
+        &self,
+        input: &InputArgs,
+        pyramid_level: usize,
+        period: f64,
+    ) -> vservo::tracking::TrackerConfig {
+        let mut config =
+            vservo::video_tracking::video_tracker_config(self.model.kind(), !self.no_growth, pyramid_level);
+        config.nominal_frame_period = Some(period);
+        config.detection_window = input.roi;
+        config.initial_region = input
+            .start_box
+            .map(|(u, v, width, height)| vservo::tracking::InitialRegion::Rectangle { u, v, width, height });
+        config
+    }
+}
+
+fn check_frame_timeout(frame_timeout: f64) -> CliResult<Duration> {
+    if !(frame_timeout.is_finite() && frame_timeout > 0.0 && frame_timeout <= 3600.0) {
+        return Err(CliError::Input(format!(
+            "--frame-timeout {frame_timeout}: expected a number in (0, 3600]"
+        )));
+    }
+    Ok(Duration::from_secs_f64(frame_timeout))
+}
 
 /// Opens `input` (as [`open_video`] does, with `fps` for image sequences) on a reader thread
 /// that waits at most `frame_timeout` seconds (in (0, 3600]) for the stream's header and then
 /// for each frame: a pipe or stream that stops sending ends the command instead of holding
 /// it. Frames are not skipped.
 pub fn open_video_timed(input: &str, fps: Option<f64>, frame_timeout: f64) -> CliResult<TimedSource> {
-    if !(frame_timeout.is_finite() && frame_timeout > 0.0 && frame_timeout <= 3600.0) {
-        return Err(CliError::Input(format!(
-            "--frame-timeout {frame_timeout}: expected a number in (0, 3600]"
-        )));
-    }
+    let timeout = check_frame_timeout(frame_timeout)?;
     let name = input.to_string();
-    TimedSource::spawn(input, Duration::from_secs_f64(frame_timeout), move || open_video(&name, fps))
+    TimedSource::spawn(input, timeout, move || open_video(&name, fps))
         .map_err(|e: VideoError| CliError::Input(format!("{input}: {e}")))
 }
 

@@ -25,6 +25,7 @@ pub mod cmd;
 pub mod embed;
 pub mod error;
 pub mod imageio;
+pub mod interrupt;
 pub mod output;
 pub mod plot;
 pub mod report;

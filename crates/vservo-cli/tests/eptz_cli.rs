@@ -187,3 +187,77 @@ fn bad_input_exits_with_code_2() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A view of 50° in a 60° input reaches ±5° of pan: the `translate` object swings ±14°. While
+/// it is beyond the view's reach the CSV says `at_limit` with the view at its limit, and no
+/// row says `tracking` with the object's true centre outside the view.
+#[test]
+fn the_csv_says_at_limit_while_the_object_is_beyond_the_views_reach() {
+    let dir = std::env::temp_dir().join(format!("vservo-eptz-limit-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let video_dir = dir.join("video");
+    let status = vservo()
+        .args(["synth-video", "translate", "--size", "640x360", "--frames", "100", "--seed", "2", "--out"])
+        .arg(&video_dir)
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let fields: Vec<Vec<f64>> = std::fs::read_to_string(video_dir.join("truth.csv"))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("frame"))
+        .map(|l| l.split(',').take(12).map(|x| x.parse().unwrap()).collect())
+        .collect();
+    let f0 = &fields[0];
+    let (x, y, w, h) = first_region([(f0[4], f0[5]), (f0[6], f0[7]), (f0[8], f0[9]), (f0[10], f0[11])]);
+    let out = dir.join("out");
+    let run = vservo()
+        .arg("eptz")
+        .arg(video_dir.join("video.y4m"))
+        .args(["--view", "320x160", "--view-hfov", "50", "--no-video", "--quiet"])
+        .args(["--start-box", &format!("{x},{y},{w},{h}")])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(run.stderr.is_empty(), "--quiet: {}", String::from_utf8_lossy(&run.stderr));
+    let (_, rows) = read_csv(&out.join("eptz.csv"));
+    let input_focal = 320.0 / 30f64.to_radians().tan();
+    let view_focal = 160.0 / 25f64.to_radians().tan();
+    let pan_limit = (320.0 / input_focal).atan() - (160.0 / view_focal).atan();
+    let tilt_limit = (180.0 / input_focal).atan() - (80.0 / view_focal).atan();
+    let mut at_limit = 0;
+    for (row, f) in rows.iter().zip(&fields) {
+        let hv: Vec<f64> = row[6..15].iter().map(|x| x.parse().unwrap()).collect();
+        let q = Matrix3::from_row_slice(&hv) * Vector3::new(f[2], f[3], 1.0);
+        let (u, v) = (q.x / q.z, q.y / q.z);
+        let pan: f64 = row[1].parse().unwrap();
+        match row[5].as_str() {
+            "tracking" => assert!(
+                (0.0..320.0).contains(&u) && (0.0..160.0).contains(&v),
+                "frame {}: tracking with the object at ({u:.1}, {v:.1}), outside the view",
+                row[0]
+            ),
+            "at_limit" => {
+                at_limit += 1;
+                let tilt: f64 = row[2].parse().unwrap();
+                // At the pan limit, or at the tilt limit (the figure of eight goes ±5.6° up and
+                // down, the tilt reaches ±4.9°); the CSV has 6 decimals of degrees.
+                let at = |angle: f64, limit: f64| (angle.abs().to_radians() - limit).abs() < 1e-6;
+                assert!(
+                    at(pan, pan_limit) || at(tilt, tilt_limit),
+                    "frame {}: at_limit with pan {pan}°, tilt {tilt}°",
+                    row[0]
+                );
+            }
+            other => panic!("frame {}: state {other}", row[0]),
+        }
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(at_limit > 10, "{at_limit} rows at the limit");
+    assert_eq!(summary["at_limit"], at_limit);
+    assert_eq!(summary["tracked"].as_u64().unwrap() as usize + at_limit, 100);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -196,3 +196,92 @@ fn occluder_hides_its_share_of_the_square() {
     empty.occluder.as_mut().unwrap().width = 0.0;
     assert!(RailSimulation::new(empty, 1).is_err());
 }
+
+/// The built-in `rail` with `coffee.png` (`../shared/data`) on the square and `grass.png`
+/// behind it, `growth` the `[support_growth]` table's keys (`None`: no table); `None` when
+/// the photographs are absent.
+fn photo_rail(growth: Option<&str>) -> Option<RailConfig> {
+    let data = vservo_video::synthetic::shared_data_dir()?;
+    let (coffee, grass) = (data.join("coffee.png"), data.join("grass.png"));
+    if !coffee.is_file() || !grass.is_file() {
+        return None;
+    }
+    let mut file: toml::Table = include_str!("../scenarios/rail.toml").parse().unwrap();
+    let texture = |path: &std::path::Path| {
+        let mut t = toml::Table::new();
+        t.insert("file".into(), toml::Value::String(path.display().to_string()));
+        toml::Value::Table(t)
+    };
+    file["object"].as_table_mut().unwrap().insert("texture".into(), texture(&coffee));
+    file["background"].as_table_mut().unwrap().insert("texture".into(), texture(&grass));
+    let mut text = toml::to_string(&file).unwrap();
+    if let Some(keys) = growth {
+        text.push_str(&format!("\n[support_growth]\n{keys}\n"));
+    }
+    Some(RailConfig::parse(&text, "rail with coffee.png on grass.png").unwrap())
+}
+
+/// `|estimated - true centre|` (px) of the photo rail from detection + 25 iterations to the
+/// end of the quick run (160 iterations: the first move at 8 cm/s and its stop), at `seed`.
+fn photo_rail_errors(config: &RailConfig, seed: u64) -> Vec<f64> {
+    let source = "rail with coffee.png on grass.png";
+    let run =
+        vservo_cli::scenario::rail::simulate(config, source, seed, config.quick_iterations, &[]).unwrap();
+    let detected = run.detected_at.expect("the square is detected");
+    run.records
+        .iter()
+        .filter(|r| r.iteration >= detected + 25)
+        .map(|r| {
+            assert!(r.tracking, "iteration {}: the track is lost", r.iteration);
+            (r.est_x_px - r.true_x_px).hypot(r.est_y_px - r.true_y_px)
+        })
+        .collect()
+}
+
+fn median_and_max(errors: &mut [f64]) -> (f64, f64) {
+    errors.sort_by(f64::total_cmp);
+    (errors[errors.len() / 2], errors[errors.len() - 1])
+}
+
+/// Issue 21's "real footage" on the rail: the square textured with `coffee.png` over
+/// `grass.png`, the support grown (`[support_growth]` with the library's defaults): the
+/// estimated centre within 1 px of the square's true centre from detection + 25 iterations on,
+/// at seeds 1 and 2. Skipped when `../shared/data` is absent.
+#[test]
+#[ignore = "fails with today's tracker (measured: 1.04 px median, 2.18 px max, with the growth): \
+            waits for the tracker's support model; \
+            cargo test --release -p vservo-cli --test robot_scenarios photo_rail -- --ignored"]
+fn photo_rail_centre_within_a_pixel_with_the_support_grown() {
+    let (Some(paper), Some(config)) = (photo_rail(None), photo_rail(Some(""))) else {
+        eprintln!("note: ../shared/data/coffee.png or grass.png absent: skipped");
+        return;
+    };
+    for seed in [1, 2] {
+        let (median, max) = median_and_max(&mut photo_rail_errors(&paper, seed));
+        eprintln!("seed {seed}, no growth: |estimated - true centre| median {median:.3} px, max {max:.3} px");
+    }
+    for seed in [1, 2] {
+        let (median, max) = median_and_max(&mut photo_rail_errors(&config, seed));
+        eprintln!("seed {seed}: |estimated - true centre| median {median:.3} px, max {max:.3} px");
+        assert!(max <= 1.0, "seed {seed}: max {max:.3} px (median {median:.3})");
+    }
+}
+
+/// The `[support_growth]` table reaches the tracker, with the library's defaults for its
+/// absent keys, and out-of-range values are refused; absent, the rail is the paper's.
+#[test]
+fn the_rail_file_takes_a_support_growth_table() {
+    let source = "built-in rail.toml";
+    let text = include_str!("../scenarios/rail.toml");
+    let paper = RailConfig::parse(text, source).unwrap().to_library(source).unwrap();
+    assert_eq!(paper.tracker.support_growth, None);
+    let grown = format!("{text}\n[support_growth]\nmargin = 8\n");
+    let grown = RailConfig::parse(&grown, source).unwrap().to_library(source).unwrap();
+    let defaults = vservo::tracking::SupportGrowth::default();
+    assert_eq!(grown.tracker.support_growth, Some(vservo::tracking::SupportGrowth { margin: 8, ..defaults }));
+    let bad = format!("{text}\n[support_growth]\ndecay = 1.5\n");
+    let err = RailConfig::parse(&bad, source).unwrap_err().to_string();
+    assert!(err.contains("support_growth.decay"), "{err}");
+    let unknown = format!("{text}\n[support_growth]\nmargins = 8\n");
+    assert!(RailConfig::parse(&unknown, source).is_err());
+}

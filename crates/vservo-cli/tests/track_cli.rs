@@ -226,3 +226,124 @@ fn a_stalled_input_ends_the_run_within_the_frame_timeout() {
     let _ = std::fs::remove_dir_all(&video);
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The flags `track`, `eptz` and `follow` share, each with a value that is not its default.
+const SHARED: [&str; 19] = [
+    "-q",
+    "--roi",
+    "1,2,30,40",
+    "--start",
+    "3",
+    "--no-growth",
+    "--model",
+    "constant",
+    "--fps",
+    "12.5",
+    "--frame-timeout",
+    "4",
+    "--hfov",
+    "70",
+    "--camera",
+    "cam.yaml",
+    "--topic",
+    "/camera/image",
+    "--quiet",
+];
+
+#[test]
+fn track_eptz_and_follow_take_the_same_input_and_tracker_flags() {
+    use clap::{Args, Command, FromArgMatches};
+    use vservo_cli::args::{InputArgs, ModelChoice, TrackerArgs};
+    use vservo_cli::cmd::{eptz::EptzArgs, follow::FollowArgs, track::TrackArgs};
+    let commands = [
+        ("track", TrackArgs::augment_args(Command::new("track")), vec!["in.y4m", "--out", "o"]),
+        ("eptz", EptzArgs::augment_args(Command::new("eptz")), vec!["in.y4m", "--out", "o"]),
+        (
+            "follow",
+            FollowArgs::augment_args(Command::new("follow")),
+            vec!["in.y4m", "--head", "visca-udp://h:1"],
+        ),
+    ];
+    let mut helps = Vec::new();
+    for (name, command, own) in commands {
+        // `-q` and `--quiet` both given: a flag, not a count.
+        let words = std::iter::once(name)
+            .chain(own.iter().copied())
+            .chain(SHARED.iter().copied().filter(|w| *w != "-q"));
+        let m = command.clone().try_get_matches_from(words).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let input = InputArgs::from_arg_matches(&m).unwrap();
+        let tracker = TrackerArgs::from_arg_matches(&m).unwrap();
+        assert!(input.quiet && tracker.no_growth, "{name}");
+        assert_eq!(
+            (input.roi, input.start, input.fps, input.frame_timeout),
+            (Some((1, 2, 30, 40)), 3, Some(12.5), Some(4.0))
+        );
+        assert_eq!(input.hfov, 70.0, "{name}");
+        assert_eq!(input.camera.as_deref(), Some(Path::new("cam.yaml")), "{name}");
+        assert_eq!(input.topic.as_deref(), Some("/camera/image"), "{name}");
+        assert_eq!(tracker.model, ModelChoice::Constant, "{name}");
+        let short = command.clone().try_get_matches_from([name].iter().chain(&own).chain(&[
+            "-q",
+            "--start-box",
+            "5,6,7,8",
+        ]));
+        let m = short.unwrap_or_else(|e| panic!("{name}: {e}"));
+        let input = InputArgs::from_arg_matches(&m).unwrap();
+        assert!(input.quiet && input.start_box == Some((5, 6, 7, 8)), "{name}");
+        // --roi and --start-box say two different things of the first frame.
+        let both = [name]
+            .iter()
+            .chain(&own)
+            .chain(&["--roi", "1,2,3,4", "--start-box", "5,6,7,8"])
+            .copied()
+            .collect::<Vec<_>>();
+        assert!(command.clone().try_get_matches_from(both).is_err(), "{name}");
+        // The same help line for each shared flag.
+        let mut command = command;
+        let help = command.render_long_help().to_string();
+        let lines: Vec<String> = [
+            "--roi",
+            "--start-box",
+            "--start <",
+            "--fps",
+            "--frame-timeout",
+            "--hfov",
+            "--camera",
+            "--topic",
+            "--quiet",
+            "--model",
+            "--no-growth",
+        ]
+        .iter()
+        .map(|flag| {
+            let at = help.find(flag).unwrap_or_else(|| panic!("{name}: no {flag} in {help}"));
+            // The flag's paragraph: up to the next blank line.
+            let rest = &help[at..];
+            rest[..rest.find("\n\n").unwrap_or(rest.len())].to_string()
+        })
+        .collect();
+        helps.push((name, lines));
+    }
+    for (name, lines) in &helps[1..] {
+        assert_eq!(lines, &helps[0].1, "{name}'s help of the shared flags differs from track's");
+    }
+}
+
+#[test]
+fn a_calibration_file_or_a_topic_is_refused_as_not_supported_yet() {
+    let (video, _) = small_video("reserved-flags", 3);
+    let input = video.join("video.y4m");
+    for (flag, value) in [("--camera", "cam.yaml"), ("--topic", "/image")] {
+        for command in ["track", "eptz"] {
+            let out = temp_dir(&format!("reserved-{command}"));
+            let o = vservo(&[command, input.to_str().unwrap(), "--out", out.to_str().unwrap(), flag, value]);
+            let stderr = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{command} {flag}: {stderr}");
+            assert!(
+                stderr.contains(flag) && stderr.contains("not supported yet"),
+                "{command} {flag}: {stderr}"
+            );
+        }
+    }
+    std::fs::remove_dir_all(&video).unwrap();
+}

@@ -8,7 +8,8 @@ use pyo3::prelude::*;
 use vservo::camera::CameraIntrinsics;
 use vservo::image::GrayImage;
 use vservo::motion::MotionModelKind;
-use vservo::tracking::{InitialRegion, ObjectMotionFilter, TrackState, TrackUpdate, Tracker, TrackerConfig};
+use vservo::tracking::{InitialRegion, ObjectMotionFilter, TrackState, TrackUpdate, Tracker};
+use vservo::video_tracking::{video_tracker_config, VIDEO_MIN_AREA};
 
 use crate::arrays::{self, vector_out, ImageArg};
 use crate::errors::OrPyErr;
@@ -135,7 +136,9 @@ impl PyTrackUpdate {
 }
 
 /// The tracker: detection by differencing, robust motion over the object's support, the
-/// centre integrated and its motion filtered. Defaults: the rail scenario's settings.
+/// centre integrated and its motion filtered. Defaults: those of `vservo track`
+/// (`vservo::video_tracking::video_tracker_config`: regions from 50 px, the region refined,
+/// the support grown to the whole object).
 #[pyclass(name = "Tracker", module = "vservo")]
 pub struct PyTracker {
     inner: Tracker,
@@ -144,7 +147,7 @@ pub struct PyTracker {
 #[pymethods]
 impl PyTracker {
     #[new]
-    #[pyo3(signature = (focal_px, width, height, model = "affine", levels = 4, detection_threshold = 10.0, min_area = 200, filter = true, initial_region = None))]
+    #[pyo3(signature = (focal_px, width, height, model = "affine", levels = 4, detection_threshold = 10.0, min_area = VIDEO_MIN_AREA, filter = true, initial_region = None, growth = true, region_refinement = true))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         focal_px: f64,
@@ -156,14 +159,20 @@ impl PyTracker {
         min_area: usize,
         filter: bool,
         initial_region: Option<(usize, usize, usize, usize)>,
+        growth: bool,
+        region_refinement: bool,
     ) -> PyResult<Self> {
         let camera = CameraIntrinsics::centred(focal_px, width, height).py_err()?;
-        let mut config = TrackerConfig::default();
-        config.motion.model = MotionModelKind::from_name(model).ok_or_else(|| {
+        let model = MotionModelKind::from_name(model).ok_or_else(|| {
             PyValueError::new_err(format!(
                 "model: expected \"constant\", \"affine\" or \"quadratic\", got {model:?}"
             ))
         })?;
+        // The command's tracker on the frames themselves.
+        let mut config = video_tracker_config(model, growth, 0);
+        if !region_refinement {
+            config.refinement = None;
+        }
         config.motion.levels = levels;
         config.detection.threshold = detection_threshold;
         config.detection.min_area = min_area;

@@ -60,3 +60,25 @@ def test_bad_frames_raise():
         vservo.Tracker(-1.0, 160, 120)
     with pytest.raises(ValueError, match="times"):
         vservo.Tracker(200.0, 160, 120).track(block_frames(3), times=[0.0])
+
+
+def test_defaults_are_the_track_commands_and_growth_is_an_option():
+    """`vservo track`'s tracker: the support grown to the whole block (its eroded rim taken
+    back from the motion's evidence), unless growth=False (the command's --no-growth)."""
+    frames = block_frames(n=20)
+    areas = {}
+    for name, kwargs in [("default", {}), ("grown", {"growth": True}), ("kept", {"growth": False})]:
+        tracker = vservo.Tracker(200.0, 160, 120, **kwargs)
+        updates = tracker.track(frames)
+        assert updates[-1].state == "tracking", name
+        # The block's centre is at u = 50 + 19 + 19.5, v = 59.5 in the last frame.
+        assert updates[-1].centre == pytest.approx((88.5, 59.5), abs=1.0), name
+        support = tracker.support
+        # Inside the block's 40x40 pixels (and the pixel it moved by).
+        v, u = np.nonzero(support)
+        assert u.min() >= 68 and u.max() <= 109 and v.min() >= 39 and v.max() <= 80, name
+        areas[name] = int(support.sum())
+    assert areas["default"] == areas["grown"]
+    # Erosion takes 2 px off each side of the detected block: the growth puts them back.
+    assert areas["grown"] > areas["kept"] + 150, areas
+    assert vservo.Tracker(200.0, 160, 120, region_refinement=False).track(frames)[-1].state == "tracking"

@@ -82,7 +82,8 @@ impl Supervised {
             }
             if started.elapsed() > limit {
                 self.stop();
-                let why = format!("still running {} s after the stream ended; killed", limit.as_secs());
+                let why =
+                    format!("still running {:.1} s after the stream ended; killed", limit.as_secs_f64());
                 return Err(self.failed(why));
             }
             std::thread::sleep(Duration::from_millis(5));
@@ -316,11 +317,17 @@ impl FfmpegWriter {
 
     /// Closes the pipe and waits for the encoder to finish the file, at most a minute (see
     /// `ENCODER_FINISH`); an encoder still running then is killed and reported.
-    pub fn finish(mut self) -> crate::Result<()> {
+    pub fn finish(self) -> crate::Result<()> {
+        self.finish_within(ENCODER_FINISH)
+    }
+
+    /// [`finish`](Self::finish), waiting at most `limit` for the encoder after the pipe is
+    /// closed.
+    pub fn finish_within(mut self, limit: Duration) -> crate::Result<()> {
         if let Some(writer) = self.writer.take() {
             drop(writer.finish()?);
         }
-        self.process.wait(ENCODER_FINISH)
+        self.process.wait(limit)
     }
 }
 
@@ -379,6 +386,19 @@ mod tests {
         let err = FfmpegSource::from_command(command).unwrap_err();
         assert!(err.to_string().contains("killed"), "{err}");
         assert!(started.elapsed() < std::time::Duration::from_secs(20));
+    }
+
+    #[test]
+    fn an_encoder_that_lingers_after_its_input_closed_is_killed() {
+        // Reads its whole input, then never exits.
+        let mut command = Command::new("sh");
+        command.args(["-c", "cat > /dev/null; exec sleep 60"]);
+        let mut writer = FfmpegWriter::from_command(command, 4, 2, 25.0).unwrap();
+        writer.write_gray(&GrayImage::filled(4, 2, 9)).unwrap();
+        let started = std::time::Instant::now();
+        let err = writer.finish_within(Duration::from_millis(300)).unwrap_err();
+        assert!(err.to_string().contains("killed"), "{err}");
+        assert!(started.elapsed() < Duration::from_secs(10), "{:?}", started.elapsed());
     }
 
     #[test]

@@ -26,8 +26,9 @@ pub use y4m::{Y4mColour, Y4mHeader, Y4mReader, Y4mWriter};
 /// Shorthand.
 pub type Result<T> = std::result::Result<T, VideoError>;
 
-/// A frame source of any kind, as [`open_video`] returns it.
-pub type BoxedSource = Box<dyn FrameSource<Error = VideoError>>;
+/// A frame source of any kind, as [`open_video`] returns it: `Send`, so that a reader
+/// thread can own it (as [`TimedSource`] does).
+pub type BoxedSource = Box<dyn FrameSource<Error = VideoError> + Send>;
 
 /// Frame rate of an image sequence when none is given (frames per second).
 pub const DEFAULT_SEQUENCE_FPS: f64 = 25.0;
@@ -56,7 +57,8 @@ pub fn open_video(input: &str, fps: Option<f64>) -> Result<BoxedSource> {
     }
     let lower = input.to_ascii_lowercase();
     if input == "-" {
-        let reader = Y4mReader::new(std::io::stdin().lock())?.with_frame_rate(fps)?;
+        // `Stdin` rather than its lock, which may not leave its thread.
+        let reader = Y4mReader::new(std::io::stdin())?.with_frame_rate(fps)?;
         return Ok(Box::new(reader));
     }
     if lower.ends_with(".y4m") {
@@ -69,4 +71,28 @@ pub fn open_video(input: &str, fps: Option<f64>) -> Result<BoxedSource> {
     }
     let source = FfmpegSource::open(Path::new(input))?.with_frame_rate(fps)?;
     Ok(Box::new(source))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_opened_video_can_move_to_another_thread() {
+        let path = std::env::temp_dir().join(format!("vservo-video-send-{}.y4m", std::process::id()));
+        std::fs::write(&path, b"YUV4MPEG2 W4 H2 F25:1 Cmono\nFRAME\nabcdefghFRAME\nABCDEFGH").unwrap();
+        let source: BoxedSource = open_video(path.to_str().unwrap(), None).unwrap();
+        let frames = std::thread::spawn(move || {
+            let mut source = source;
+            let mut n = 0;
+            while source.next_frame().unwrap().is_some() {
+                n += 1;
+            }
+            n
+        })
+        .join()
+        .unwrap();
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!(frames, 2);
+    }
 }

@@ -21,7 +21,6 @@ use vservo::image::GrayImage;
 use vservo::tracking::{Frame, FrameSource};
 
 use crate::error::{check_fps, VideoError, Y4mErrorKind};
-use crate::DEFAULT_SEQUENCE_FPS;
 
 /// Largest width or height the reader accepts (pixels).
 pub const MAX_DIMENSION: u64 = 16384;
@@ -132,9 +131,9 @@ pub struct Y4mHeader {
     pub width: usize,
     /// Frame height (pixels).
     pub height: usize,
-    /// Frame rate `(numerator, denominator)` frames per second; `None` for `F0:0`
-    /// (unknown).
-    pub frame_rate: Option<(u32, u32)>,
+    /// Frame rate `(numerator, denominator)` frames per second, both positive (`F0:0`, an
+    /// unknown rate, is refused: the frames' times would be guessed).
+    pub frame_rate: (u32, u32),
     /// Field order.
     pub interlacing: Interlacing,
     /// Pixel aspect ratio `(numerator, denominator)`; `None` when absent or `A0:0`.
@@ -157,7 +156,11 @@ impl Y4mHeader {
             match field {
                 'W' => width = Some(parse_dimension('W', &value)?),
                 'H' => height = Some(parse_dimension('H', &value)?),
-                'F' => rate = Some(parse_ratio('F', &value)?),
+                'F' => {
+                    rate = Some(parse_ratio('F', &value)?.ok_or_else(|| {
+                        bad('F', &value, "a known frame rate num:den (0:0, unknown, would leave the frames' times to a guess: write the rate into the header, e.g. F25:1)")
+                    })?)
+                }
                 'A' => aspect = parse_ratio('A', &value)?,
                 'I' => {
                     interlacing = match &*value {
@@ -195,9 +198,9 @@ impl Y4mHeader {
         Ok(Self { width: width as usize, height: height as usize, frame_rate, interlacing, aspect, chroma })
     }
 
-    /// Frames per second, `None` when the header says `F0:0`.
-    pub fn fps(&self) -> Option<f64> {
-        self.frame_rate.map(|(n, d)| f64::from(n) / f64::from(d))
+    /// Frames per second.
+    pub fn fps(&self) -> f64 {
+        f64::from(self.frame_rate.0) / f64::from(self.frame_rate.1)
     }
 
     /// Bytes of the luma plane.
@@ -293,7 +296,7 @@ impl<R: Read> Y4mReader<R> {
             header: Y4mHeader {
                 width: 0,
                 height: 0,
-                frame_rate: None,
+                frame_rate: (25, 1),
                 interlacing: Interlacing::Progressive,
                 aspect: None,
                 chroma: Chroma::Mono,
@@ -436,14 +439,13 @@ impl<R: Read> FrameSource for Y4mReader<R> {
         let Some(image) = self.read_frame()? else { return Ok(None) };
         let index = self.index;
         self.index += 1;
-        let fps = self.frame_rate().unwrap_or(DEFAULT_SEQUENCE_FPS);
+        let fps = self.fps_override.unwrap_or_else(|| self.header.fps());
         Ok(Some(Frame { index, time: index as f64 / fps, image }))
     }
 
-    /// The override given to [`Y4mReader::with_frame_rate`], else the header's; `None` for
-    /// `F0:0` (time stamps then assume [`DEFAULT_SEQUENCE_FPS`]).
+    /// The override given to [`Y4mReader::with_frame_rate`], else the header's.
     fn frame_rate(&self) -> Option<f64> {
-        self.fps_override.or_else(|| self.header.fps())
+        Some(self.fps_override.unwrap_or_else(|| self.header.fps()))
     }
 
     fn dimensions(&self) -> Option<(usize, usize)> {
@@ -729,10 +731,7 @@ mod tests {
     #[test]
     fn ffmpeg_headers_parse() {
         let h = header("W640 H480 F30000:1001 Ip A1:1 C420jpeg XYSCSS=420JPEG").unwrap();
-        assert_eq!(
-            (h.width, h.height, h.frame_rate, h.chroma),
-            (640, 480, Some((30000, 1001)), Chroma::C420Jpeg)
-        );
+        assert_eq!((h.width, h.height, h.frame_rate, h.chroma), (640, 480, (30000, 1001), Chroma::C420Jpeg));
         assert_eq!(h.frame_bytes(), 640 * 480 * 3 / 2);
         let h = header("W7 H5 F25:1 It A0:0 Cmono").unwrap();
         assert_eq!((h.interlacing, h.aspect, h.frame_bytes()), (Interlacing::TopFieldFirst, None, 35));
@@ -741,7 +740,6 @@ mod tests {
         assert_eq!(header("W7 H5 F25:1 C420paldv").unwrap().frame_bytes(), 35 + 2 * 4 * 3);
         assert_eq!(header("W7 H5 F25:1 C420mpeg2 Ib").unwrap().frame_bytes(), 35 + 2 * 4 * 3);
         assert_eq!(header("W7 H5 F25:1").unwrap().chroma, Chroma::C420Jpeg);
-        assert_eq!(header("W7 H5 F0:0").unwrap().fps(), None);
     }
 
     #[test]
@@ -751,6 +749,10 @@ mod tests {
         assert!(matches!(header("W-5 H5 F25:1"), Err(Y4mErrorKind::BadField { field: 'W', .. })));
         assert!(matches!(header("W5 H5 F25"), Err(Y4mErrorKind::BadField { field: 'F', .. })));
         assert!(matches!(header("W5 H5 F25:0"), Err(Y4mErrorKind::BadField { field: 'F', .. })));
+        // An unknown rate: refused, and the message says what to do.
+        let unknown = header("W7 H5 F0:0").unwrap_err();
+        assert!(matches!(&unknown, Y4mErrorKind::BadField { field: 'F', value, .. } if value == "0:0"));
+        assert!(unknown.to_string().contains("known frame rate"), "{unknown}");
         assert!(matches!(header("W5 H5 F25:1 Ix"), Err(Y4mErrorKind::BadField { field: 'I', .. })));
         assert_eq!(header("W5 H5 F25:1 C420p10"), Err(Y4mErrorKind::UnsupportedBitDepth("420p10".into())));
         assert_eq!(header("W5 H5 F25:1 Cmono16"), Err(Y4mErrorKind::UnsupportedBitDepth("mono16".into())));
@@ -758,6 +760,16 @@ mod tests {
         assert!(matches!(header("W16385 H5 F25:1"), Err(Y4mErrorKind::TooLarge { .. })));
         assert!(matches!(header("W16384 H16384 F25:1 C444"), Err(Y4mErrorKind::TooLarge { .. })));
         assert!(matches!(header("W99999999999999999999999 H5 F25:1"), Err(Y4mErrorKind::TooLarge { .. })));
+    }
+
+    #[test]
+    fn a_stream_of_unknown_rate_is_refused_at_its_header() {
+        let bytes = b"YUV4MPEG2 W4 H2 F0:0 Cmono\nFRAME\nabcdefgh";
+        let err = Y4mReader::new(&bytes[..]).unwrap_err();
+        let text = err.to_string();
+        assert!(matches!(err, VideoError::Y4m { frame: None, .. }), "{text}");
+        assert!(text.contains("0:0") && text.contains("F25:1"), "{text}");
+        assert!(Y4mReader::new(&b"YUV4MPEG2 W4 H2 F25:1 Cmono\nFRAME\nabcdefgh"[..]).is_ok());
     }
 
     #[test]

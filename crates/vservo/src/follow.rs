@@ -44,6 +44,40 @@ where
     law.command_compensated(Vector2::new(s.x, s.y), motion)
 }
 
+/// What the camera's view does at a frame, beside the tracker's state: a loop whose camera
+/// has a reach (a head's joint limits, a virtual view's pan and tilt limits) says when the
+/// object is beyond it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ViewState {
+    /// The tracker has no object (detecting or lost): the view holds still.
+    Holding,
+    /// The view follows the tracked object.
+    Following,
+    /// The object is beyond the view's reach: the view waits at its limit, still pushed
+    /// towards the object, until the object comes back within reach.
+    AtLimit,
+}
+
+impl ViewState {
+    /// `holding`, `following` or `at_limit`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ViewState::Holding => "holding",
+            ViewState::Following => "following",
+            ViewState::AtLimit => "at_limit",
+        }
+    }
+
+    /// The state a CSV's state column gives: `at_limit` while the view waits at its limit,
+    /// else the tracker's (`detecting`, `tracking`, `lost`).
+    pub fn column<'a>(&self, track: &'a TrackState) -> &'a str {
+        match self {
+            ViewState::AtLimit => "at_limit",
+            _ => track.name(),
+        }
+    }
+}
+
 /// The options of a [`HeadFollower`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct HeadFollowerConfig {
@@ -75,6 +109,9 @@ pub struct HeadFollowerUpdate {
     /// The joint rates the head reports it applied (after saturation and, for a real
     /// camera, its speed steps), rad/s.
     pub applied: Vector2<f64>,
+    /// What the head did: [`ViewState::AtLimit`] when the law pushed a joint into its
+    /// position limit (the object is off centre beyond it, out of the head's reach).
+    pub view_state: ViewState,
 }
 
 /// The paper's loop on a head: a [`Tracker`] on the frames of the camera the head turns, the
@@ -164,6 +201,11 @@ impl HeadFollower {
             inverse * rotation
         };
         let report = head.step(&joint_rates, self.period)?;
+        let view_state = match (&track.state, report.at_position_limit.iter().any(|&b| b)) {
+            (TrackState::Tracking, true) => ViewState::AtLimit,
+            (TrackState::Tracking, false) => ViewState::Following,
+            _ => ViewState::Holding,
+        };
         Ok(HeadFollowerUpdate {
             track,
             joint_positions: q,
@@ -171,6 +213,7 @@ impl HeadFollower {
             rotation,
             joint_rates,
             applied: report.applied,
+            view_state,
         })
     }
 }

@@ -18,6 +18,7 @@
 //! - [`motion`]: robust multiresolution estimation of 2-D parametric motion;
 //! - [`tracking`]: the image-motion tracker of a moving object, and frame sources;
 //! - [`follow`]: the tracker and the velocity law turning a pan-tilt head ([`follow::HeadFollower`]);
+//! - [`video_tracking`]: the tracker's configuration for a user's video (one for every front end);
 //! - [`virtual_camera`]: a virtual pan-tilt camera cut out of a still camera's frames, steered
 //!   onto a tracked object.
 //!
@@ -40,6 +41,7 @@ pub mod robot;
 pub mod servo;
 pub mod simulation;
 pub mod tracking;
+pub mod video_tracking;
 pub mod virtual_camera;
 
 pub use error::{Error, Result};

@@ -26,6 +26,7 @@ use crate::camera::{CameraIntrinsics, NormalizedPoint, PixelPoint};
 use crate::control::image_motion::VelocityTrackingLaw;
 use crate::error::{finite, positive, Error, Result};
 use crate::follow::law_rotation;
+pub use crate::follow::ViewState;
 use crate::image::GrayImage;
 use crate::tracking::{InitialRegion, TrackState, TrackUpdate, Tracker, TrackerConfig};
 
@@ -404,6 +405,41 @@ impl VirtualPanTilt {
         (level <= self.pyramid.count).then(|| self.pyramid.level(input, level))
     }
 
+    /// The orientation `(pan, tilt)` (radians) that brings the input point `s` (normalized)
+    /// to the view's centre, unclamped: the view's optical axis `R(pan, tilt) z =
+    /// (cos tilt sin pan, -sin tilt, cos tilt cos pan)` along `(x, y, 1)`, so
+    /// `pan = atan x`, `tilt = atan2(-y, √(x² + 1))`.
+    pub fn orientation_towards(s: NormalizedPoint) -> (f64, f64) {
+        (s.x.atan(), (-s.y).atan2(s.x.hypot(1.0)))
+    }
+
+    /// Where the input point `s` (normalized) is beyond the view's reach: for pan and for
+    /// tilt, `+1` when centring it would need an angle past the positive limit, `-1` past the
+    /// negative one, `0` within reach.
+    pub fn beyond_reach(&self, s: NormalizedPoint) -> (i8, i8) {
+        let (pan, tilt) = Self::orientation_towards(s);
+        let side = |wanted: f64, limit: f64| {
+            if wanted > limit {
+                1
+            } else if wanted < -limit {
+                -1
+            } else {
+                0
+            }
+        };
+        (side(pan, self.pan_limit), side(tilt, self.tilt_limit))
+    }
+
+    /// Whether the input point `s` (normalized) is beyond the view's reach on a side where
+    /// the view is at its limit: centring it would need a pan or tilt past the limit the
+    /// view is clamped at.
+    pub fn at_limit_towards(&self, s: NormalizedPoint) -> bool {
+        let (pan_side, tilt_side) = self.beyond_reach(s);
+        // The clamp sets the angle to the limit exactly; the margin absorbs rounding only.
+        let at = |side: i8, angle: f64, limit: f64| side != 0 && f64::from(side) * angle >= limit - 1e-9;
+        at(pan_side, self.pan, self.pan_limit) || at(tilt_side, self.tilt, self.tilt_limit)
+    }
+
     /// `R(pan, tilt)`, the view's orientation in the input camera's frame.
     pub fn rotation(&self) -> Matrix3<f64> {
         view_rotation(self.pan, self.tilt)
@@ -555,13 +591,15 @@ impl VirtualPanTilt {
 pub struct ElectronicPanTiltConfig {
     /// The view's geometry.
     pub camera: VirtualPanTiltConfig,
-    /// The tracker (on the input frames, whose camera is still).
+    /// The tracker (on the input frames, whose camera is still), with its pixel sizes those
+    /// of the level it works on ([`crate::video_tracking::video_tracker_config`] scales them)
+    /// but its initial rectangle and detection window in input pixels.
     pub tracker: TrackerConfig,
     /// Gain `λ` (1/s) of the velocity law.
     pub lambda: f64,
     /// The pyramid level the tracker works on (0: the input; 1: half its size, a quarter of
-    /// the pixels, ...): a quarter of the tracking cost a level. An initial rectangle is
-    /// given in input pixels; an initial mask is refused above level 0.
+    /// the pixels, ...): a quarter of the tracking cost a level. An initial rectangle and a
+    /// detection window are given in input pixels; an initial mask is refused above level 0.
     pub tracking_level: usize,
 }
 
@@ -593,6 +631,11 @@ pub struct ElectronicPanTiltUpdate {
     /// The rotation `(ωx, ωy)` (rad/s) commanded for the next interval (zero while not
     /// tracking: the view holds still).
     pub rotation: Vector2<f64>,
+    /// What the view did: [`ViewState::AtLimit`] while it is clamped at a pan or tilt limit
+    /// and the object's centre is beyond that limit (see
+    /// [`VirtualPanTilt::orientation_towards`]): the object is out of the view's reach, and
+    /// may be out of the view.
+    pub view_state: ViewState,
 }
 
 /// The electronic pan-tilt loop: a [`Tracker`] on the still input frames, a
@@ -607,7 +650,11 @@ pub struct ElectronicPanTiltUpdate {
 ///   s = π(Rᵀ s_in)                                         the centre in the view (normalized)
 ///   ∂ŝ/∂t_view = J(s_in) ∂ŝ/∂t_in                           J the Jacobian of s_in ↦ s
 ///   ω = -λ L⁻¹(s) s - L⁻¹(s) ∂ŝ/∂t_view                     (VelocityTrackingLaw, law_rotation)
+///   (pan*, tilt*) = (atan x, atan2(-y, √(x² + 1)))          the orientation centring s_in = (x, y)
+///   |pan*| > pan_limit: the pan rate does not turn away from that limit (the view waits
+///   there until the object is back within reach); the same for tilt
 ///   pan, tilt clamped to ±pan_limit, ±tilt_limit
+///   state: AtLimit while tracking with the view at a limit and the object beyond it
 /// ```
 ///
 /// The command is integrated at the next frame over the real interval, so the view of a
@@ -671,6 +718,13 @@ impl ElectronicPanTilt {
             }
             other => other,
         };
+        // The detection window, given in input pixels as the initial rectangle is.
+        tracker_config.detection_window = tracker_config.detection_window.map(|(u, v, width, height)| {
+            let (u0, v0) = ((u as f64 / scale) as usize, (v as f64 / scale) as usize);
+            let (u1, v1) =
+                (((u + width) as f64 / scale).ceil() as usize, ((v + height) as f64 / scale).ceil() as usize);
+            (u0, v0, u1.saturating_sub(u0).max(1), v1.saturating_sub(v0).max(1))
+        });
         let tracker = Tracker::new(camera, tracker_config)?;
         let law = VelocityTrackingLaw::new(positive("lambda", config.lambda)?, None)?;
         let (w, h) = config.camera.view_size;
@@ -737,6 +791,23 @@ impl ElectronicPanTilt {
         };
         let view = &self.view;
         self.command = law_rotation(&self.law, &track, |s_in| view.normalized_to_view(s_in))?;
+        if let (TrackState::Tracking, Some(s)) = (&track.state, track.centre_normalized) {
+            // Beyond reach on a side, the view waits at that limit: the law's feed-forward of
+            // an object turning back would take it off the limit before the object is back
+            // within reach. (The pan rate has the sign of ωy, cos tilt > 0; the tilt rate is ωx.)
+            let (pan_side, tilt_side) = view.beyond_reach(s);
+            if f64::from(pan_side) * self.command.y < 0.0 {
+                self.command.y = 0.0;
+            }
+            if f64::from(tilt_side) * self.command.x < 0.0 {
+                self.command.x = 0.0;
+            }
+        }
+        let view_state = match (&track.state, track.centre_normalized) {
+            (TrackState::Tracking, Some(s)) if view.at_limit_towards(s) => ViewState::AtLimit,
+            (TrackState::Tracking, _) => ViewState::Following,
+            _ => ViewState::Holding,
+        };
         Ok(ElectronicPanTiltUpdate {
             track,
             pan: self.view.pan(),
@@ -744,6 +815,7 @@ impl ElectronicPanTilt {
             homography: *self.view.homography(),
             view_centre,
             rotation: self.command,
+            view_state,
         })
     }
 }

@@ -6,33 +6,26 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use clap::{Args, ValueEnum};
+use clap::Args;
 use vservo::image::GrayImage;
-use vservo::motion::MotionModelKind;
 use vservo::tracking::{FrameSource, InitialRegion, TrackState, TrackerConfig};
-use vservo::virtual_camera::{ElectronicPanTilt, ElectronicPanTiltConfig, VirtualPanTiltConfig};
+use vservo::video_tracking::video_tracker_config;
+use vservo::virtual_camera::{ElectronicPanTilt, ElectronicPanTiltConfig, ViewState, VirtualPanTiltConfig};
 use vservo_video::{FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
 
-use crate::args::{open_video_timed, parse_box, parse_size};
+use crate::args::{open_video_timed, parse_size, InputArgs, TrackerArgs, DEFAULT_FRAME_TIMEOUT};
 use crate::bench::BenchCase;
 use crate::error::{CliError, CliResult};
-
-/// The tracker's motion model.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum ModelChoice {
-    /// A translation.
-    Constant,
-    /// An affine motion (translation, rotation, scaling, shear).
-    Affine,
-}
 
 /// Arguments of `vservo eptz`.
 #[derive(Debug, Args)]
 #[command(after_help = "\
 Writes DIR/eptz.mp4 (through ffmpeg when it is installed) or DIR/eptz.y4m, DIR/eptz.csv \
-(frame, pan and tilt in degrees, the object's centre in the view, the tracker's state, and \
+(frame, pan and tilt in degrees, the object's centre in the view, the state, and \
 H row-major: input pixels to view pixels) and DIR/summary.json. Pan turns the view right, \
-tilt up; both are limited to keep the view inside the input.")]
+tilt up; both are limited to keep the view inside the input. The state is the tracker's \
+(detecting, tracking, lost), or at_limit while the view waits at a limit with the object's \
+centre beyond it (out of the view's reach).")]
 pub struct EptzArgs {
     /// The video: a .y4m file, `-` (Y4M on stdin), a directory or glob of images, or any
     /// file ffmpeg reads.
@@ -40,25 +33,12 @@ pub struct EptzArgs {
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
-    /// The input camera's horizontal field of view (degrees).
-    #[arg(long, default_value_t = 60.0)]
-    pub hfov: f64,
     /// The view's size, WIDTHxHEIGHT pixels.
     #[arg(long, default_value = "640x480", value_parser = parse_size)]
     pub view: (usize, usize),
     /// The view's horizontal field of view (degrees).
     #[arg(long, default_value_t = 30.0)]
     pub view_hfov: f64,
-    /// Frame rate (frames per second), overriding the video's.
-    #[arg(long)]
-    pub fps: Option<f64>,
-    /// The object's region in the first frame, X,Y,W,H pixels (default: detected by its
-    /// motion).
-    #[arg(long, value_parser = parse_box)]
-    pub start_box: Option<(usize, usize, usize, usize)>,
-    /// The tracker's motion model.
-    #[arg(long, value_enum, default_value_t = ModelChoice::Affine)]
-    pub model: ModelChoice,
     /// Write no video (CSV and summary only).
     #[arg(long)]
     pub no_video: bool,
@@ -69,10 +49,12 @@ pub struct EptzArgs {
     /// the tracking cost), ...
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(0..=8))]
     pub track_level: u8,
-    /// The longest wait for a frame (seconds): an input that stops sending for longer (a
-    /// stalled pipe or stream) ends the run with an error.
-    #[arg(long, default_value_t = 30.0)]
-    pub frame_timeout: f64,
+    /// Frames, window, camera.
+    #[command(flatten)]
+    pub source: InputArgs,
+    /// The tracker.
+    #[command(flatten)]
+    pub tracker: TrackerArgs,
 }
 
 /// Where the view video goes.
@@ -118,8 +100,12 @@ pub const CSV_HEADER: &str = "frame,pan_deg,tilt_deg,view_x,view_y,state,h11,h12
 pub struct EptzSummary {
     /// Frames read.
     pub frames: usize,
-    /// Frames in the tracking state.
+    /// Frames in the tracking state with the object within the view's reach (`tracking` in
+    /// the CSV).
     pub tracked: usize,
+    /// Frames in the tracking state with the view clamped at its limit and the object beyond
+    /// it (`at_limit` in the CSV).
+    pub at_limit: usize,
     /// Times the track was lost.
     pub lost_episodes: usize,
     /// Frames processed per second (decoding, tracking, resampling, writing).
@@ -155,46 +141,34 @@ fn check_angle(flag: &str, value: f64) -> CliResult<()> {
     }
 }
 
-/// The loop's options from the arguments and the input's size.
+/// The loop's options from the arguments and the input's size: the videos' tracker
+/// ([`TrackerArgs::config`]) on level `--track-level` of the input.
 fn loop_config(
     args: &EptzArgs,
     input_size: (usize, usize),
     period: f64,
 ) -> CliResult<ElectronicPanTiltConfig> {
-    let mut tracker = TrackerConfig::default();
-    tracker.motion.model = match args.model {
-        ModelChoice::Constant => MotionModelKind::Constant,
-        ModelChoice::Affine => MotionModelKind::Affine,
-    };
-    tracker.nominal_frame_period = Some(period);
-    if let Some((x, y, w, h)) = args.start_box {
-        let (iw, ih) = input_size;
-        if x.checked_add(w).is_none_or(|r| r > iw) || y.checked_add(h).is_none_or(|b| b > ih) {
-            return Err(CliError::Input(format!(
-                "--start-box {x},{y},{w},{h}: the region leaves the {iw}x{ih} frame"
-            )));
-        }
-        tracker.initial_region = Some(InitialRegion::Rectangle { u: x, v: y, width: w, height: h });
-    }
+    args.source.check_boxes(input_size)?;
+    let level = usize::from(args.track_level);
     Ok(ElectronicPanTiltConfig {
         camera: VirtualPanTiltConfig {
             input_size,
-            input_hfov_deg: args.hfov,
+            input_hfov_deg: args.source.hfov,
             view_size: args.view,
             view_hfov_deg: args.view_hfov,
             outside_gray: 128,
         },
-        tracker,
+        tracker: args.tracker.config(&args.source, level, period),
         lambda: args.lambda,
-        tracking_level: usize::from(args.track_level),
+        tracking_level: level,
     })
 }
 
 /// A frame counter on stderr when it is a terminal (hidden otherwise): a video's length is
 /// not known before its end.
-fn progress_spinner() -> indicatif::ProgressBar {
+fn progress_spinner(quiet: bool) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::with_draw_target(None, indicatif::ProgressDrawTarget::stderr());
-    if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+    if quiet || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
     if let Ok(style) =
@@ -208,18 +182,26 @@ fn progress_spinner() -> indicatif::ProgressBar {
 
 /// Runs `vservo eptz`.
 pub fn run(args: &EptzArgs) -> CliResult<()> {
-    check_angle("--hfov", args.hfov)?;
+    let input = &args.source;
+    input.check()?;
+    check_angle("--hfov", input.hfov)?;
     check_angle("--view-hfov", args.view_hfov)?;
     if !(args.lambda.is_finite() && args.lambda > 0.0) {
         return Err(CliError::Input(format!("--lambda: {} is not a positive gain (1/s)", args.lambda)));
     }
     let started = Instant::now();
-    let mut source = open_video_timed(&args.input, args.fps, args.frame_timeout)?;
-    let first = source
-        .next_frame()
-        .map_err(|e| CliError::input(&args.input, e))?
-        .ok_or_else(|| CliError::input(&args.input, "the video has no frames"))?;
-    let fps = args.fps.or(source.frame_rate()).unwrap_or(vservo_video::DEFAULT_SEQUENCE_FPS);
+    let mut source = open_video_timed(&args.input, input.fps, input.frame_timeout_or(DEFAULT_FRAME_TIMEOUT))?;
+    // The frames before --start are read and skipped.
+    let first = loop {
+        let frame = source
+            .next_frame()
+            .map_err(|e| CliError::input(&args.input, e))?
+            .ok_or_else(|| CliError::input(&args.input, format!("the video has no frame {}", input.start)))?;
+        if frame.index >= input.start {
+            break frame;
+        }
+    };
+    let fps = input.fps.or(source.frame_rate()).unwrap_or(vservo_video::DEFAULT_SEQUENCE_FPS);
     let config = loop_config(args, first.image.dimensions(), 1.0 / fps)?;
     let mut eptz =
         ElectronicPanTilt::new(config).map_err(|e| CliError::Input(format!("{}: {e}", args.input)))?;
@@ -233,11 +215,11 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
     let csv_path = args.out.join("eptz.csv");
     let mut csv = BufWriter::new(std::fs::File::create(&csv_path).map_err(|e| CliError::io(&csv_path, e))?);
     writeln!(csv, "{CSV_HEADER}").map_err(|e| CliError::io(&csv_path, e))?;
-    let bar = progress_spinner();
+    let bar = progress_spinner(input.quiet);
     let (view_w, view_h) = args.view;
     let view_centre = ((view_w as f64 - 1.0) / 2.0, (view_h as f64 - 1.0) / 2.0);
     let settle_s = 3.0 / args.lambda;
-    let (mut frames, mut tracked, mut lost_episodes) = (0usize, 0usize, 0usize);
+    let (mut frames, mut tracked, mut at_limit, mut lost_episodes) = (0usize, 0usize, 0usize, 0usize);
     let (mut first_tracked, mut offsets) = (None::<f64>, Vec::new());
     let (mut max_pan, mut max_tilt) = (0.0f64, 0.0f64);
     let mut next = Some(first);
@@ -246,8 +228,11 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
             .update(&frame.image, frame.time)
             .map_err(|e| CliError::input(&args.input, format!("frame {}: {e}", frame.index)))?;
         frames += 1;
-        match &update.track.state {
-            TrackState::Tracking => {
+        match (&update.track.state, update.view_state) {
+            // Beyond the view's reach: the offset says where the limit is, not how well the
+            // view follows.
+            (TrackState::Tracking, ViewState::AtLimit) => at_limit += 1,
+            (TrackState::Tracking, _) => {
                 tracked += 1;
                 let t0 = *first_tracked.get_or_insert(frame.time);
                 if let Some(c) = update.view_centre {
@@ -256,8 +241,8 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
                     }
                 }
             }
-            TrackState::Lost(_) => lost_episodes += 1,
-            TrackState::Detecting => {}
+            (TrackState::Lost(_), _) => lost_episodes += 1,
+            (TrackState::Detecting, _) => {}
         }
         max_pan = max_pan.max(update.pan.to_degrees().abs());
         max_tilt = max_tilt.max(update.tilt.to_degrees().abs());
@@ -271,7 +256,7 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
             frame.index,
             update.pan.to_degrees(),
             update.tilt.to_degrees(),
-            update.track.state.name()
+            update.view_state.column(&update.track.state)
         );
         for r in 0..3 {
             for c in 0..3 {
@@ -294,6 +279,7 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
     let summary = EptzSummary {
         frames,
         tracked,
+        at_limit,
         lost_episodes,
         fps: frames as f64 / elapsed.max(1e-9),
         settle_s,
@@ -305,10 +291,12 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
     let summary_path = args.out.join("summary.json");
     let text = serde_json::to_string_pretty(&summary).map_err(|e| CliError::Run(e.to_string()))?;
     std::fs::write(&summary_path, text + "\n").map_err(|e| CliError::io(&summary_path, e))?;
-    eprintln!(
-        "eptz: {frames} frames ({tracked} tracked, {lost_episodes} lost) at {:.1} frames/s",
-        summary.fps
-    );
+    if !input.quiet {
+        eprintln!(
+            "eptz: {frames} frames ({tracked} tracked, {at_limit} at the view's limit, {lost_episodes} lost) at {:.1} frames/s",
+            summary.fps
+        );
+    }
     crate::outln!("{}", csv_path.display())?;
     crate::outln!("{}", summary_path.display())?;
     Ok(())
@@ -325,7 +313,7 @@ fn first_region(corners: [(f64, f64); 4]) -> InitialRegion {
     InitialRegion::Rectangle { u, v, width: u1.saturating_sub(u).max(1), height: v1.saturating_sub(v).max(1) }
 }
 
-/// `vservo bench` cases: the whole loop (tracking on pyramid level 1, resampling) on a
+/// `vservo bench` cases: the whole loop (the command's tracker on pyramid level 1, resampling) on a
 /// generated 1080p sequence held in memory, the object's first region given, one frame a sample (a fresh loop each time the sequence starts
 /// again); the resampling alone; and the Y4M decoding of one 1080p frame from memory.
 pub fn bench_cases() -> Vec<BenchCase> {
@@ -335,10 +323,11 @@ pub fn bench_cases() -> Vec<BenchCase> {
     let fps = video.fps;
     let config = ElectronicPanTiltConfig {
         camera: VirtualPanTiltConfig { input_size: (1920, 1080), ..VirtualPanTiltConfig::default() },
+        // The command's tracker, on level 1.
         tracker: TrackerConfig {
             nominal_frame_period: Some(1.0 / fps),
             initial_region: Some(first_region(truth[0].corners)),
-            ..TrackerConfig::default()
+            ..video_tracker_config(vservo::motion::MotionModelKind::Affine, true, 1)
         },
         lambda: 2.0,
         tracking_level: 1,

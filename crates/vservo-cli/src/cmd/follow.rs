@@ -7,19 +7,18 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use clap::Args;
-use vservo::follow::{HeadFollower, HeadFollowerConfig};
-use vservo::motion::MotionModelKind;
+use vservo::follow::{HeadFollower, HeadFollowerConfig, ViewState};
 use vservo::robot::PanTiltHead;
 use vservo::tracking::{FrameSource, TrackState};
 use vservo_ptz::PtzHead;
 use vservo_video::{open_video, TimedSource, VideoError};
 
-use crate::args::parse_box;
-use crate::cmd::ptz::{watch_ctrl_c, INTERRUPTED};
+use crate::args::{InputArgs, TrackerArgs};
 use crate::cmd::track::{
-    camera_from_hfov, track_row, tracker_config, write_summary, Episode, TrackSummary, TRACK_CSV_HEADER,
+    camera_from_hfov, track_row_as, write_summary, Episode, TrackSummary, TRACK_CSV_HEADER,
 };
 use crate::error::{CliError, CliResult};
+use crate::interrupt::{watch_ctrl_c, INTERRUPTED};
 
 /// Arguments of `vservo follow`.
 #[derive(Debug, Args)]
@@ -32,37 +31,24 @@ pan_rate_deg,tilt_rate_deg, the rates of the speed steps sent sent_pan_rate_deg,
 and head_ms, the position inquiry's round trip) and DIR/summary.json. Frames are time-stamped \
 when they arrive (when the head's angles are read), not by the stream's nominal rate, and a \
 backlog is skipped (the newest frame is taken; summary.json counts frames_skipped). The head is stopped at \
-the end, on Ctrl-C and on every error; its watchdog stops it if the loop stalls.")]
+the end, on Ctrl-C and on every error; its watchdog stops it if the loop stalls. The state \
+column says at_limit while the law pushes a joint into its limit (the object beyond the head's \
+reach; summary.json counts frames_at_limit).")]
 pub struct FollowArgs {
     /// The camera's video.
     pub input: String,
     /// The camera's control URL (`visca-udp://HOST:PORT`, `pelco-d-tcp://...`).
     #[arg(long)]
     pub head: String,
-    /// Horizontal field of view of the camera (degrees).
-    #[arg(long, default_value_t = 60.0)]
-    pub hfov: f64,
     /// Output directory (created).
     #[arg(long, default_value = "follow-out")]
     pub out: PathBuf,
-    /// Look for the moving object only in this window, X,Y,W,H pixels.
-    #[arg(long, value_parser = parse_box)]
-    pub roi: Option<(usize, usize, usize, usize)>,
-    /// The motion model of the object.
-    #[arg(long, default_value = "affine", value_parser = ["constant", "affine"])]
-    pub model: String,
     /// Stop after this many seconds of video.
     #[arg(long)]
     pub seconds: Option<f64>,
-    /// Frames per second, to override the video's header.
-    #[arg(long)]
-    pub fps: Option<f64>,
     /// Gain λ of the velocity law (1/s).
     #[arg(long, default_value_t = 2.0)]
     pub lambda: f64,
-    /// The longest wait for a frame (seconds): a stalled input ends the run with an error.
-    #[arg(long, default_value_t = 5.0)]
-    pub frame_timeout: f64,
     /// The head's watchdog: stop it when no command has come for this many milliseconds.
     #[arg(long, default_value_t = 500)]
     pub watchdog_ms: u64,
@@ -70,13 +56,17 @@ pub struct FollowArgs {
     /// figures after settling).
     #[arg(long, default_value_t = 2.0)]
     pub settle: f64,
-    /// Keep the detected region as it is (do not grow it to the whole object).
-    #[arg(long)]
-    pub no_growth: bool,
-    /// Do not show progress on stderr.
-    #[arg(long)]
-    pub quiet: bool,
+    /// Frames, window, camera.
+    #[command(flatten)]
+    pub source: InputArgs,
+    /// The tracker.
+    #[command(flatten)]
+    pub tracker: TrackerArgs,
 }
+
+/// `--frame-timeout` of `vservo follow` (seconds): a live camera that stalls must not leave
+/// its head running on its last command for long.
+pub const FOLLOW_FRAME_TIMEOUT: f64 = 5.0;
 
 /// The extra columns of `track.csv`.
 const HEAD_COLUMNS: &str =
@@ -96,15 +86,9 @@ fn stats(values: &mut [f64]) -> serde_json::Value {
 
 /// Runs `vservo follow`.
 pub fn run(args: &FollowArgs) -> CliResult<()> {
-    let model = MotionModelKind::from_name(&args.model)
-        .ok_or_else(|| CliError::Input(format!("--model {}: one of constant, affine", args.model)))?;
-    if let Some(f) = args.fps {
-        if !(f.is_finite() && f > 0.0) {
-            return Err(CliError::Input(format!("--fps: {f} is not a positive frame rate")));
-        }
-    }
+    args.source.check()?;
     for (name, value, max) in [
-        ("--frame-timeout", args.frame_timeout, 3600.0),
+        ("--frame-timeout", args.source.frame_timeout_or(FOLLOW_FRAME_TIMEOUT), 3600.0),
         ("--settle", args.settle, 3600.0),
         ("--lambda", args.lambda, 100.0),
     ] {
@@ -130,7 +114,7 @@ pub fn run(args: &FollowArgs) -> CliResult<()> {
             other => CliError::Run(other.to_string()),
         },
     )?;
-    let result = follow(args, model, &mut head);
+    let result = follow(args, &mut head);
     // Fail safe: whatever happened, the head stops (dropping it would too).
     let stopped = head.stop();
     match (result, stopped) {
@@ -155,10 +139,11 @@ fn with_note(e: CliError, note: String) -> CliError {
 }
 
 /// The loop; returns the summary (the head's stop is the caller's).
-fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliResult<serde_json::Value> {
+fn follow(args: &FollowArgs, head: &mut PtzHead) -> CliResult<serde_json::Value> {
+    let options = &args.source;
     let input = args.input.clone();
-    let fps_override = args.fps;
-    let timeout = Duration::from_secs_f64(args.frame_timeout);
+    let fps_override = options.fps;
+    let timeout = Duration::from_secs_f64(options.frame_timeout_or(FOLLOW_FRAME_TIMEOUT));
     let mut source = TimedSource::spawn(&args.input, timeout, move || open_video(&input, fps_override))
         .map_err(|e| match e {
             // A stalled live input is a run failure, not a bad argument.
@@ -167,14 +152,13 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
         })?;
     std::fs::create_dir_all(&args.out).map_err(|e| CliError::io(&args.out, e))?;
     let fps = source.frame_rate().unwrap_or(25.0);
-    let mut config = tracker_config(model, args.roi, !args.no_growth);
-    config.nominal_frame_period = Some(1.0 / fps);
+    let config = args.tracker.config(options, 0, 1.0 / fps);
     let csv_path = args.out.join("track.csv");
     let mut csv = BufWriter::new(std::fs::File::create(&csv_path).map_err(|e| CliError::io(&csv_path, e))?);
     writeln!(csv, "{TRACK_CSV_HEADER},{HEAD_COLUMNS}").map_err(|e| CliError::io(&csv_path, e))?;
     let started = Instant::now();
     let mut follower: Option<HeadFollower> = None;
-    let (mut read, mut tracked, mut skipped) = (0usize, 0usize, 0usize);
+    let (mut read, mut tracked, mut skipped, mut at_limit) = (0usize, 0usize, 0usize, 0usize);
     let mut episodes = Vec::new();
     let mut size = None;
     let mut first_time = None;
@@ -204,6 +188,10 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
         // Live frames are stamped when they arrive, when the head's angles are read: the
         // tracker's intervals and the head's measured rotation then share one clock, even
         // when the stream's nominal rate and the frames' real pace differ.
+        if frame.index < options.start {
+            skipped += 1;
+            continue;
+        }
         let time = started.elapsed().as_secs_f64();
         let t0 = *first_time.get_or_insert(time);
         if args.seconds.is_some_and(|s| time - t0 >= s) {
@@ -215,14 +203,8 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
             Some(f) => f,
             None => {
                 size = Some((w, h));
-                if let Some((u, v, rw, rh)) = args.roi {
-                    if u + rw > w || v + rh > h {
-                        return Err(CliError::Input(format!(
-                            "--roi {u},{v},{rw},{rh} is not inside the {w}x{h} frames"
-                        )));
-                    }
-                }
-                let camera = camera_from_hfov(w, h, args.hfov)?;
+                options.check_boxes((w, h))?;
+                let camera = camera_from_hfov(w, h, options.hfov)?;
                 follower.insert(HeadFollower::new(HeadFollowerConfig {
                     camera,
                     tracker: config.clone(),
@@ -241,6 +223,9 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
             .map_err(|e| CliError::Run(format!("{}: frame {}: {e}", args.input, frame.index)))?;
         loop_ms.push(asked.elapsed().as_secs_f64() * 1e3);
         let track = &update.track;
+        if update.view_state == ViewState::AtLimit {
+            at_limit += 1;
+        }
         if track.state == TrackState::Tracking {
             tracked += 1;
             let at = *detected_at.get_or_insert(time);
@@ -256,7 +241,7 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
         writeln!(
             csv,
             "{},{:.4},{},{},{},{},{},{},{round_trip:.3}",
-            track_row(frame.index, track),
+            track_row_as(frame.index, track, update.view_state.column(&track.state)),
             time - t0,
             deg(-q.x),
             deg(q.y),
@@ -266,7 +251,7 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
             deg(update.applied.y),
         )
         .map_err(|e| CliError::io(&csv_path, e))?;
-        if !args.quiet && read % 25 == 0 {
+        if !options.quiet && read % 25 == 0 {
             eprint!("\rvservo follow: frame {read}, {} ", track.state.name());
         }
     }
@@ -283,14 +268,16 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
         episodes: &episodes,
         input_error: input_error.as_deref(),
         elapsed,
-        model: &args.model,
-        support_growth: !args.no_growth,
+        model: args.tracker.model.name(),
+        support_growth: !args.tracker.no_growth,
     };
     let mut json = summary.to_json();
     let max_error = centre_errors.iter().copied().fold(0.0, f64::max);
     let q = head.refresh().map_err(|e| CliError::Run(e.to_string()))?;
     let link = head.link_stats();
     json["frames_skipped"] = serde_json::json!(skipped);
+    // Frames tracked with a joint pushed into its limit: the object beyond the head's reach.
+    json["frames_at_limit"] = serde_json::json!(at_limit);
     json["centre_error_px"] = stats(&mut centre_errors);
     json["centre_error_max_share_of_width"] =
         serde_json::json!(if w > 0 { max_error / w as f64 } else { 0.0 });
@@ -309,7 +296,7 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
         "error_replies": link.error_replies,
         "stopped": false,
     });
-    if !args.quiet {
+    if !options.quiet {
         eprintln!(
             "\rvservo follow: {read} frames, {tracked} tracked, {} lost episode(s), {:.0} frames/s; wrote {}",
             episodes.len(),

@@ -3,7 +3,7 @@
 
 use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -14,6 +14,7 @@ use vservo_ptz::{
 };
 
 use crate::error::{CliError, CliResult};
+use crate::interrupt::{watch_ctrl_c, INTERRUPTED};
 use crate::scene_file::load_scene;
 
 /// Arguments of `vservo ptz`.
@@ -169,15 +170,6 @@ enum Action {
     },
     /// Stop both axes.
     Stop,
-}
-
-/// Set by Ctrl-C (once [`watch_ctrl_c`] has run).
-pub(crate) static INTERRUPTED: AtomicBool = AtomicBool::new(false);
-
-/// Makes Ctrl-C set [`INTERRUPTED`] instead of killing the process.
-pub(crate) fn watch_ctrl_c() {
-    // Installing twice fails; the first handler is the one we want either way.
-    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst));
 }
 
 fn seconds(name: &str, value: f64, max: f64) -> CliResult<Duration> {

@@ -11,15 +11,13 @@ use nalgebra::Vector2;
 use vservo::camera::CameraIntrinsics;
 use vservo::detection::SupportMask;
 use vservo::image::GrayImage;
-use vservo::motion::{MotionConfig, MotionModelKind};
-use vservo::tracking::{
-    FrameSource, InitialRegion, RegionRefinement, SupportGrowth, TrackState, TrackUpdate, Tracker,
-    TrackerConfig,
-};
+use vservo::motion::MotionModelKind;
+use vservo::tracking::{FrameSource, TrackState, TrackUpdate, Tracker};
+use vservo::video_tracking::video_tracker_config;
 use vservo_video::y4m::Mark;
 use vservo_video::{FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
 
-use crate::args::{open_video_timed, parse_box};
+use crate::args::{open_video_timed, InputArgs, TrackerArgs, DEFAULT_FRAME_TIMEOUT};
 use crate::bench::BenchCase;
 use crate::error::{CliError, CliResult};
 use crate::output::cross_pixels;
@@ -39,37 +37,15 @@ pub struct TrackArgs {
     /// Output directory (created).
     #[arg(long)]
     pub out: PathBuf,
-    /// Look for the moving object only in this window, X,Y,W,H pixels (where several move).
-    #[arg(long, value_parser = parse_box)]
-    pub roi: Option<(usize, usize, usize, usize)>,
-    /// Track this box, X,Y,W,H pixels, from the start frame on, without detection.
-    #[arg(long, value_parser = parse_box, conflicts_with = "roi")]
-    pub start_box: Option<(usize, usize, usize, usize)>,
-    /// The motion model of the object.
-    #[arg(long, default_value = "affine", value_parser = ["constant", "affine"])]
-    pub model: String,
-    /// The first frame to process (the frames before it are read and skipped).
-    #[arg(long, default_value_t = 0)]
-    pub start: usize,
-    /// Frames per second, for image sequences and to override a video's header.
-    #[arg(long)]
-    pub fps: Option<f64>,
-    /// Horizontal field of view of the camera (degrees): the focal length in normalized units.
-    #[arg(long, default_value_t = 60.0)]
-    pub hfov: f64,
     /// Do not write the annotated video.
     #[arg(long)]
     pub no_video: bool,
-    /// Keep the detected region as it is (do not grow it to the whole object).
-    #[arg(long)]
-    pub no_growth: bool,
-    /// The longest wait for a frame (seconds): an input that stops sending for longer (a
-    /// stalled pipe or stream) ends the run, the frames before it kept.
-    #[arg(long, default_value_t = 30.0)]
-    pub frame_timeout: f64,
-    /// Do not show progress on stderr.
-    #[arg(long)]
-    pub quiet: bool,
+    /// Frames, window, camera.
+    #[command(flatten)]
+    pub source: InputArgs,
+    /// The tracker.
+    #[command(flatten)]
+    pub tracker: TrackerArgs,
 }
 
 /// The camera of a `width × height` video with horizontal field of view `hfov` (degrees):
@@ -82,26 +58,6 @@ pub fn camera_from_hfov(width: usize, height: usize, hfov: f64) -> CliResult<Cam
     let (w, h) = (u32::try_from(width), u32::try_from(height));
     let (Ok(w), Ok(h)) = (w, h) else { return Err(CliError::Input(format!("{width}x{height}: too large"))) };
     Ok(CameraIntrinsics::new(focal, focal, (width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0, w, h)?)
-}
-
-/// The tracker `vservo track` uses: the library's defaults, the region refined and grown.
-pub fn tracker_config(
-    model: MotionModelKind,
-    roi: Option<(usize, usize, usize, usize)>,
-    growth: bool,
-) -> TrackerConfig {
-    let mut motion = MotionConfig::new(model);
-    motion.levels = 4;
-    let mut config = TrackerConfig {
-        motion,
-        refinement: Some(RegionRefinement::default()),
-        support_growth: growth.then(SupportGrowth::default),
-        detection_window: roi,
-        ..TrackerConfig::default()
-    };
-    // Videos: objects smaller than the rail's square.
-    config.detection.min_area = 50;
-    config
 }
 
 /// The columns of `track.csv` (`vservo follow` appends its head's).
@@ -189,25 +145,16 @@ pub fn write_summary(dir: &Path, summary: &serde_json::Value) -> CliResult<()> {
 
 /// Runs `vservo track`.
 pub fn run(args: &TrackArgs) -> CliResult<()> {
-    let model = MotionModelKind::from_name(&args.model)
-        .ok_or_else(|| CliError::Input(format!("--model {}: one of constant, affine", args.model)))?;
-    if let Some(f) = args.fps {
-        if !(f.is_finite() && f > 0.0) {
-            return Err(CliError::Input(format!("--fps: {f} is not a positive frame rate")));
-        }
-    }
-    let mut source = open_video_timed(&args.input, args.fps, args.frame_timeout)?;
+    let input = &args.source;
+    input.check()?;
+    let mut source = open_video_timed(&args.input, input.fps, input.frame_timeout_or(DEFAULT_FRAME_TIMEOUT))?;
     std::fs::create_dir_all(&args.out).map_err(|e| CliError::io(&args.out, e))?;
     let fps = source.frame_rate().unwrap_or(25.0);
-    let mut config = tracker_config(model, args.roi, !args.no_growth);
-    config.nominal_frame_period = Some(1.0 / fps);
-    if let Some((u, v, width, height)) = args.start_box {
-        config.initial_region = Some(InitialRegion::Rectangle { u, v, width, height });
-    }
+    let config = args.tracker.config(input, 0, 1.0 / fps);
     let csv_path = args.out.join("track.csv");
     let mut csv = BufWriter::new(std::fs::File::create(&csv_path).map_err(|e| CliError::io(&csv_path, e))?);
     writeln!(csv, "{TRACK_CSV_HEADER}").map_err(|e| CliError::io(&csv_path, e))?;
-    let bar = progress_bar(!args.quiet, 0, "track");
+    let bar = progress_bar(!input.quiet, 0, "track");
     let started = Instant::now();
     let mut tracker: Option<Tracker> = None;
     let mut video: Option<AnnotatedVideo> = None;
@@ -228,7 +175,7 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
         };
         read += 1;
         bar.inc(1);
-        if frame.index < args.start {
+        if frame.index < input.start {
             continue;
         }
         let (w, h) = frame.image.dimensions();
@@ -236,14 +183,8 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
             Some(t) => t,
             None => {
                 size = Some((w, h));
-                if let Some((u, v, rw, rh)) = args.roi.or(args.start_box) {
-                    if u + rw > w || v + rh > h {
-                        return Err(CliError::Input(format!(
-                            "--roi / --start-box {u},{v},{rw},{rh} is not inside the {w}x{h} frames"
-                        )));
-                    }
-                }
-                let camera = camera_from_hfov(w, h, args.hfov)?;
+                input.check_boxes((w, h))?;
+                let camera = camera_from_hfov(w, h, input.hfov)?;
                 if !args.no_video {
                     video = Some(AnnotatedVideo::create(&args.out, w, h, fps)?);
                 }
@@ -283,13 +224,13 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
         episodes: &episodes,
         input_error: input_error.as_deref(),
         elapsed,
-        model: &args.model,
-        support_growth: !args.no_growth,
+        model: args.tracker.model.name(),
+        support_growth: !args.tracker.no_growth,
     };
     let mut json = summary.to_json();
     json["video"] = serde_json::json!(video_file);
     write_summary(&args.out, &json)?;
-    if !args.quiet {
+    if !input.quiet {
         eprintln!(
             "vservo track: {read} frames read, {tracked} tracked, {} lost episode(s), {:.0} frames/s; wrote {}",
             episodes.len(),
@@ -312,6 +253,11 @@ fn write_row(out: &mut impl Write, frame: usize, u: &TrackUpdate) -> std::io::Re
 
 /// The columns of [`TRACK_CSV_HEADER`] for one update, without the line end.
 pub fn track_row(frame: usize, u: &TrackUpdate) -> String {
+    track_row_as(frame, u, u.state.name())
+}
+
+/// [`track_row`] with `state` in the state column (`vservo follow`'s `at_limit`).
+pub fn track_row_as(frame: usize, u: &TrackUpdate, state: &str) -> String {
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
     let (x, y) = u.centre.map_or((None, None), |c| (Some(c.u), Some(c.v)));
     let params =
@@ -324,7 +270,7 @@ pub fn track_row(frame: usize, u: &TrackUpdate) -> String {
         "{frame},{},{},{},{},{},{},{},{reason}",
         opt(x),
         opt(y),
-        u.state.name(),
+        state,
         u.support_area,
         opt(u.support_share),
         opt(u.mean_weight),
@@ -443,7 +389,7 @@ pub fn bench_cases() -> Vec<BenchCase> {
         writer.finish().expect("in-memory Y4M writer");
     }
     let camera = camera_from_hfov(640, 480, 60.0).expect("60 degrees");
-    let mut config = tracker_config(MotionModelKind::Affine, None, true);
+    let mut config = video_tracker_config(MotionModelKind::Affine, true, 0);
     config.nominal_frame_period = Some(0.04);
     let fresh = move || {
         let reader =

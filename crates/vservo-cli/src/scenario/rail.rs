@@ -11,7 +11,7 @@ use vservo::motion::MotionConfig;
 use vservo::simulation::rail::{self, RailLaw, RailRecord, RailSimulation};
 use vservo::simulation::rail_metrics::{acceleration_metrics, velocity_metrics};
 use vservo::tracking::{
-    KalmanParameters, ObjectMotionFilter, RegionRefinement, SupportTransport, TrackerConfig,
+    KalmanParameters, ObjectMotionFilter, RegionRefinement, SupportGrowth, SupportTransport, TrackerConfig,
 };
 
 use super::schema::{model_kind, texture, TextureConfig};
@@ -57,6 +57,10 @@ pub struct RailConfig {
     /// A still textured rectangle in front of the rail (absent: none).
     #[serde(default)]
     pub occluder: Option<OccluderConfig>,
+    /// Grow the support to the whole square from the evidence of its motion (absent: the
+    /// support is the detected region, moved, as in the paper).
+    #[serde(default)]
+    pub support_growth: Option<SupportGrowthConfig>,
     /// Iterations kept with `--quick`.
     pub quick_iterations: usize,
 }
@@ -167,6 +171,57 @@ pub struct ControlConfig {
     pub lambda: f64,
     /// Compensate the object's motion with the Kalman estimate (law (a) only).
     pub compensation: bool,
+}
+
+/// The support's growth (`vservo::tracking::SupportGrowth`; each key absent: the library's
+/// default).
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupportGrowthConfig {
+    /// How far outside the support to look each frame (pixels): the growth per frame.
+    #[serde(default = "growth_default_margin")]
+    pub margin: usize,
+    /// Evidence a pixel needs to belong to the support (gray levels).
+    #[serde(default = "growth_default_threshold")]
+    pub threshold: f32,
+    /// Largest evidence one frame gives (gray levels).
+    #[serde(default = "growth_default_limit")]
+    pub limit: f32,
+    /// Forgetting factor of the evidence, in (0, 1].
+    #[serde(default = "growth_default_decay")]
+    pub decay: f32,
+    /// Report the grown support's centre of gravity as the square's centre.
+    #[serde(default = "growth_default_recentre")]
+    pub recentre: bool,
+}
+
+fn growth_default_margin() -> usize {
+    SupportGrowth::default().margin
+}
+fn growth_default_threshold() -> f32 {
+    SupportGrowth::default().threshold
+}
+fn growth_default_limit() -> f32 {
+    SupportGrowth::default().limit
+}
+fn growth_default_decay() -> f32 {
+    SupportGrowth::default().decay
+}
+fn growth_default_recentre() -> bool {
+    SupportGrowth::default().recentre
+}
+
+impl SupportGrowthConfig {
+    /// The library's growth.
+    pub fn growth(&self) -> SupportGrowth {
+        SupportGrowth {
+            margin: self.margin,
+            threshold: self.threshold,
+            limit: self.limit,
+            decay: self.decay,
+            recentre: self.recentre,
+        }
+    }
 }
 
 /// The occluder: a still textured rectangle facing the camera, nearer than the square.
@@ -342,6 +397,12 @@ impl RailConfig {
             check_range(source, "occluder.centre[1]", o.centre[1], -100.0, 100.0)?;
             check_range(source, "occluder.centre[2]", o.centre[2], 0.05, c.object.depth * 0.99)?;
         }
+        if let Some(g) = &c.support_growth {
+            check_range(source, "support_growth.margin", g.margin as f64, 1.0, 256.0)?;
+            check_range(source, "support_growth.threshold", f64::from(g.threshold), 0.0, 255.0)?;
+            check_range(source, "support_growth.limit", f64::from(g.limit), 0.0, 255.0)?;
+            check_range(source, "support_growth.decay", f64::from(g.decay), 1e-3, 1.0)?;
+        }
         if let Some(r) = &c.robot {
             check_range(source, "robot.latency_s", r.latency_s, 0.0, 10.0)?;
             check_range(source, "robot.time_constant_s", r.time_constant_s, 0.0, 10.0)?;
@@ -372,6 +433,7 @@ impl RailConfig {
             confirmation_distance: Some(2.0),
             support_erosion: self.detection.support_erosion,
             rotation_curvature_correction: self.motion.rotation_curvature_correction,
+            support_growth: self.support_growth.map(|g| g.growth()),
             half_displacement_correction: self.detection.half_displacement_correction,
             refinement: self.detection.refine_region.then(RegionRefinement::default),
             support_transport: if self.detection.support_transport == "model" {

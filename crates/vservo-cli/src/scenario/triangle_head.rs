@@ -16,8 +16,8 @@ use vservo::simulation::triangle::median;
 use vservo::simulation::{Condition, RealTimeClock, RunRecord, StepTiming, TriangleConfig};
 use vservo_ptz::{CameraUrl, PtzHead, SpeedTable};
 
-use crate::cmd::ptz::{watch_ctrl_c, INTERRUPTED};
 use crate::error::{CliError, CliResult};
+use crate::interrupt::{watch_ctrl_c, INTERRUPTED};
 use crate::output::finite_or_null;
 use crate::scenario::Metric;
 

@@ -301,7 +301,9 @@ class TrackUpdate:
 
 class Tracker:
     """The image-motion tracker of a moving object (Crétual & Chaumette 1998): detection by
-    differencing, robust motion over the support, centre integrated, motion filtered."""
+    differencing, robust motion over the support, centre integrated, motion filtered.
+    Defaults: those of `vservo track` (regions from 50 px, the detected region refined, the
+    support grown to the whole object; `growth=False` is the command's `--no-growth`)."""
 
     def __init__(
         self,
@@ -311,9 +313,11 @@ class Tracker:
         model: str = "affine",
         levels: int = 4,
         detection_threshold: float = 10.0,
-        min_area: int = 200,
+        min_area: int = 50,
         filter: bool = True,
         initial_region: Optional[Tuple[int, int, int, int]] = None,
+        growth: bool = True,
+        region_refinement: bool = True,
     ) -> None: ...
     def update(
         self, image: npt.NDArray[np.uint8], time: float, camera_rotation: Tuple[float, float] = (0.0, 0.0)
