@@ -246,11 +246,14 @@ fn median_and_max(errors: &mut [f64]) -> (f64, f64) {
 /// Issue 21's "real footage" on the rail: the square textured with `coffee.png` over
 /// `grass.png`, the support grown (`[support_growth]` with the library's defaults): the
 /// estimated centre within 1 px of the square's true centre from detection + 25 iterations on,
-/// at seeds 1 and 2. Skipped when `../shared/data` is absent.
+/// at seeds 1 and 2. Skipped when `../shared/data` is absent. Today's tracker does not reach
+/// it: the support covers only part of the cup (measured, iterations detection + 25 to 160:
+/// median 0.86 px, max 1.80 px at seed 1 with the growth; without, 2.70 / 2.91 px), so the test
+/// is ignored until the tracker's support model (issue 21) lands.
 #[test]
-#[ignore = "fails with today's tracker (measured: 1.04 px median, 2.18 px max, with the growth): \
-            waits for the tracker's support model; \
-            cargo test --release -p vservo-cli --test robot_scenarios photo_rail -- --ignored"]
+#[ignore = "fails with today's tracker: measured 0.86 px median, 1.80 px max at seed 1 with the \
+            growth (2.70 / 2.91 px without); waits for the tracker's support model; \
+            cargo test -p vservo-cli --test robot_scenarios photo_rail -- --ignored --nocapture"]
 fn photo_rail_centre_within_a_pixel_with_the_support_grown() {
     let (Some(paper), Some(config)) = (photo_rail(None), photo_rail(Some(""))) else {
         eprintln!("note: ../shared/data/coffee.png or grass.png absent: skipped");
