@@ -166,10 +166,11 @@ fn check_accuracy(scene: &Scene, seed: u64) {
             let r = estimate(kind, false, &i1, &i2).unwrap_or_else(|e| panic!("{}: {e}", scene.name()));
             let err = epe(r.model(), |u, v| truth.displacement(u, v), w, h);
             println!(
-                "accuracy {:<22} {w}x{h} {:<9} EPE {err:.5} px (bound {bound}), {} passes, support {:.3}",
+                "accuracy {:<22} {w}x{h} {:<9} EPE {err:.5} px (bound {bound}), {} passes ({:?} per level), support {:.3}",
                 scene.name(),
                 kind.name(),
                 r.passes(),
+                (0..r.levels()).map(|l| r.passes_at_level(l)).collect::<Vec<_>>(),
                 r.support_share()
             );
             assert!(r.converged(), "{} {w}x{h} {kind:?} did not converge", scene.name());
@@ -540,4 +541,30 @@ fn adaptive_scale_under_strong_noise() {
         r.support_share()
     );
     assert!(err < 0.03 && r.scale() > 8.0 && r.support_share() > 0.9, "EPE {err}, scale {}", r.scale());
+}
+
+/// Guard against slow convergence coming back unnoticed (issue 22): the passes per level
+/// on a fixed generated pair (`similarity_pair(256, 256)`, the `motion/affine/256x256`
+/// bench's: deterministic), where wall-clock time is not. Measured (AMD EPYC, AVX2):
+/// [1, 2, 3, 1, 2] passes, level 0 (full resolution) first, 9 in all, with the correction
+/// and without; a change of the estimator that needs
+/// more passes fails here and must say why.
+#[test]
+fn passes_per_level_on_the_bench_pair() {
+    let (i1, i2) = vservo::motion::synthetic::similarity_pair(256, 256, true);
+    for correction in [true, false] {
+        let mut config = MotionConfig::new(Affine);
+        config.interpolation_bias_correction = correction;
+        let r = MotionEstimator::new(config).unwrap().estimate(&i1, &i2, None, None).unwrap();
+        let per_level: Vec<usize> = (0..r.levels()).map(|l| r.passes_at_level(l)).collect();
+        println!("correction {correction}: passes per level {per_level:?}, total {}", r.passes());
+        assert_eq!(per_level.iter().sum::<usize>(), r.passes());
+        assert_eq!(r.levels(), 5);
+        assert!(r.converged());
+        let bound = [1, 2, 3, 1, 2];
+        for (level, (&got, &most)) in per_level.iter().zip(&bound).enumerate() {
+            assert!(got <= most, "level {level}: {got} passes, at most {most} expected ({per_level:?})");
+        }
+        assert!(r.passes() <= 9, "{} passes in all, at most 9 ({per_level:?})", r.passes());
+    }
 }

@@ -67,6 +67,10 @@ pub struct MotionArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Leave the interpolation bias in the estimate (no correction of the bias of bilinear
+    /// interpolation, `MotionConfig::interpolation_bias_correction`), for comparisons.
+    #[arg(long)]
+    pub no_bias_correction: bool,
 }
 
 fn parse_origin(s: &str) -> Result<[f64; 2], String> {
@@ -124,6 +128,7 @@ pub fn run(args: &MotionArgs) -> CliResult<()> {
         illumination: args.illumination,
         levels: args.levels as usize,
         origin: args.origin,
+        interpolation_bias_correction: !args.no_bias_correction,
         ..MotionConfig::default()
     };
     let mut estimator = MotionEstimator::new(config).map_err(|e| CliError::Input(e.to_string()))?;
@@ -163,6 +168,9 @@ pub fn run(args: &MotionArgs) -> CliResult<()> {
             "support_share": r.support_share(),
             "converged": r.converged(),
             "conditioning": r.conditioning(),
+            "bias_correction": !args.no_bias_correction,
+            "passes": r.passes(),
+            "passes_per_level": (0..r.levels()).map(|l| r.passes_at_level(l)).collect::<Vec<_>>(),
             "time_ms": { "median": median, "min": times[0] },
         });
         crate::outln!("{}", serde_json::to_string_pretty(&out).map_err(|e| CliError::Run(e.to_string()))?)?;
@@ -193,6 +201,8 @@ pub fn run(args: &MotionArgs) -> CliResult<()> {
             r.passes(),
             r.levels()
         )?;
+        let per_level: Vec<String> = (0..r.levels()).map(|l| r.passes_at_level(l).to_string()).collect();
+        crate::outln!("passes/level   {} (level 0 = full resolution first)", per_level.join(" "))?;
         crate::outln!("time           median {median:.3} ms, min {:.3} ms ({} runs)", times[0], times.len())?;
     }
     Ok(())
@@ -200,9 +210,82 @@ pub fn run(args: &MotionArgs) -> CliResult<()> {
 
 const SIZES: [(usize, usize); 3] = [(256, 256), (640, 480), (1920, 1080)];
 
-/// Bench cases: `pyramid/{size}` (one pyramid, default levels) and
-/// `motion/{constant,affine,quadratic}/{size}` (one estimate, both pyramids included).
+/// The photos of the shared data folder that `vservo bench` warps (those present).
+pub const BENCH_PHOTOS: [&str; 5] =
+    ["astronaut.png", "brick.png", "coffee.png", "grass.png", "hubble_deep_field.jpg"];
+/// Sizes of the photo pairs: a 256x256 crop at the photo's scale, and 640x480.
+pub const PHOTO_SIZES: [(usize, usize); 2] = [(256, 256), (640, 480)];
+
+/// The known affine motion of the photo pairs, `d(p) = c + M (p - centre)` about the image
+/// centre: `(c1, c2, a1, a2, a3, a4)` = (1.3, -0.8, 0.01, -0.012, 0.008, -0.005), a
+/// translation of about 1.5 px with a rotation of about 0.01 rad and a scaling of 1 to 2 %.
+/// `scripts/peers/ecc.py` uses the same.
+pub fn photo_motion(w: usize, h: usize) -> vservo::motion::MotionModel {
+    let centre = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
+    vservo::motion::MotionModel::new(
+        MotionModelKind::Affine,
+        centre,
+        [1.3, -0.8, 0.01, -0.012, 0.008, -0.005, 0.0, 0.0],
+    )
+}
+
+/// A pair of `w × h` images of a photograph under [`photo_motion`]: the photo's luma `P`
+/// (`sw × sh`) as a continuous image `T(x) = Σ_s P(s) G(s - x) / Σ_s G(s - x)` (Gaussian
+/// `σ = 0.7` photo pixels, 7 taps), image 1 `T(o + k p)`, image 2 `T(o + k A⁻¹(p))` with
+/// `A(p) = p + d(p)`, so `I2(p + d(p)) = I1(p)` exactly; `k = min(1, (sw - 24) / w,
+/// (sh - 24) / h)` (a centred crop at the photo's scale when it is large enough, else the
+/// photo magnified), `o` centring the view; then Gaussian noise `σ = 2` gray levels (seeds
+/// 1 and 2) and rounding to 8 bits. `scripts/peers/ecc.py` builds its pairs the same way
+/// (with numpy's noise).
+pub fn photo_pair(photo: &GrayImage, w: usize, h: usize) -> (GrayImage, GrayImage) {
+    let (sw, sh) = (photo.width(), photo.height());
+    let k = (1.0f64).min((sw as f64 - 24.0) / w as f64).min((sh as f64 - 24.0) / h as f64);
+    let (ou, ov) =
+        ((sw as f64 - 1.0 - k * (w as f64 - 1.0)) / 2.0, (sh as f64 - 1.0 - k * (h as f64 - 1.0)) / 2.0);
+    let sigma = 0.7f64;
+    let data = photo.as_slice();
+    let sample = |x: f64, y: f64| -> f32 {
+        let (cx, cy) = (x.round() as i64, y.round() as i64);
+        let g = |d: f64| (-d * d / (2.0 * sigma * sigma)).exp();
+        let wx: [f64; 7] = std::array::from_fn(|i| g((cx + i as i64 - 3) as f64 - x));
+        let wy: [f64; 7] = std::array::from_fn(|j| g((cy + j as i64 - 3) as f64 - y));
+        let (mut acc, mut norm) = (0.0, 0.0);
+        for (j, &gy) in wy.iter().enumerate() {
+            let jj = (cy + j as i64 - 3).clamp(0, sh as i64 - 1) as usize;
+            for (i, &gx) in wx.iter().enumerate() {
+                let ii = (cx + i as i64 - 3).clamp(0, sw as i64 - 1) as usize;
+                acc += gx * gy * f64::from(data[jj * sw + ii]);
+                norm += gx * gy;
+            }
+        }
+        (acc / norm) as f32
+    };
+    let truth = photo_motion(w, h);
+    let mut a =
+        vservo::image::GrayImageF32::from_fn(w, h, |u, v| sample(ou + k * u as f64, ov + k * v as f64));
+    let mut b = vservo::image::GrayImageF32::from_fn(w, h, |u, v| {
+        let (pu, pv) = vservo::motion::synthetic::invert(&truth, u as f64, v as f64);
+        sample(ou + k * pu, ov + k * pv)
+    });
+    vservo::motion::synthetic::add_noise(&mut a, 2.0, 1);
+    vservo::motion::synthetic::add_noise(&mut b, 2.0, 2);
+    (a.to_u8(), b.to_u8())
+}
+
+/// Bench cases: `pyramid/{size}` (one pyramid, default levels),
+/// `motion/{constant,affine,quadratic}/{size}` (one estimate, both pyramids included) on the
+/// generated pair, `motion/photo-affine/{photo}/{size}` on the photo pairs of
+/// [`photo_pair`] (skipped, with a note on stderr, when the shared data folder is absent),
+/// and each motion case again as `motion-uncorrected/…` without the interpolation-bias
+/// correction (what the correction costs, in the same run).
 pub fn bench_cases() -> Vec<BenchCase> {
+    let mut cases = generated_bench_cases();
+    cases.extend(photo_bench_cases());
+    cases
+}
+
+/// The cases on generated images: `pyramid/…`, `motion/…` and `motion-uncorrected/…`.
+fn generated_bench_cases() -> Vec<BenchCase> {
     let mut cases = Vec::new();
     for &(w, h) in &SIZES {
         let (i1, i2) = vservo::motion::synthetic::similarity_pair(w, h, true);
@@ -213,16 +296,66 @@ pub fn bench_cases() -> Vec<BenchCase> {
             pyramid.build(&image, DEFAULT_LEVELS).expect("pyramid of a generated image");
         }));
         for kind in [MotionModelKind::Constant, MotionModelKind::Affine, MotionModelKind::Quadratic] {
-            // The constant model on a pure translation, the others on the similarity.
-            let (a, b) = if kind == MotionModelKind::Constant {
-                (t1.clone(), t2.clone())
-            } else {
-                (i1.clone(), i2.clone())
-            };
-            let mut est = MotionEstimator::new(MotionConfig::new(kind)).expect("default configuration");
-            cases.push(BenchCase::new(format!("motion/{}/{w}x{h}", kind.name()), move || {
-                let _ = std::hint::black_box(est.estimate(&a, &b, None, None));
-            }));
+            for correction in [true, false] {
+                // The constant model on a pure translation, the others on the similarity.
+                let (a, b) = if kind == MotionModelKind::Constant {
+                    (t1.clone(), t2.clone())
+                } else {
+                    (i1.clone(), i2.clone())
+                };
+                let config =
+                    MotionConfig { interpolation_bias_correction: correction, ..MotionConfig::new(kind) };
+                let mut est = MotionEstimator::new(config).expect("default configuration");
+                let group = if correction { "motion" } else { "motion-uncorrected" };
+                cases.push(BenchCase::new(format!("{group}/{}/{w}x{h}", kind.name()), move || {
+                    let _ = std::hint::black_box(est.estimate(&a, &b, None, None));
+                }));
+            }
+        }
+    }
+    cases
+}
+
+/// `motion/photo-affine/{photo}/{size}` and their `motion-uncorrected` twins: the pairs are
+/// made at the first sample (in the warm-up, not timed).
+fn photo_bench_cases() -> Vec<BenchCase> {
+    let Some(dir) = vservo_video::synthetic::shared_data_dir() else {
+        eprintln!("vservo: note: shared data folder (../shared/data or $VSERVO_DATA) not found, motion/photo-affine cases skipped");
+        return Vec::new();
+    };
+    let mut cases = Vec::new();
+    for name in BENCH_PHOTOS {
+        let path = dir.join(name);
+        if !path.is_file() {
+            eprintln!("vservo: note: {} not found, its motion/photo-affine cases skipped", path.display());
+            continue;
+        }
+        let stem = name.split('.').next().unwrap_or(name).to_string();
+        for &(w, h) in &PHOTO_SIZES {
+            for correction in [true, false] {
+                let config = MotionConfig {
+                    interpolation_bias_correction: correction,
+                    ..MotionConfig::new(MotionModelKind::Affine)
+                };
+                let mut est = MotionEstimator::new(config).expect("default configuration");
+                let group = if correction { "motion" } else { "motion-uncorrected" };
+                let path = path.clone();
+                let mut pair: Option<(GrayImage, GrayImage)> = None;
+                cases.push(BenchCase::new(format!("{group}/photo-affine/{stem}/{w}x{h}"), move || {
+                    if pair.is_none() {
+                        match read_gray(&path) {
+                            Ok(photo) => pair = Some(photo_pair(&photo, w, h)),
+                            Err(e) => {
+                                eprintln!("vservo: note: {}: {e}", path.display());
+                                pair = Some((GrayImage::new(w, h), GrayImage::new(w, h)));
+                            }
+                        }
+                    }
+                    if let Some((a, b)) = &pair {
+                        let _ = std::hint::black_box(est.estimate(a, b, None, None));
+                    }
+                }));
+            }
         }
     }
     cases
@@ -230,10 +363,11 @@ pub fn bench_cases() -> Vec<BenchCase> {
 
 /// The pyramid cases alone (the `pyramid` group of `vservo bench`).
 pub fn pyramid_bench_cases() -> Vec<BenchCase> {
-    bench_cases().into_iter().filter(|c| c.name.starts_with("pyramid/")).collect()
+    generated_bench_cases().into_iter().filter(|c| c.name.starts_with("pyramid/")).collect()
 }
 
-/// The estimation cases alone (the `motion` group of `vservo bench`).
+/// The estimation cases alone (the `motion` group of `vservo bench`, with the
+/// `motion-uncorrected` twins).
 pub fn motion_bench_cases() -> Vec<BenchCase> {
-    bench_cases().into_iter().filter(|c| c.name.starts_with("motion/")).collect()
+    bench_cases().into_iter().filter(|c| c.name.starts_with("motion")).collect()
 }

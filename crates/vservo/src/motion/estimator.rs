@@ -13,6 +13,8 @@ use crate::motion::{interpolation_bias, MotionFailure};
 /// level, well inside the capture range of a Gauss-Newton step (4 levels reach about 32 px).
 pub const DEFAULT_LEVELS: usize = 5;
 
+/// Most pyramid levels (the bound `MotionConfig::validate` allows).
+const MAX_LEVELS: usize = 16;
 /// Tukey's constant for 95% efficiency under Gaussian noise, in units of the robust scale.
 const TUKEY_K: f64 = 4.685;
 /// Half-width of the integer-shift search at the coarsest level, level pixels.
@@ -92,7 +94,7 @@ impl MotionConfig {
 
     fn validate(&self) -> Result<()> {
         let bad = |name, value: f64, allowed| Err(Error::InvalidParameter { name, value, allowed });
-        if self.levels == 0 || self.levels > 16 {
+        if self.levels == 0 || self.levels > MAX_LEVELS {
             return bad("levels", self.levels as f64, "1 to 16");
         }
         if self.max_passes == 0 {
@@ -132,6 +134,8 @@ pub struct MotionEstimate {
     converged: bool,
     passes: usize,
     levels: usize,
+    /// Gauss-Newton increments per level (index 0 = full resolution), all stages.
+    level_passes: [u16; MAX_LEVELS],
 }
 
 impl MotionEstimate {
@@ -173,6 +177,12 @@ impl MotionEstimate {
     /// Pyramid levels used.
     pub fn levels(&self) -> usize {
         self.levels
+    }
+    /// Gauss-Newton increments done at pyramid level `level` (0 = full resolution; both
+    /// stages at the coarsest level; 0 for a level not used). Deterministic for given
+    /// images and options, unlike the time: what a guard against slow convergence counts.
+    pub fn passes_at_level(&self, level: usize) -> usize {
+        self.level_passes.get(level).map_or(0, |&p| usize::from(p))
     }
 }
 
@@ -265,6 +275,8 @@ pub struct MotionEstimator {
     /// last level-0 support's); zero everywhere else.
     weights_span: Option<[usize; 4]>,
     isa: Isa,
+    /// Row buffers of the interpolation-bias correction.
+    bias: interpolation_bias::BiasScratch,
 }
 
 /// What one level-0 coordinate system needs: origin and normalisation at a level.
@@ -304,6 +316,7 @@ impl MotionEstimator {
             weights: GrayImageF32::new(0, 0),
             weights_span: None,
             isa: Isa::detect(),
+            bias: interpolation_bias::BiasScratch::default(),
         })
     }
 
@@ -526,6 +539,7 @@ impl MotionEstimator {
         // Plain least squares until a first residual sample exists (within the ceiling).
         let mut cutoff = 1.0e6f64.min(self.config.scale_ceiling);
         let mut passes = 0;
+        let mut level_passes = [0u16; MAX_LEVELS];
         let mut converged = false;
         let mut last = None;
         let mut high_count = 0.0;
@@ -544,13 +558,22 @@ impl MotionEstimator {
                 std::slice::from_ref(&active)
             };
             let stages: Vec<MotionModelKind> = stages.to_vec();
-            let tolerance = if level == 0 { self.config.tolerance } else { COARSE_TOLERANCE };
+            // At level 1 the estimate is taken to the full resolution's tolerance (half of it
+            // in level-1 pixels), so that the first full-resolution increment is usually below
+            // the tolerance and one full-resolution pass ends the estimate: a level-1 pass
+            // costs a quarter of a level-0 one (issue 22: 2 to 3 level-0 passes on photos).
+            let tolerance = match level {
+                0 => self.config.tolerance,
+                1 => COARSE_TOLERANCE.min(0.5 * self.config.tolerance),
+                _ => COARSE_TOLERANCE,
+            };
             for (si, &stage) in stages.iter().enumerate() {
                 let final_stage = level == 0 && si + 1 == stages.len();
                 converged = false;
                 for _ in 0..self.config.max_passes {
                     let sums = self.pass(level, stage, &frame, &theta, zeta, cutoff, level == 0);
                     passes += 1;
+                    level_passes[level] = level_passes[level].saturating_add(1);
                     let needed_now = self.needed(stage);
                     if (sums.valid as usize) < needed_now {
                         return Err(Error::Motion(MotionFailure::Divergence {
@@ -624,6 +647,8 @@ impl MotionEstimator {
                     span,
                     &estimate,
                     illumination,
+                    self.isa,
+                    &mut self.bias,
                 );
                 if let Some(bias) = solve(&h, &moments) {
                     let s = frame0.half_size;
@@ -644,6 +669,7 @@ impl MotionEstimator {
             converged,
             passes,
             levels: coarsest + 1,
+            level_passes,
         })
     }
 
