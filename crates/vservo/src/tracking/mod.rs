@@ -4,14 +4,27 @@
 //!
 //! The tracker knows nothing of where frames come from ([`FrameSource`]) or what moves the
 //! camera: each update takes an image, its time and the camera's measured rotation.
+//!
+//! By concern: the options ([`config`]), what the tracker reports ([`state`]), the state
+//! machine ([`tracker`]), the support's transport and growth (`support`), the pixels left out
+//! of the fit (`occlusion`), the measures a loss is judged on (`loss`), the rotation's
+//! curvature correction (`curvature`).
 
 pub mod source;
 
 pub use source::{Frame, FrameSource, FramesInMemory, RenderedFrames};
+pub mod config;
+mod curvature;
+mod loss;
+mod occlusion;
+pub mod state;
+mod support;
 pub mod tracker;
 
-pub use tracker::{
-    rotation_curvature_correction, weighted_rotation_curvature_correction, InitialRegion, KalmanParameters,
-    LossCriteria, LossReason, ObjectMotionFilter, OcclusionRejection, RegionRefinement, SupportGrowth,
-    SupportTransport, TrackState, TrackUpdate, Tracker, TrackerConfig,
+pub use config::{
+    InitialRegion, KalmanParameters, LossCriteria, ObjectMotionFilter, OcclusionRejection, RegionRefinement,
+    SupportGrowth, SupportTransport, TrackerConfig,
 };
+pub use curvature::{rotation_curvature_correction, weighted_rotation_curvature_correction};
+pub use state::{LossReason, TrackState, TrackUpdate};
+pub use tracker::Tracker;

@@ -1,0 +1,65 @@
+//! Leaving out of the fit the support's pixels that follow the background's motion rather
+//! than the object's (see [`OcclusionRejection`]).
+
+use crate::detection::SupportMask;
+use crate::image::GrayImage;
+use crate::motion::MotionModel;
+
+use super::config::OcclusionRejection;
+use super::state::Track;
+use super::support::EvidenceField;
+
+/// The support's pixels (indices in the image) that follow the background's motion
+/// `background` better than the object's `model` by the rejection's margin (see
+/// [`OcclusionRejection`]).
+pub(super) fn background_pixels(
+    track: &Track,
+    previous: &GrayImage,
+    image: &GrayImage,
+    model: &MotionModel,
+    background: &impl Fn(f64, f64) -> (f64, f64),
+    rejection: &OcclusionRejection,
+) -> Vec<usize> {
+    // The support is in the previous frame (image 1 of the estimate): compare it with the
+    // current frame displaced by either motion.
+    let mut out = Vec::new();
+    let Some(field) =
+        EvidenceField::new(&track.support, track.support_bbox, 0, previous, image, model, background, false)
+    else {
+        return out;
+    };
+    let w = track.support.width();
+    field.for_each(|u, v, e| {
+        if e < -rejection.threshold && track.support.at(u, v) {
+            out.push(v * w + u);
+        }
+    });
+    out
+}
+
+/// The support (mask and gray mask) without `pixels` (indices in the image of the previous
+/// frame), where they were and moved by `shift` (the background's, rounded), widened by one
+/// pixel around: an occluder moves on with the background, background at the support's rim
+/// stays where it was relative to the support.
+pub(super) fn support_without(
+    track: &Track,
+    pixels: &[usize],
+    shift: (i64, i64),
+) -> (SupportMask, GrayImage) {
+    let (mut mask, mut gray) = (track.support.clone(), track.support_gray.clone());
+    let (w, h) = (mask.width() as i64, mask.height() as i64);
+    let shifts: &[(i64, i64)] = if shift == (0, 0) { &[(0, 0)] } else { &[(0, 0), shift] };
+    for &i in pixels {
+        for &(su, sv) in shifts {
+            let (u, v) = ((i as i64 % w) + su, (i as i64 / w) + sv);
+            for b in (v - 1).max(0)..=(v + 1).min(h - 1) {
+                for a in (u - 1).max(0)..=(u + 1).min(w - 1) {
+                    let j = (b * w + a) as usize;
+                    mask.as_mut_slice()[j] = false;
+                    gray.as_mut_slice()[j] = 0;
+                }
+            }
+        }
+    }
+    (mask, gray)
+}
