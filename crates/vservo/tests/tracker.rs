@@ -459,3 +459,195 @@ fn weighted_rotation_curvature_correction_is_what_the_weighted_fit_misses() {
         weighted_rotation_curvature_correction(&camera, &flat, &weights, &support, bbox, s, omega).is_none()
     );
 }
+
+/// A patch of a scene made for identity tests: a textured square of side `size` (m) at
+/// `depth` (m), its centre at `start` (m, camera frame) moving at `velocity` (m/s) from the
+/// frame `from` on (still before).
+#[derive(Clone, Copy)]
+struct Mover {
+    seed: u64,
+    size: f64,
+    depth: f64,
+    start: (f64, f64),
+    velocity: (f64, f64),
+    from: usize,
+}
+
+/// What the target (the scene's first mover) is at one frame: its true centre, its true
+/// outline `(u0, v0, u1, v1)` and the share of it visible.
+#[derive(Clone, Copy, Debug)]
+struct Truth {
+    centre: PixelPoint,
+    outline: (f64, f64, f64, f64),
+    visible: f64,
+}
+
+impl Truth {
+    fn contains(&self, c: PixelPoint) -> bool {
+        let (u0, v0, u1, v1) = self.outline;
+        (u0..=u1).contains(&c.u) && (v0..=v1).contains(&c.v)
+    }
+}
+
+/// Renders `movers` over a textured background 3 m away (the first mover is the target),
+/// seen by the still camera, noise 1 gray level.
+fn scene_sequence(frames: usize, movers: &[Mover]) -> (Vec<GrayImage>, Vec<Truth>) {
+    let camera = camera();
+    let mut scene = Scene::new();
+    let background = Arc::new(Texture::noise(12, 256, 3.0, 30.0).unwrap());
+    scene.push(Patch::infinite_plane(background, 1.0, 1.0, Isometry3::translation(0.0, 0.0, 3.0)).unwrap());
+    let position = |m: &Mover, k: usize| {
+        let t = k.saturating_sub(m.from) as f64 / RATE;
+        (m.start.0 + m.velocity.0 * t, m.start.1 + m.velocity.1 * t)
+    };
+    let indices: Vec<usize> = movers
+        .iter()
+        .map(|m| {
+            let texture = Arc::new(Texture::noise(m.seed, 128, 3.0, 45.0).unwrap());
+            let (x, y) = position(m, 0);
+            scene.push(
+                Patch::rectangle(texture, m.size, m.size, Isometry3::translation(x, y, m.depth)).unwrap(),
+            )
+        })
+        .collect();
+    let settings = RenderSettings {
+        background: 128.0,
+        noise_sigma: 1.0,
+        noise_seed: 5,
+        labels: true,
+        ..RenderSettings::default()
+    };
+    let mut renderer = Renderer::new(camera, settings).unwrap();
+    let (mut images, mut truth) = (Vec::new(), Vec::new());
+    for k in 0..frames {
+        for (m, &i) in movers.iter().zip(&indices) {
+            let (x, y) = position(m, k);
+            scene.set_pose(i, Isometry3::translation(x, y, m.depth)).unwrap();
+        }
+        renderer.render(&scene, &Isometry3::identity(), 0.0).unwrap();
+        images.push(renderer.image().clone());
+        let target = &movers[0];
+        let (x, y) = position(target, k);
+        let half = target.size / 2.0;
+        let px = |x: f64, y: f64| {
+            camera.to_pixel(vservo::camera::NormalizedPoint::new(x / target.depth, y / target.depth))
+        };
+        let (a, b) = (px(x - half, y - half), px(x + half, y + half));
+        let label = indices[0] as u16 + 1;
+        let seen = renderer.labels().unwrap().as_slice().iter().filter(|&&l| l == label).count();
+        let area = (b.u - a.u) * (b.v - a.v);
+        truth.push(Truth { centre: px(x, y), outline: (a.u, a.v, b.u, b.v), visible: seen as f64 / area });
+    }
+    (images, truth)
+}
+
+/// One frame of a run: the state's name, the reported centre.
+type Run = Vec<(TrackState, Option<PixelPoint>)>;
+
+fn run_tracker(config: TrackerConfig, images: &[GrayImage]) -> Run {
+    let mut tracker = Tracker::new(camera(), config).unwrap();
+    images
+        .iter()
+        .enumerate()
+        .map(|(k, image)| {
+            let u = tracker.update(image, k as f64 / RATE, Vector2::zeros()).unwrap();
+            (u.state, u.centre)
+        })
+        .collect()
+}
+
+/// Frames reported `tracking` with the centre outside the target's outline.
+fn false_frames(run: &Run, truth: &[Truth]) -> Vec<usize> {
+    run.iter()
+        .zip(truth)
+        .enumerate()
+        .filter(|(_, ((s, c), t))| *s == TrackState::Tracking && !c.is_some_and(|c| t.contains(c)))
+        .map(|(k, _)| k)
+        .collect()
+}
+
+/// The tracker for video (appearance, growth) from a box on the target at frame 0.
+fn video_config_from(truth: &Truth) -> TrackerConfig {
+    let (u0, v0, u1, v1) = truth.outline;
+    let region = InitialRegion::Rectangle {
+        u: u0.ceil() as usize + 2,
+        v: v0.ceil() as usize + 2,
+        width: (u1 - u0) as usize - 4,
+        height: (v1 - v0) as usize - 4,
+    };
+    TrackerConfig { initial_region: Some(region), ..TrackerConfig::for_video() }
+}
+
+#[test]
+fn a_support_left_on_a_still_occluder_is_an_appearance_loss_and_the_object_is_taken_back() {
+    // The target (10 cm at 1 m: 30 px) moves 3 px a frame behind a still strip 12 cm wide
+    // at 0.8 m (45 px), hidden for a few frames.
+    let target =
+        Mover { seed: 11, size: 0.1, depth: 1.0, start: (-0.3, 0.0), velocity: (0.25, 0.0), from: 0 };
+    let post = Mover { seed: 21, size: 0.12, depth: 0.8, start: (0.0, 0.0), velocity: (0.0, 0.0), from: 0 };
+    let (images, truth) = scene_sequence(60, &[target, post]);
+    let run = run_tracker(video_config_from(&truth[0]), &images);
+    let states: Vec<&str> = run.iter().map(|(s, _)| s.name()).collect();
+    eprintln!("{}", states.join(" "));
+    let false_frames = false_frames(&run, &truth);
+    assert!(false_frames.len() <= 2, "tracking off the target at frames {false_frames:?}");
+    // The motion alone follows the post.
+    let motion_only =
+        run_tracker(TrackerConfig { appearance: None, ..video_config_from(&truth[0]) }, &images);
+    let motion_false = self::false_frames(&motion_only, &truth);
+    eprintln!(
+        "tracking off the target: {} frames with the appearance model, {} without",
+        false_frames.len(),
+        motion_false.len()
+    );
+    assert!(motion_false.len() > 10, "without the appearance model: {motion_false:?}");
+    assert!(
+        run.iter().any(|(s, _)| matches!(s, TrackState::Lost(LossReason::AppearanceLost { .. }))),
+        "the support left on the post is an appearance loss: {states:?}"
+    );
+    // Back on the target within 10 frames of its coming out whole, to the end.
+    let out = (20..60).find(|&k| truth[k].visible > 0.99 && truth[k].centre.u > 128.0).unwrap();
+    let back = (out..60).find(|&k| run[k].0 == TrackState::Tracking).expect("taken back");
+    assert!(back <= out + 10, "out at {out}, back at {back}");
+    assert!(run[back..].iter().all(|(s, _)| *s == TrackState::Tracking), "{states:?}");
+    let (_, last) = run[59];
+    let error = (last.unwrap().u - truth[59].centre.u).hypot(last.unwrap().v - truth[59].centre.v);
+    assert!(error < 2.0, "final error {error} px");
+}
+
+#[test]
+fn only_the_same_object_is_taken_back_after_a_loss() {
+    // The target leaves by the right edge at frame ~25 and comes back at ~60; meanwhile
+    // another square moves across the bottom of the image.
+    let target =
+        Mover { seed: 11, size: 0.12, depth: 1.0, start: (0.1, -0.1), velocity: (0.3, 0.0), from: 0 };
+    let other =
+        Mover { seed: 31, size: 0.12, depth: 1.0, start: (-0.35, 0.2), velocity: (0.15, 0.0), from: 0 };
+    let frames = 100;
+    let (mut images, mut truth) = scene_sequence(50, &[target, other]);
+    // Back from the right edge, moving left, from frame 50.
+    let back = Mover { start: (0.55, -0.1), velocity: (-0.3, 0.0), from: 50, ..target };
+    let other_later = Mover { start: (other.start.0 + 0.15 * 50.0 / RATE, other.start.1), from: 50, ..other };
+    let (later, later_truth) = scene_sequence(frames, &[back, other_later]);
+    images.extend_from_slice(&later[50..]);
+    truth.extend_from_slice(&later_truth[50..]);
+    let run = run_tracker(video_config_from(&truth[0]), &images);
+    let states: Vec<&str> = run.iter().map(|(s, _)| s.name()).collect();
+    eprintln!("{}", states.join(" "));
+    let false_frames = false_frames(&run, &truth);
+    assert!(false_frames.len() <= 2, "tracking off the target at frames {false_frames:?}: {states:?}");
+    // The motion alone takes the other square.
+    let motion_only =
+        run_tracker(TrackerConfig { appearance: None, ..video_config_from(&truth[0]) }, &images);
+    let motion_false = self::false_frames(&motion_only, &truth);
+    eprintln!(
+        "tracking off the target: {} frames with the appearance model, {} without",
+        false_frames.len(),
+        motion_false.len()
+    );
+    assert!(motion_false.len() > 10, "without the appearance model: {motion_false:?}");
+    let returned = (50..frames).find(|&k| truth[k].visible > 0.6).unwrap();
+    let taken =
+        (returned..frames).find(|&k| run[k].0 == TrackState::Tracking).expect("the target is taken back");
+    assert!(taken <= returned + 10, "in sight at {returned}, taken back at {taken}");
+}

@@ -6,6 +6,7 @@ use crate::error::Result;
 use crate::estimation::{AdaptiveAccelerationFilter, ColoredNoiseAccelerationFilter};
 use crate::motion::MotionConfig;
 
+use super::appearance::AppearanceModel;
 use super::tracker::Filters;
 
 /// Parameters of the constant-acceleration coloured-noise Kalman filter of the object's own
@@ -260,6 +261,9 @@ pub struct TrackerConfig {
     pub rotation_curvature_correction: bool,
     /// When a track is lost.
     pub loss: LossCriteria,
+    /// The object's appearance, checked at every frame and searched for after a loss
+    /// (`None`: the motion alone, the paper's; see [`AppearanceModel`]).
+    pub appearance: Option<AppearanceModel>,
     /// After a loss, go back to detection at the next frame (otherwise stay lost until
     /// [`Tracker::restart`] or [`Tracker::start_at`]).
     pub redetect_after_loss: bool,
@@ -308,10 +312,28 @@ impl Default for TrackerConfig {
             rotation_curvature_correction: false,
             occlusion_rejection: Some(OcclusionRejection::default()),
             loss: LossCriteria::default(),
+            appearance: None,
             redetect_after_loss: true,
             nominal_frame_period: None,
             initial_region: None,
             detection_window: None,
         }
+    }
+}
+
+impl TrackerConfig {
+    /// The tracker for real video, shared by `vservo track`, `eptz` and `follow`: the
+    /// defaults, regions from 50 pixels (objects smaller than the rail's square), the support
+    /// grown to the whole object ([`SupportGrowth::default`]) and the appearance model
+    /// ([`AppearanceModel::default`]): a support that stops looking like the object is lost,
+    /// and after a loss only the same object is taken back.
+    pub fn for_video() -> Self {
+        let mut config = Self {
+            support_growth: Some(SupportGrowth::default()),
+            appearance: Some(AppearanceModel::default()),
+            ..Self::default()
+        };
+        config.detection.min_area = 50;
+        config
     }
 }

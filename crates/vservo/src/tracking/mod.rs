@@ -6,10 +6,11 @@
 //! camera: each update takes an image, its time and the camera's measured rotation.
 //!
 //! By concern: the options ([`config`]), what the tracker reports ([`state`]), the state
-//! machine ([`tracker`]), the support's transport and growth (`support`), the pixels left out
+//! machine ([`tracker`]), the object's appearance ([`appearance`]), the support's transport and growth (`support`), the pixels left out
 //! of the fit (`occlusion`), the measures a loss is judged on (`loss`), the rotation's
 //! curvature correction (`curvature`).
 
+pub mod appearance;
 pub mod source;
 
 pub use source::{Frame, FrameSource, FramesInMemory, RenderedFrames};
@@ -21,6 +22,7 @@ pub mod state;
 mod support;
 pub mod tracker;
 
+pub use appearance::AppearanceModel;
 pub use config::{
     InitialRegion, KalmanParameters, LossCriteria, ObjectMotionFilter, OcclusionRejection, RegionRefinement,
     SupportGrowth, SupportTransport, TrackerConfig,

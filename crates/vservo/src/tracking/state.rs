@@ -9,6 +9,7 @@ use crate::detection::SupportMask;
 use crate::image::GrayImage;
 use crate::motion::{MotionFailure, MotionModel};
 
+use super::appearance::Template;
 use super::tracker::Filters;
 
 /// Why a track was lost.
@@ -40,6 +41,12 @@ pub enum LossReason {
     TextureGone,
     /// The motion estimate failed otherwise.
     EstimationFailed(MotionFailure),
+    /// The support no longer looks like the object (its appearance score stayed under the
+    /// model's smallest): it follows something else, a still occluder or another object.
+    AppearanceLost {
+        /// The last appearance score.
+        score: f64,
+    },
     /// The centre left the image.
     LeftImage {
         /// The centre (pixels) when it left.
@@ -63,6 +70,9 @@ impl std::fmt::Display for LossReason {
             ),
             LossReason::TextureGone => write!(f, "no texture left on the support"),
             LossReason::EstimationFailed(e) => write!(f, "motion estimation failed: {e}"),
+            LossReason::AppearanceLost { score } => {
+                write!(f, "the support no longer looks like the object (appearance score {score:.2})")
+            }
             LossReason::LeftImage { centre } => {
                 write!(f, "centre left the image at ({:.1}, {:.1})", centre.u, centre.v)
             }
@@ -80,6 +90,7 @@ impl LossReason {
             LossReason::MotionUnexplained { .. } => "motion_unexplained",
             LossReason::TextureGone => "texture_gone",
             LossReason::EstimationFailed(_) => "estimation_failed",
+            LossReason::AppearanceLost { .. } => "appearance_lost",
             LossReason::LeftImage { .. } => "left_image",
         }
     }
@@ -138,6 +149,9 @@ pub struct TrackUpdate {
     pub support_share: Option<f64>,
     /// Mean robust weight over the support.
     pub mean_weight: Option<f64>,
+    /// The support's appearance score against the object's template (with an appearance
+    /// model, when judged).
+    pub appearance_score: Option<f64>,
 }
 
 /// The state of a track in progress.
@@ -170,6 +184,21 @@ pub(super) struct Track {
     pub(super) centre_offset: (f64, f64),
     /// The support's pixels that followed the background at the last frame.
     pub(super) left_out: Option<LeftOut>,
+    /// The object's template (with an appearance model).
+    pub(super) template: Option<Template>,
+    /// The last frame whose appearance confirmed the object.
+    pub(super) confirmed: Option<Confirmed>,
+}
+
+/// A frame whose appearance confirmed the object: where it was and how it moved.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Confirmed {
+    /// The reported centre (pixels).
+    pub(super) centre: PixelPoint,
+    /// The object's own image velocity (pixels/s).
+    pub(super) velocity: (f64, f64),
+    /// The frame's index.
+    pub(super) frame: usize,
 }
 
 /// Pixels of the support left out of the fit (see [`OcclusionRejection`]).

@@ -39,6 +39,7 @@ use crate::estimation::{AdaptiveAccelerationFilter, ColoredNoiseAccelerationFilt
 use crate::image::{GrayImage, Image};
 use crate::motion::{MotionEstimate, MotionEstimator, MotionFailure, MotionModel, MotionModelKind};
 
+use super::appearance::{LostObject, Template};
 use super::config::*;
 use super::curvature::{rotation_curvature_correction, weighted_rotation_curvature_correction};
 use super::loss::{explained_share, judge_loss, mean_over, usual_scale, LossMeasures};
@@ -136,6 +137,8 @@ pub struct Tracker {
     state: TrackState,
     frame: usize,
     pending_region: Option<InitialRegion>,
+    /// The object of the last track, searched for after its loss (with an appearance model).
+    lost_object: Option<LostObject>,
 }
 
 impl Tracker {
@@ -178,6 +181,7 @@ impl Tracker {
             state: TrackState::Detecting,
             frame: 0,
             pending_region,
+            lost_object: None,
             config,
         })
     }
@@ -219,6 +223,7 @@ impl Tracker {
         self.candidate = None;
         self.primed = false;
         self.pending_region = None;
+        self.lost_object = None;
         self.state = TrackState::Detecting;
     }
 
@@ -280,6 +285,7 @@ impl Tracker {
             support_area: 0,
             support_share: None,
             mean_weight: None,
+            appearance_score: None,
         };
         if let Some(region) = self.pending_region.take() {
             self.start_track(region_mask(&region, w, h)?, None, dt)?;
@@ -287,7 +293,7 @@ impl Tracker {
         } else if let (Some(previous), Some(dt)) = (self.previous.take(), dt) {
             match self.state {
                 TrackState::Detecting => {
-                    update.started = self.detect(&previous, image, dt)?;
+                    update.started = self.detect(&previous, image, dt, camera_rotation)?;
                 }
                 TrackState::Tracking => {
                     self.track_step(&previous, image, dt, camera_rotation, &mut update)?
@@ -326,7 +332,20 @@ impl Tracker {
     }
 
     /// Detection by differencing, confirmed by two successive detections that agree.
-    fn detect(&mut self, previous: &GrayImage, image: &GrayImage, dt: f64) -> Result<bool> {
+    /// After a loss with an appearance model, the lost object is searched for instead, until
+    /// it is found again or forgotten.
+    fn detect(
+        &mut self,
+        previous: &GrayImage,
+        image: &GrayImage,
+        dt: f64,
+        rotation: Vector2<f64>,
+    ) -> Result<bool> {
+        if self.lost_object.is_some() {
+            if let Some(started) = self.reacquire(previous, image, dt, rotation)? {
+                return Ok(started);
+            }
+        }
         let found = self.moving_region(previous, image)?;
         let confirmed = self.confirms(found.as_ref());
         self.candidate = found.clone();
@@ -446,6 +465,7 @@ impl Tracker {
             None => Filters::None,
         };
         let support_gray = mask_to_gray(&mask);
+        let (mask_w, mask_h) = mask.dimensions();
         self.track = Some(Track {
             s0_px: g,
             position: IntegratedPosition::new(self.camera.to_normalized(g))?,
@@ -462,6 +482,8 @@ impl Tracker {
             evidence: Vec::new(),
             centre_offset: (0.0, 0.0),
             left_out: None,
+            template: self.config.appearance.map(|_| Template::new(mask_w, mask_h)),
+            confirmed: None,
         });
         if let (Some(g), Some(t)) = (self.config.support_growth, &mut self.track) {
             // The detected pixels start inside, by as much as one frame's evidence can take away.
@@ -495,6 +517,7 @@ impl Tracker {
                 Ok(())
             }
             Ok(Some(reason)) => {
+                self.track = Some(track);
                 self.lose(reason);
                 Ok(())
             }
@@ -543,7 +566,10 @@ impl Tracker {
         let (w, h) = frame.image.dimensions();
         let measures =
             LossMeasures { explained, scale, typical, centre, area: track.support_area, share, mean_weight };
-        Ok(judge_loss(&self.config.loss, &measures, (w, h)))
+        if let Some(reason) = judge_loss(&self.config.loss, &measures, (w, h)) {
+            return Ok(Some(reason));
+        }
+        Ok(self.check_appearance(track, frame, update))
     }
 
     /// The first estimate of the frame's motion over the support, without the pixels that
@@ -752,9 +778,101 @@ impl Tracker {
         centre
     }
 
+    /// Scores the support against the object's template (learning from a frame that
+    /// confirms it): `Some` loss when it has not looked like the object for the model's
+    /// patience.
+    fn check_appearance(
+        &self,
+        track: &mut Track,
+        frame: &StepFrame,
+        update: &mut TrackUpdate,
+    ) -> Option<LossReason> {
+        let model = self.config.appearance?;
+        let mut template = track.template.take()?;
+        let centre = reported_centre(&self.camera, track);
+        let integrated = self.camera.to_pixel(track.position.position());
+        let to_first = first_frame_map(track, self.config.support_transport, integrated, &track.transport);
+        let score =
+            template.observe(frame.image, &track.support, track.support_bbox, to_first, centre, &model);
+        update.appearance_score = score;
+        if score.is_some_and(|s| s >= model.learn_score) {
+            let m = update.object_motion_filtered.or(update.object_motion).unwrap_or_default();
+            let velocity = (m.x * self.camera.px(), m.y * self.camera.py());
+            track.confirmed = Some(Confirmed { centre, velocity, frame: self.frame });
+        }
+        let lost = template.below >= model.patience;
+        track.template = Some(template);
+        lost.then(|| LossReason::AppearanceLost { score: score.unwrap_or(0.0) })
+    }
+
+    /// Searches for the lost object: near its predicted centre first, in a window widening
+    /// with the frames since it was last confirmed, then around the moving region
+    /// differencing finds; takes the track back where the appearance score reaches the
+    /// model's. `None` once the object is forgotten (ordinary detection again).
+    fn reacquire(
+        &mut self,
+        previous: &GrayImage,
+        image: &GrayImage,
+        dt: f64,
+        rotation: Vector2<f64>,
+    ) -> Result<Option<bool>> {
+        let (Some(model), Some(mut lost)) = (self.config.appearance, self.lost_object.take()) else {
+            return Ok(None);
+        };
+        let background = rotation_flow(&self.camera, rotation, dt);
+        let shift = background(lost.predicted.u, lost.predicted.v);
+        lost.advance(dt, shift, image.dimensions());
+        if lost.frames > model.memory_frames {
+            return Ok(None);
+        }
+        let good = |found: Option<(PixelPoint, f64)>| found.filter(|&(_, s)| s >= model.reacquire_score);
+        let mut found = good(lost.search(image, lost.predicted, lost.radius(&model)));
+        if found.is_none() {
+            if let Some(region) = self.moving_region(previous, image)? {
+                let radius = (region.area() as f64).sqrt() as usize / 2 + 4;
+                found = good(lost.search(image, region.centre_of_gravity(), radius));
+            }
+        }
+        let Some((centre, _)) = found else {
+            self.lost_object = Some(lost);
+            return Ok(Some(false));
+        };
+        let (w, h) = image.dimensions();
+        self.start_track(lost.mask_at(centre, (w, h)), Some(centre), Some(dt))?;
+        if let Some(t) = &mut self.track {
+            t.template = Some(Template::from_patch(w, h, &lost.patch, centre, &model));
+            t.confirmed = Some(Confirmed { centre, velocity: lost.velocity, frame: self.frame });
+        }
+        Ok(Some(true))
+    }
+
+    /// Keeps the object of a track that ends, to be searched for (with an appearance model,
+    /// once its appearance was confirmed); an earlier object is kept if this track never
+    /// confirmed its own.
+    fn remember(&mut self, track: Track) {
+        let (Some(_), Some(template), Some(c)) = (self.config.appearance, track.template, track.confirmed)
+        else {
+            return;
+        };
+        if template.patch.is_empty() {
+            return;
+        }
+        let frames = self.frame.saturating_sub(c.frame);
+        let t = self.period.unwrap_or(0.0) * frames as f64;
+        let (w, h) = (self.camera.width() as f64, self.camera.height() as f64);
+        let predicted = PixelPoint::new(
+            (c.centre.u + c.velocity.0 * t).clamp(0.0, w - 1.0),
+            (c.centre.v + c.velocity.1 * t).clamp(0.0, h - 1.0),
+        );
+        self.lost_object =
+            Some(LostObject { patch: template.patch, predicted, velocity: c.velocity, frames });
+    }
+
     /// Ends the track with `reason`.
     fn lose(&mut self, reason: LossReason) {
-        self.track = None;
+        if let Some(track) = self.track.take() {
+            self.remember(track);
+        }
         self.candidate = None;
         self.primed = false;
         self.state = TrackState::Lost(reason);
