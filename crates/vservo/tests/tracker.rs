@@ -651,3 +651,36 @@ fn only_the_same_object_is_taken_back_after_a_loss() {
         (returned..frames).find(|&k| run[k].0 == TrackState::Tracking).expect("the target is taken back");
     assert!(taken <= returned + 10, "in sight at {returned}, taken back at {taken}");
 }
+
+#[test]
+fn an_object_crossing_in_front_does_not_take_the_track() {
+    // The target (30 px) moves right 1.2 px a frame; a second square at 0.8 m (37 px) moves
+    // left 4.5 px a frame in front of it, over it at about frame 24.
+    let target =
+        Mover { seed: 11, size: 0.1, depth: 1.0, start: (-0.15, 0.0), velocity: (0.1, 0.0), from: 0 };
+    let crossing =
+        Mover { seed: 41, size: 0.1, depth: 0.8, start: (0.25, 0.0), velocity: (-0.3, 0.0), from: 0 };
+    let frames = 60;
+    let (images, truth) = scene_sequence(frames, &[target, crossing]);
+    let run = run_tracker(video_config_from(&truth[0]), &images);
+    let states: Vec<&str> = run.iter().map(|(s, _)| s.name()).collect();
+    eprintln!("{}", states.join(" "));
+    let false_frames = false_frames(&run, &truth);
+    let motion_only =
+        run_tracker(TrackerConfig { appearance: None, ..video_config_from(&truth[0]) }, &images);
+    let motion_false = self::false_frames(&motion_only, &truth);
+    eprintln!(
+        "tracking off the target: {} frames with the appearance model, {} without",
+        false_frames.len(),
+        motion_false.len()
+    );
+    assert!(false_frames.len() <= 2, "tracking off the target at frames {false_frames:?}");
+    // Back on the target within 10 frames of its being whole again, to the end.
+    let whole = (25..frames).find(|&k| truth[k].visible > 0.99).unwrap();
+    let back = (whole..frames).find(|&k| run[k].0 == TrackState::Tracking).expect("taken back");
+    assert!(back <= whole + 10, "whole at {whole}, back at {back}");
+    assert!(run[back..].iter().all(|(s, _)| *s == TrackState::Tracking), "{states:?}");
+    let last = run[frames - 1].1.unwrap();
+    let error = (last.u - truth[frames - 1].centre.u).hypot(last.v - truth[frames - 1].centre.v);
+    assert!(error < 2.0, "final error {error} px");
+}
