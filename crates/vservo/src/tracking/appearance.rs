@@ -76,7 +76,7 @@ pub struct AppearanceModel {
 
 impl Default for AppearanceModel {
     /// Lost under 0.5 for 2 frames, learnt from 0.7 at rate 0.1, contrast 4 gray levels, taken
-    /// back from 0.7 during 250 frames, searched from 8 px widening 3 px a frame up to 96 px.
+    /// back from 0.7 during 250 frames, searched from 8 px widening 3 px a frame up to 64 px.
     fn default() -> Self {
         Self {
             min_score: 0.5,
@@ -88,7 +88,7 @@ impl Default for AppearanceModel {
             memory_frames: 250,
             search_radius: 8,
             search_growth: 3.0,
-            max_search_radius: 96,
+            max_search_radius: 64,
         }
     }
 }
@@ -299,7 +299,7 @@ impl LostObject {
         (r as usize).min(model.max_search_radius)
     }
 
-    /// The best centre within `radius` of `around` and its score, searched every other
+    /// The best centre within `radius` of `around` and its score, searched every third
     /// pixel with at most 128 of the patch's pixels, then refined at every pixel with all of it.
     pub fn search(&self, image: &GrayImage, around: PixelPoint, radius: usize) -> Option<(PixelPoint, f64)> {
         let (cu, cv) = (around.u.round() as i64, around.v.round() as i64);
@@ -314,8 +314,8 @@ impl LostObject {
                 }
             }
         };
-        for v in (cv - r..=cv + r).step_by(2) {
-            for u in (cu - r..=cu + r).step_by(2) {
+        for v in (cv - r..=cv + r).step_by(3) {
+            for u in (cu - r..=cu + r).step_by(3) {
                 consider(u, v, &sparse, &mut best);
             }
         }
