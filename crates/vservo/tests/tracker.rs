@@ -684,3 +684,32 @@ fn an_object_crossing_in_front_does_not_take_the_track() {
     let error = (last.u - truth[frames - 1].centre.u).hypot(last.v - truth[frames - 1].centre.v);
     assert!(error < 2.0, "final error {error} px");
 }
+
+#[test]
+fn the_grown_support_does_not_cost_precision_on_a_textured_square() {
+    // A textured square over a textured background: the detected support is most of it, and
+    // growth must not move the reported centre off the integrated one's sub-pixel precision
+    // (recentred on the current frame's support, rounded to whole pixels, it did: median
+    // 0.29 px, max 0.66, against 0.17 without growth).
+    let (images, truth) = sequence(80, 0.08, None, 1.0);
+    let errors = |growth: Option<SupportGrowth>| {
+        let config = TrackerConfig { support_growth: growth, ..TrackerConfig::default() };
+        let mut tracker = Tracker::new(camera(), config).unwrap();
+        let mut errors = Vec::new();
+        for (k, image) in images.iter().enumerate() {
+            let u = tracker.update(image, k as f64 / RATE, Vector2::zeros()).unwrap();
+            if let Some(c) = u.centre {
+                errors.push((c.u - truth[k].u).hypot(c.v - truth[k].v));
+            }
+        }
+        let max = errors.iter().cloned().fold(0.0, f64::max);
+        (median(errors), max)
+    };
+    let (grown, grown_max) = errors(Some(SupportGrowth::default()));
+    let (plain, plain_max) = errors(None);
+    eprintln!(
+        "median (max) error: grown {grown:.3} ({grown_max:.3}) px, plain {plain:.3} ({plain_max:.3}) px"
+    );
+    assert!(grown <= plain, "growth costs precision: median {grown} px against {plain} px");
+    assert!(grown_max < 0.4, "max error with growth {grown_max} px");
+}

@@ -771,9 +771,7 @@ impl Tracker {
         move_support(track, transport, centre);
         track.support_area = count_in(&track.support, track.support_bbox);
         if self.config.support_growth.is_some_and(|g| g.recentre) {
-            if let Some(c) = centre_of_gravity(&track.support) {
-                track.centre_offset = (c.u - centre.u, c.v - centre.v);
-            }
+            track.centre_offset = recentring_offset(track, transport);
         }
         centre
     }
@@ -876,6 +874,25 @@ impl Tracker {
         self.candidate = None;
         self.primed = false;
         self.state = TrackState::Lost(reason);
+    }
+}
+
+/// The grown support's centre of gravity less the detected centre, measured in the track's
+/// first frame and carried to the current one by the transport's linear part.
+///
+/// In the first frame's grid the support does not move: the offset changes only as the
+/// support grows. Measured on the current frame's support instead, it would carry that
+/// support's placement, rounded to whole pixels (a translation by `round(s - s0)`), and the
+/// reported centre would saw-tooth by up to half a pixel around the integrated one.
+fn recentring_offset(track: &Track, transport: SupportTransport) -> (f64, f64) {
+    let Some(c) = centre_of_gravity(&track.initial_support) else { return track.centre_offset };
+    let (du, dv) = (c.u - track.s0_px.u, c.v - track.s0_px.v);
+    match transport {
+        SupportTransport::Translation => (du, dv),
+        SupportTransport::Model => {
+            let t = &track.transport;
+            (t[0] * du + t[1] * dv, t[3] * du + t[4] * dv)
+        }
     }
 }
 
