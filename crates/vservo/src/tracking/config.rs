@@ -69,7 +69,7 @@ impl Default for LossCriteria {
 }
 
 /// The detected region made whole by the evidence of the object's motion
-/// ([`refine_region`]): the pixels near it that the estimated motion explains better than a
+/// ([`refine_region`](crate::detection::refine_region)): the pixels near it that the estimated motion explains better than a
 /// still background.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RegionRefinement {
@@ -256,7 +256,7 @@ pub struct TrackerConfig {
     /// (`None`: every support pixel is fitted, the robust weights alone reject outliers).
     pub occlusion_rejection: Option<OcclusionRejection>,
     /// With the affine model, add to the velocity at `s` the part of the camera rotation's
-    /// field the affine fit over the support cannot hold (see [`rotation_curvature_correction`]);
+    /// field the affine fit over the support cannot hold (see [`rotation_curvature_correction`](super::rotation_curvature_correction));
     /// `false`: the affine model's velocity at `s` as it is (the paper's).
     pub rotation_curvature_correction: bool,
     /// When a track is lost.
@@ -265,7 +265,7 @@ pub struct TrackerConfig {
     /// (`None`: the motion alone, the paper's; see [`AppearanceModel`]).
     pub appearance: Option<AppearanceModel>,
     /// After a loss, go back to detection at the next frame (otherwise stay lost until
-    /// [`Tracker::restart`] or [`Tracker::start_at`]).
+    /// [`Tracker::restart`](super::Tracker::restart) or [`Tracker::start_at`](super::Tracker::start_at)).
     pub redetect_after_loss: bool,
     /// The sensor's nominal frame period (s). Time stamps jitter: an interval within 10⁻⁶
     /// (relative) of it is taken as exactly it, a longer one (a dropped frame) as measured.

@@ -118,8 +118,8 @@ impl TrackState {
     }
 }
 
-/// What one [`Tracker::update`] found. Position and motion fields are `None` unless the
-/// state is [`TrackState::Tracking`]; the support of this frame is [`Tracker::support`].
+/// What one [`Tracker::update`](super::Tracker::update) found. Position and motion fields are `None` unless the
+/// state is [`TrackState::Tracking`]; the support of this frame is [`Tracker::support`](super::Tracker::support).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackUpdate {
     /// The state after this frame.
@@ -141,7 +141,7 @@ pub struct TrackUpdate {
     pub image_velocity: Option<Vector2<f64>>,
     /// The object's own image motion `∂s/∂t = ṡ - L ŵ` (normalized, 1/s), unfiltered.
     pub object_motion: Option<Vector2<f64>>,
-    /// The same, Kalman-filtered (with [`ObjectMotionFilter::None`], not estimated).
+    /// The same, Kalman-filtered (with [`ObjectMotionFilter::None`](super::ObjectMotionFilter::None), not estimated).
     pub object_motion_filtered: Option<Vector2<f64>>,
     /// Pixels of the support the motion was estimated on.
     pub support_area: usize,

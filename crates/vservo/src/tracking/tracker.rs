@@ -17,8 +17,10 @@
 //!             optionally grown to the whole object by motion evidence (SupportGrowth)
 //! lost:       support collapsed or rejected, robust weights gone, the motion no longer
 //!             explaining the support (a jump of the robust scale that a re-estimate at the
-//!             usual scale does not survive), no texture, estimation failed, or the centre
-//!             left the image; back to detecting.
+//!             usual scale does not survive), no texture, estimation failed, the centre
+//!             left the image, or (with an appearance model) the support no longer looking
+//!             like the object; back to detecting, which, after a loss with an appearance
+//!             model, searches for the same object first (see [`super::appearance`]).
 //! ```
 //!
 //! `L(s)` is the interaction matrix of the point for `(ωx, ωy)`
