@@ -324,12 +324,15 @@ impl Default for TrackerConfig {
 impl TrackerConfig {
     /// The tracker for real video, shared by `vservo track`, `eptz` and `follow`: the
     /// defaults, regions from 50 pixels (objects smaller than the rail's square), the support
-    /// grown to the whole object ([`SupportGrowth::default`]) and the appearance model
+    /// grown to the whole object ([`SupportGrowth::default`]) but the centre not recentred on
+    /// it (the integrated centre of the start box or detection: on the presets, from the true
+    /// torso box, median errors 0.8–1.1 px instead of 7.6–12.7 px with recentring, the legs
+    /// and the second walker pulling the grown support's centre of gravity), and the appearance model
     /// ([`AppearanceModel::default`]): a support that stops looking like the object is lost,
     /// and after a loss only the same object is taken back.
     pub fn for_video() -> Self {
         let mut config = Self {
-            support_growth: Some(SupportGrowth::default()),
+            support_growth: Some(SupportGrowth { recentre: false, ..SupportGrowth::default() }),
             appearance: Some(AppearanceModel::default()),
             ..Self::default()
         };
