@@ -14,7 +14,6 @@ use vservo::image::GrayImage;
 use vservo::motion::MotionModelKind;
 use vservo::tracking::{FrameSource, TrackState, TrackUpdate, Tracker};
 use vservo::video_tracking::video_tracker_config;
-use vservo_video::y4m::Mark;
 use vservo_video::{FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
 
 use crate::args::{open_video_timed, InputArgs, TrackerArgs, DEFAULT_FRAME_TIMEOUT};
