@@ -164,6 +164,36 @@ pub enum VideoError {
         /// The timeout, seconds.
         seconds: f64,
     },
+    /// A recording (MCAP file, ROS 2 bag) that cannot be read: a damaged record or chunk,
+    /// a message that does not decode, no image topic.
+    #[error(
+        "{input}{}{}: {what}{}",
+        topic.as_ref().map(|t| format!(": topic {t}")).unwrap_or_default(),
+        message.map(|m| format!(", message {m}")).unwrap_or_default(),
+        offset.map(|o| format!(" (at byte offset {o})")).unwrap_or_default()
+    )]
+    Recording {
+        /// The file or bag.
+        input: String,
+        /// The image topic, when chosen.
+        topic: Option<String>,
+        /// The index of the message among the topic's messages (from 0), when one was
+        /// being read.
+        message: Option<usize>,
+        /// Byte offset: in the message when it did not decode, in the file when a record
+        /// or chunk did not read.
+        offset: Option<u64>,
+        /// What was wrong.
+        what: String,
+    },
+    /// A camera calibration file that cannot be read.
+    #[error("{path}: {what}")]
+    Calibration {
+        /// The file.
+        path: String,
+        /// What was wrong, and where in the file.
+        what: String,
+    },
     /// The core library refused something (rendering a generated video).
     #[error(transparent)]
     Library(#[from] vservo::Error),

@@ -1,13 +1,20 @@
 //! Video in and out for vservo, without system libraries: YUV4MPEG2 streams ([`y4m`]),
 //! directories and globs of still images ([`sequence`]), any other container through the
 //! `ffmpeg` program when it is installed ([`ffmpeg`]), and generated test videos whose
-//! truth is known ([`synthetic`]); a bounded wait on live inputs ([`timed`]).
+//! truth is known ([`synthetic`]); a bounded wait on live inputs ([`timed`]); robotics
+//! recordings — MCAP files and ROS 2 bags of image messages ([`mcap_source`], [`ros_bag`],
+//! [`cdr`], [`image_msg`]) — and camera calibration files ([`calibration`]).
 //!
 //! Every source implements the library's [`vservo::tracking::FrameSource`]; [`open_video`]
 //! picks one from the form of the input's name.
 
+pub mod calibration;
+pub mod cdr;
 pub mod error;
 pub mod ffmpeg;
+pub mod image_msg;
+pub mod mcap_source;
+pub mod ros_bag;
 pub mod sequence;
 pub mod synthetic;
 pub mod timed;
@@ -19,6 +26,7 @@ use vservo::tracking::FrameSource;
 
 pub use error::{VideoError, Y4mErrorKind};
 pub use ffmpeg::{FfmpegSource, FfmpegWriter};
+pub use mcap_source::{McapSource, RecordingOptions, RecordingStats, SharedStats};
 pub use sequence::ImageSequence;
 pub use timed::TimedSource;
 pub use y4m::{Y4mColour, Y4mHeader, Y4mReader, Y4mWriter};
@@ -35,6 +43,8 @@ pub const DEFAULT_SEQUENCE_FPS: f64 = 25.0;
 /// Opens a video by the form of its name:
 ///
 /// - `-` (standard input) or a name ending in `.y4m`: a YUV4MPEG2 stream ([`Y4mReader`]);
+/// - a name ending in `.mcap`, or a ROS 2 bag directory (with `metadata.yaml`): the
+///   recording's only image topic ([`McapSource`]; [`open_recording`] chooses a topic);
 /// - an existing directory, or a name whose file part holds `*` or `?`: an image sequence
 ///   ([`ImageSequence`]), at `fps` frames per second ([`DEFAULT_SEQUENCE_FPS`] if `None`);
 /// - anything else: decoded by the `ffmpeg` program ([`FfmpegSource`]).
@@ -63,10 +73,31 @@ pub fn open_video(input: &str, fps: Option<f64>) -> Result<BoxedSource> {
         let reader = Y4mReader::open(Path::new(input))?.with_frame_rate(fps)?;
         return Ok(Box::new(reader));
     }
+    if is_recording(input) {
+        let options = RecordingOptions { topic: None, fps };
+        return Ok(Box::new(open_recording(input, &options)?));
+    }
     if Path::new(input).is_dir() || sequence::has_wildcard(input) {
         let sequence = ImageSequence::open(input, fps.unwrap_or(DEFAULT_SEQUENCE_FPS))?;
         return Ok(Box::new(sequence));
     }
     let source = FfmpegSource::open(Path::new(input))?.with_frame_rate(fps)?;
     Ok(Box::new(source))
+}
+
+/// Whether `input` names a recording: a `.mcap` file or a ROS 2 bag directory.
+pub fn is_recording(input: &str) -> bool {
+    input.to_ascii_lowercase().ends_with(".mcap") || ros_bag::is_bag(Path::new(input))
+}
+
+/// Opens a recording ([`is_recording`]): the image topic `options.topic`, or the only one.
+/// The source's [`McapSource::stats`] say what was read (gaps, reordering, the
+/// `camera_info` found).
+pub fn open_recording(input: &str, options: &RecordingOptions) -> Result<McapSource> {
+    let path = Path::new(input);
+    if ros_bag::is_bag(path) {
+        ros_bag::open_bag(path, options)
+    } else {
+        McapSource::open(path, options)
+    }
 }

@@ -501,7 +501,7 @@ fn to_byte(x: f64) -> u8 {
 }
 
 /// BT.601 luma of an RGB pixel, rounded.
-fn rgb_luma(r: u8, g: u8, b: u8) -> u8 {
+pub(crate) fn rgb_luma(r: u8, g: u8, b: u8) -> u8 {
     to_byte(0.299 * f64::from(r) + 0.587 * f64::from(g) + 0.114 * f64::from(b))
 }
 

@@ -5,6 +5,8 @@
 //!
 //! One concept a module:
 //! - [`camera`]: intrinsics, pixel and normalized coordinates, projection;
+//! - [`lens`]: lens distortion (plumb_bob, rational_polynomial, equidistant fisheye) and the
+//!   calibrated camera;
 //! - [`pose`]: poses, twists, the exponential map, twist transforms;
 //! - [`feature`]: visual features and their interaction matrices;
 //! - [`robot`]: the robots carrying the camera (pan-tilt head, free camera);
@@ -33,6 +35,7 @@ pub mod estimation;
 pub mod feature;
 pub mod follow;
 pub mod image;
+pub mod lens;
 pub mod motion;
 pub mod pose;
 pub mod render;

@@ -19,7 +19,7 @@ use vservo::tracking::{
 use vservo_video::y4m::Mark;
 use vservo_video::{FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
 
-use crate::args::{open_video_timed, parse_box};
+use crate::args::{calibrated_camera, open_input_timed, parse_box, recording_summary};
 use crate::bench::BenchCase;
 use crate::error::{CliError, CliResult};
 use crate::output::cross_pixels;
@@ -29,7 +29,9 @@ use crate::scenario::batch::progress_bar;
 #[derive(Debug, Args)]
 #[command(after_help = "\
 INPUT is a YUV4MPEG2 file (`-` for stdin), a directory or a pattern (`frames/img_*.png`) of \
-numbered PNG / JPEG / PGM images, or any video the `ffmpeg` program reads. Writes DIR/track.csv \
+numbered PNG / JPEG / PGM images, an MCAP file or ROS 2 bag directory (image topic: --topic), \
+or any video the `ffmpeg` program reads. With --camera (or a recording's camera_info), x,y are \
+the centre undistorted, in the pixels of the pinhole camera of the same K. Writes DIR/track.csv \
 (frame,x,y,state,... : the object's centre in input pixels, empty while not tracking), \
 DIR/summary.json and the annotated video DIR/track.mp4 (through ffmpeg when installed) or \
 DIR/track.y4m.")]
@@ -70,6 +72,13 @@ pub struct TrackArgs {
     /// Do not show progress on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Camera calibration: a ROS camera_info YAML or an OpenCV calibration YAML (K, lens
+    /// distortion, size). Replaces --hfov; without it a recording's CameraInfo is used.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+    /// The image topic of a recording (.mcap, ROS 2 bag); without it, its only one.
+    #[arg(long)]
+    pub topic: Option<String>,
 }
 
 /// The camera of a `width × height` video with horizontal field of view `hfov` (degrees):
@@ -196,7 +205,8 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
             return Err(CliError::Input(format!("--fps: {f} is not a positive frame rate")));
         }
     }
-    let mut source = open_video_timed(&args.input, args.fps, args.frame_timeout)?;
+    let (mut source, recording) =
+        open_input_timed(&args.input, args.fps, args.topic.as_deref(), args.frame_timeout)?;
     std::fs::create_dir_all(&args.out).map_err(|e| CliError::io(&args.out, e))?;
     let fps = source.frame_rate().unwrap_or(25.0);
     let mut config = tracker_config(model, args.roi, !args.no_growth);
@@ -215,6 +225,7 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
     let mut episodes = Vec::new();
     let mut input_error = None;
     let mut size = None;
+    let mut lens = None;
     loop {
         let frame = match source.next_frame() {
             Ok(Some(f)) => f,
@@ -243,25 +254,37 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
                         )));
                     }
                 }
-                let camera = camera_from_hfov(w, h, args.hfov)?;
+                let camera = match calibrated_camera(w, h, args.camera.as_deref(), recording.as_ref())? {
+                    Some((calibrated, description)) => {
+                        lens = Some((calibrated, description));
+                        *calibrated.intrinsics()
+                    }
+                    None => camera_from_hfov(w, h, args.hfov)?,
+                };
                 if !args.no_video {
                     video = Some(AnnotatedVideo::create(&args.out, w, h, fps)?);
                 }
                 tracker.insert(Tracker::new(camera, config.clone())?)
             }
         };
-        let update = tracker
+        let mut update = tracker
             .update(&frame.image, frame.time, Vector2::zeros())
             .map_err(|e| CliError::Run(format!("{}: frame {}: {e}", args.input, frame.index)))?;
+        // The annotated video marks the centre where it is in the (distorted) frame.
+        if let Some(v) = &mut video {
+            v.write(&frame.image, tracker.support(), &update)?;
+        }
+        if let Some((camera, _)) = &lens {
+            camera
+                .undistort_track_update(&mut update)
+                .map_err(|e| CliError::Run(format!("{}: frame {}: centre: {e}", args.input, frame.index)))?;
+        }
         processed += 1;
         if update.state == TrackState::Tracking {
             tracked += 1;
         }
         episodes.extend(Episode::of(frame.index, &update));
         write_row(&mut csv, frame.index, &update).map_err(|e| CliError::io(&csv_path, e))?;
-        if let Some(v) = &mut video {
-            v.write(&frame.image, tracker.support(), &update)?;
-        }
     }
     bar.finish_and_clear();
     let elapsed = started.elapsed().as_secs_f64();
@@ -288,6 +311,16 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
     };
     let mut json = summary.to_json();
     json["video"] = serde_json::json!(video_file);
+    if let Some((_, description)) = &lens {
+        json["camera"] = description.clone();
+    }
+    if let Some(stats) = &recording {
+        json["recording"] = recording_summary(stats);
+        let s = stats.lock().unwrap_or_else(|p| p.into_inner());
+        if !args.quiet && (s.reordered() > 0 || !s.gaps().is_empty()) {
+            eprintln!("vservo: warning: {}: {}", args.input, s.describe());
+        }
+    }
     write_summary(&args.out, &json)?;
     if !args.quiet {
         eprintln!(
