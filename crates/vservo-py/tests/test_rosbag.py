@@ -113,6 +113,11 @@ def test_compressed_jpeg_bag_tracks_within_jpeg_loss(vservo_bin, video, tmp_path
     assert len(got) == len(reference) == FRAMES
     both = [(r, g) for r, g in zip(reference, got) if r["state"] == g["state"] == "tracking"]
     assert len(both) >= sum(r["state"] == "tracking" for r in reference) - 2
-    # JPEG at quality 95 moves the centre by well under a pixel.
-    worst = max(max(abs(float(r["x"]) - float(g["x"])), abs(float(r["y"]) - float(g["y"]))) for r, g in both)
-    assert worst < 0.5, worst
+    # JPEG at quality 95 changes gray levels by about one: the detected region and the first
+    # supports can differ by a pixel at their edge (measured: 0.22 and 0.62 px on the first two
+    # tracked frames), then, the support grown to the object, the centres agree to a few
+    # hundredths of a pixel (measured at most 0.07 px from the third tracked frame on).
+    gaps = [max(abs(float(r["x"]) - float(g["x"])), abs(float(r["y"]) - float(g["y"]))) for r, g in both]
+    assert max(gaps) < 1.0, gaps
+    assert max(gaps[2:]) < 0.15, gaps
+    assert sorted(gaps)[len(gaps) // 2] < 0.05, gaps
