@@ -216,6 +216,9 @@ pub const READ_AHEAD_FRAMES: usize = 16;
 /// before allocating.
 pub const MAX_RECORD_BYTES: usize = 1 << 30;
 
+/// Bytes asked of the file at a time (at least what the reader asks for).
+const READ_BLOCK_BYTES: usize = 1 << 20;
+
 /// Reads the channels of an MCAP file from its summary section, without reading the data;
 /// `None` when the file has no summary (a file whose writer was interrupted).
 pub fn summary_channels(path: &Path) -> crate::Result<Option<Vec<ChannelInfo>>> {
@@ -341,7 +344,8 @@ impl Records {
             };
             match event {
                 LinearReadEvent::ReadRequest(need) => {
-                    let buffer = self.reader.insert(need);
+                    // Large blocks: fewer reads and fewer compactions of the reader's buffer.
+                    let buffer = self.reader.insert(need.max(READ_BLOCK_BYTES));
                     let read = file.read(buffer).map_err(|e| (format!("reading: {e}"), self.offset))?;
                     self.reader.notify_read(read);
                     self.offset += read as u64;
