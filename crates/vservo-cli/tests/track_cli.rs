@@ -330,20 +330,24 @@ fn track_eptz_and_follow_take_the_same_input_and_tracker_flags() {
 }
 
 #[test]
-fn a_calibration_file_or_a_topic_is_refused_as_not_supported_yet() {
+fn calibration_and_topic_flags_say_what_is_wrong() {
     let (video, _) = small_video("reserved-flags", 3);
     let input = video.join("video.y4m");
-    for (flag, value) in [("--camera", "cam.yaml"), ("--topic", "/image")] {
-        for command in ["track", "eptz"] {
-            let out = temp_dir(&format!("reserved-{command}"));
-            let o = vservo(&[command, input.to_str().unwrap(), "--out", out.to_str().unwrap(), flag, value]);
-            let stderr = String::from_utf8_lossy(&o.stderr);
-            assert_eq!(o.status.code(), Some(2), "{command} {flag}: {stderr}");
-            assert!(
-                stderr.contains(flag) && stderr.contains("not supported yet"),
-                "{command} {flag}: {stderr}"
-            );
-        }
+    let cases = [
+        // track reads calibration files: a missing one is named.
+        ("track", "--camera", "no-such-cam.yaml", "--camera"),
+        // A topic only means something in a recording.
+        ("track", "--topic", "/image", "is not a recording"),
+        ("eptz", "--topic", "/image", "is not a recording"),
+        // eptz's view and law use the pinhole camera of --hfov for now.
+        ("eptz", "--camera", "cam.yaml", "does not use a calibration file yet"),
+    ];
+    for (command, flag, value, expected) in cases {
+        let out = temp_dir(&format!("reserved-{command}"));
+        let o = vservo(&[command, input.to_str().unwrap(), "--out", out.to_str().unwrap(), flag, value]);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{command} {flag}: {stderr}");
+        assert!(stderr.contains(expected), "{command} {flag}: {stderr}");
     }
     std::fs::remove_dir_all(&video).unwrap();
 }

@@ -14,7 +14,7 @@ use vservo::virtual_camera::{ElectronicPanTilt, ElectronicPanTiltConfig, ViewSta
 use vservo_video::y4m::Mark;
 use vservo_video::{FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
 
-use crate::args::{open_video_timed, parse_size, InputArgs, TrackerArgs, DEFAULT_FRAME_TIMEOUT};
+use crate::args::{open_input_timed, parse_size, InputArgs, TrackerArgs, DEFAULT_FRAME_TIMEOUT};
 use crate::bench::BenchCase;
 use crate::error::{CliError, CliResult};
 
@@ -188,13 +188,19 @@ fn progress_spinner(quiet: bool) -> indicatif::ProgressBar {
 pub fn run(args: &EptzArgs) -> CliResult<()> {
     let input = &args.source;
     input.check()?;
+    input.refuse_calibration("eptz")?;
     check_angle("--hfov", input.hfov)?;
     check_angle("--view-hfov", args.view_hfov)?;
     if !(args.lambda.is_finite() && args.lambda > 0.0) {
         return Err(CliError::Input(format!("--lambda: {} is not a positive gain (1/s)", args.lambda)));
     }
     let started = Instant::now();
-    let mut source = open_video_timed(&args.input, input.fps, input.frame_timeout_or(DEFAULT_FRAME_TIMEOUT))?;
+    let (mut source, _recording) = open_input_timed(
+        &args.input,
+        input.fps,
+        input.topic.as_deref(),
+        input.frame_timeout_or(DEFAULT_FRAME_TIMEOUT),
+    )?;
     // The frames before --start are read and skipped.
     let first = loop {
         let frame = source

@@ -87,6 +87,13 @@ fn stats(values: &mut [f64]) -> serde_json::Value {
 /// Runs `vservo follow`.
 pub fn run(args: &FollowArgs) -> CliResult<()> {
     args.source.check()?;
+    args.source.refuse_calibration("follow")?;
+    if let Some(topic) = &args.source.topic {
+        // A head follows live video; a recording's frames were not taken by this head.
+        return Err(CliError::Input(format!(
+            "--topic {topic}: `vservo follow` reads live video, not a recording's topic"
+        )));
+    }
     for (name, value, max) in [
         ("--frame-timeout", args.source.frame_timeout_or(FOLLOW_FRAME_TIMEOUT), 3600.0),
         ("--settle", args.settle, 3600.0),
