@@ -54,6 +54,7 @@ pub fn run_scenario(name_or_text: &str, seed: u64, quick: bool, out_dir: &Path) 
         quick,
         progress: false,
         head: None,
+        mcap: None,
     };
     let outcome = runner.run(&name, text, &source, &options)?;
     let summary_path = out_dir.join("summary.json");

@@ -24,6 +24,7 @@ pub mod bench;
 pub mod cmd;
 pub mod embed;
 pub mod error;
+pub mod foxglove;
 pub mod imageio;
 pub mod output;
 pub mod plot;

@@ -223,8 +223,9 @@ pub struct FrameNumbers {
     /// The motion from the previous frame: `c1, c2, a1..a4, q1, q2` (pixels).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub motion: Option<MotionParameters>,
-    /// Pixels of the support.
-    pub support_area: u64,
+    /// Pixels of the support (absent where no tracker's support exists).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub support_area: Option<u64>,
     /// Share of the support whose robust weight is over 0.2.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub support_share: Option<f64>,
@@ -297,7 +298,7 @@ impl FrameNumbers {
                 let [c1, c2, a1, a2, a3, a4, q1, q2] = m.params();
                 MotionParameters { c1, c2, a1, a2, a3, a4, q1, q2 }
             }),
-            support_area: update.support_area as u64,
+            support_area: Some(update.support_area as u64),
             support_share: update.support_share,
             mean_weight: update.mean_weight,
             ..Default::default()
@@ -333,7 +334,7 @@ pub const FRAME_NUMBERS_JSON_SCHEMA: &str = r#"{
     "tilt_rate_deg": {"type": "number", "description": "commanded tilt rate (degrees/s)"},
     "extra": {"type": "object", "additionalProperties": {"type": "number"}}
   },
-  "required": ["frame", "time", "state", "state_code", "support_area"]
+  "required": ["frame", "time", "state", "state_code"]
 }"#;
 
 /// What is drawn over a frame (pixels, vservo's convention: pixel centres at integers).
@@ -551,7 +552,7 @@ impl Recorder {
         calibration: &Calibration,
     ) -> Result<(), FoxgloveError> {
         let fail = |message: String| FoxgloveError::Frame { frame: numbers.frame, message };
-        if !(time.is_finite() && time >= 0.0 && time < 4.0e9) {
+        if !(0.0..4.0e9).contains(&time) {
             return Err(fail(format!("time {time} s is not in [0, 4e9)")));
         }
         let nanos = self.options.time_origin_ns.saturating_add((time * 1e9).round() as u64);

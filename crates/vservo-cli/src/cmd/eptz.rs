@@ -73,6 +73,11 @@ pub struct EptzArgs {
     /// stalled pipe or stream) ends the run with an error.
     #[arg(long, default_value_t = 30.0)]
     pub frame_timeout: f64,
+    /// Also write the run for Foxglove: an MCAP of the view, the object's support and centre
+    /// in it, the numbers with the view's pan and tilt, and the view's camera (channels in
+    /// the README).
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
 }
 
 /// Where the view video goes.
@@ -155,6 +160,44 @@ fn check_angle(flag: &str, value: f64) -> CliResult<()> {
     }
 }
 
+/// Records the view of one frame: the support (tracked on a pyramid level of the input) and
+/// the centre carried into the view by its homography, the view's pan and tilt and rates.
+fn record_view(
+    recorder: &mut crate::foxglove::Recorder,
+    index: usize,
+    eptz: &ElectronicPanTilt,
+    update: &vservo::virtual_camera::ElectronicPanTiltUpdate,
+    input_width: usize,
+) -> CliResult<()> {
+    use crate::foxglove::{Annotations, Calibration, FrameNumbers};
+    let tracker = eptz.tracker();
+    // Level pixels to input pixels (centres at integers): x_in = (x + ½) s - ½.
+    let s = input_width as f64 / tracker.camera().width() as f64;
+    let level = Annotations::from_track(&update.track, tracker.support());
+    let h = &update.homography;
+    let to_view = [0, 1, 2].map(|r| [0, 1, 2].map(|c| h[(r, c)]));
+    let mut drawn = Annotations {
+        outline: level.outline.iter().map(|&(x, y)| ((x + 0.5) * s - 0.5, (y + 0.5) * s - 0.5)).collect(),
+        ..level
+    }
+    .mapped(&to_view);
+    drawn.centre = update.view_centre.map(|c| (c.u, c.v));
+    let mut numbers = FrameNumbers::from_track(index as u64, &update.track);
+    numbers.pan_deg = Some(update.pan.to_degrees());
+    numbers.tilt_deg = Some(update.tilt.to_degrees());
+    // ω = (ωx, ωy): tilt follows ωx, pan ωy / cos tilt.
+    numbers.pan_rate_deg = Some((update.rotation.y / update.tilt.cos()).to_degrees());
+    numbers.tilt_rate_deg = Some(update.rotation.x.to_degrees());
+    if let Some(c) = update.view_centre {
+        numbers.extra.insert("view_x".into(), c.u);
+        numbers.extra.insert("view_y".into(), c.v);
+    }
+    let calibration = Calibration::from_intrinsics(eptz.view().view_camera());
+    recorder
+        .frame(update.track.time, eptz.view_image(), &numbers, &drawn, &calibration)
+        .map_err(crate::foxglove::error)
+}
+
 /// The loop's options from the arguments and the input's size.
 fn loop_config(
     args: &EptzArgs,
@@ -233,6 +276,7 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
     let csv_path = args.out.join("eptz.csv");
     let mut csv = BufWriter::new(std::fs::File::create(&csv_path).map_err(|e| CliError::io(&csv_path, e))?);
     writeln!(csv, "{CSV_HEADER}").map_err(|e| CliError::io(&csv_path, e))?;
+    let mut recorder = crate::foxglove::open(args.mcap.as_deref(), None)?;
     let bar = progress_spinner();
     let (view_w, view_h) = args.view;
     let view_centre = ((view_w as f64 - 1.0) / 2.0, (view_h as f64 - 1.0) / 2.0);
@@ -279,6 +323,9 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
             }
         }
         writeln!(csv, "{line}").map_err(|e| CliError::io(&csv_path, e))?;
+        if let Some(r) = &mut recorder {
+            record_view(r, frame.index, &eptz, &update, frame.image.width())?;
+        }
         if let Some(w) = &mut writer {
             w.write(eptz.view_image()).map_err(|e| CliError::Run(format!("writing the view: {e}")))?;
         }
@@ -286,6 +333,7 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
         next = source.next_frame().map_err(|e| CliError::input(&args.input, e))?;
     }
     bar.finish_and_clear();
+    crate::foxglove::finish(recorder)?;
     if let Some(w) = writer {
         w.finish().map_err(|e| CliError::Run(format!("writing the view: {e}")))?;
     }

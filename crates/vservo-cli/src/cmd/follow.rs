@@ -76,6 +76,14 @@ pub struct FollowArgs {
     /// Do not show progress on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Also write the run for Foxglove: an MCAP of the frames, the support and centre, the
+    /// numbers with the head's pan, tilt and rates, and the camera (channels in the README).
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
+    /// Serve the same channels live to the Foxglove app over its WebSocket protocol, on
+    /// HOST:PORT or PORT (host 127.0.0.1).
+    #[arg(long, value_name = "HOST:PORT", value_parser = crate::foxglove::parse_address)]
+    pub foxglove: Option<(String, u16)>,
 }
 
 /// The extra columns of `track.csv`.
@@ -172,6 +180,12 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
     let csv_path = args.out.join("track.csv");
     let mut csv = BufWriter::new(std::fs::File::create(&csv_path).map_err(|e| CliError::io(&csv_path, e))?);
     writeln!(csv, "{TRACK_CSV_HEADER},{HEAD_COLUMNS}").map_err(|e| CliError::io(&csv_path, e))?;
+    let mut recorder = crate::foxglove::open(args.mcap.as_deref(), args.foxglove.as_ref())?;
+    if let (Some(r), false) = (&recorder, args.quiet) {
+        if let (Some(port), Some((host, _))) = (r.live_port(), &args.foxglove) {
+            eprintln!("vservo follow: Foxglove: open ws://{host}:{port} in the app");
+        }
+    }
     let started = Instant::now();
     let mut follower: Option<HeadFollower> = None;
     let (mut read, mut tracked, mut skipped) = (0usize, 0usize, 0usize);
@@ -266,11 +280,32 @@ fn follow(args: &FollowArgs, model: MotionModelKind, head: &mut PtzHead) -> CliR
             deg(update.applied.y),
         )
         .map_err(|e| CliError::io(&csv_path, e))?;
+        if let Some(r) = &mut recorder {
+            let tracker = follower.tracker();
+            crate::foxglove::track_frame(
+                r,
+                frame.index,
+                &frame.image,
+                track,
+                tracker.support(),
+                tracker.camera(),
+                |n| {
+                    n.pan_deg = Some(deg(-q.x));
+                    n.tilt_deg = Some(deg(q.y));
+                    n.pan_rate_deg = Some(deg(-update.joint_rates.x));
+                    n.tilt_rate_deg = Some(deg(update.joint_rates.y));
+                    n.extra.insert("sent_pan_rate_deg".into(), deg(-update.applied.x));
+                    n.extra.insert("sent_tilt_rate_deg".into(), deg(update.applied.y));
+                    n.extra.insert("head_ms".into(), round_trip);
+                },
+            )?;
+        }
         if !args.quiet && read % 25 == 0 {
             eprint!("\rvservo follow: frame {read}, {} ", track.state.name());
         }
     }
     csv.flush().map_err(|e| CliError::io(&csv_path, e))?;
+    crate::foxglove::finish(recorder)?;
     let elapsed = started.elapsed().as_secs_f64();
     let (w, h) = size.unwrap_or((0, 0));
     let summary = TrackSummary {

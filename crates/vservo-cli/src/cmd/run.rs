@@ -44,6 +44,10 @@ pub struct RunArgs {
     /// Print the summary as JSON on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Also write, into this directory, a Foxglove MCAP of each scenario whose camera images
+    /// exist (rail: NAME.mcap; align: NAME_<condition>.mcap), the first seed's run.
+    #[arg(long, value_name = "DIR")]
+    pub mcap: Option<PathBuf>,
 }
 
 /// Runs `vservo run`.
@@ -99,6 +103,11 @@ pub fn run(args: &RunArgs) -> CliResult<()> {
         jobs.push((name, text, source, runner));
     }
     let staged = StagedDir::new(&args.out)?;
+    // A --mcap directory inside --out goes into the staged output, which replaces --out whole.
+    let mcap = args.mcap.as_ref().map(|d| match d.strip_prefix(&args.out) {
+        Ok(inside) => staged.path().join(inside),
+        Err(_) => d.clone(),
+    });
     let mut outcomes = Vec::new();
     let bar = scenario::batch::progress_bar(!args.quiet && jobs.len() > 1, jobs.len() as u64, "scenarios");
     for (name, text, source, runner) in jobs {
@@ -113,6 +122,7 @@ pub fn run(args: &RunArgs) -> CliResult<()> {
             quick: args.quick,
             progress: !args.quiet,
             head: args.head.clone(),
+            mcap: mcap.clone(),
         };
         let outcome = runner.run(name, text, source, &options)?;
         let summary_path = dir.join("summary.json");

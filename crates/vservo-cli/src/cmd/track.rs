@@ -70,6 +70,10 @@ pub struct TrackArgs {
     /// Do not show progress on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Also write the run for Foxglove: an MCAP of the frames, the support and centre drawn
+    /// over them, the per-frame numbers and the camera (channels in the README).
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
 }
 
 /// The camera of a `width × height` video with horizontal field of view `hfov` (degrees):
@@ -207,6 +211,7 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
     let csv_path = args.out.join("track.csv");
     let mut csv = BufWriter::new(std::fs::File::create(&csv_path).map_err(|e| CliError::io(&csv_path, e))?);
     writeln!(csv, "{TRACK_CSV_HEADER}").map_err(|e| CliError::io(&csv_path, e))?;
+    let mut recorder = crate::foxglove::open(args.mcap.as_deref(), None)?;
     let bar = progress_bar(!args.quiet, 0, "track");
     let started = Instant::now();
     let mut tracker: Option<Tracker> = None;
@@ -262,8 +267,21 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
         if let Some(v) = &mut video {
             v.write(&frame.image, tracker.support(), &update)?;
         }
+        if let Some(r) = &mut recorder {
+            let support = tracker.support();
+            crate::foxglove::track_frame(
+                r,
+                frame.index,
+                &frame.image,
+                &update,
+                support,
+                tracker.camera(),
+                |_| {},
+            )?;
+        }
     }
     bar.finish_and_clear();
+    crate::foxglove::finish(recorder)?;
     let elapsed = started.elapsed().as_secs_f64();
     csv.flush().map_err(|e| CliError::io(&csv_path, e))?;
     let video_file = match video {

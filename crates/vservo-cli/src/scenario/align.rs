@@ -177,6 +177,38 @@ fn annotated_frame(sim: &AlignSimulation) -> CliResult<(usize, u32, u32, Vec<u8>
     Ok((sim.iteration(), w as u32, h as u32, rgb))
 }
 
+/// One step for Foxglove: the camera's image, the true initial centre drawn, `align_*.csv`'s
+/// columns as the numbers (non-finite ones left out), at the step's time.
+fn record_frame(
+    recorder: &mut crate::foxglove::Recorder,
+    sim: &AlignSimulation,
+    r: &AlignRecord,
+    period: f64,
+) -> CliResult<()> {
+    use crate::foxglove::{Annotations, Calibration, FrameNumbers, Point};
+    let q = sim.initial_centre()?;
+    let time = r.iteration as f64 * period;
+    let mut numbers = FrameNumbers {
+        frame: r.iteration as u64,
+        time,
+        state: "tracking".into(),
+        state_code: 1,
+        centre: Some(Point { x: q.u, y: q.v }),
+        ..Default::default()
+    };
+    for (name, value) in HEADER.iter().zip(row(r)) {
+        if value.is_finite() {
+            numbers.extra.insert((*name).to_string(), value);
+        }
+    }
+    let text =
+        format!("step {}: angular error ({:.2}, {:.2}) deg", r.iteration, r.angle_x_deg, r.angle_y_deg);
+    let annotations = Annotations { outline: Vec::new(), centre: Some((q.u, q.v)), text };
+    recorder
+        .frame(time, sim.image(), &numbers, &annotations, &Calibration::from_intrinsics(sim.camera()))
+        .map_err(crate::foxglove::error)
+}
+
 /// Runs one fixation until aligned (plus the settle steps) or `max` steps.
 pub fn simulate(
     config: &align::AlignConfig,
@@ -184,10 +216,23 @@ pub fn simulate(
     depth_error: f64,
     seed: u64,
     max: usize,
+    mcap: Option<&std::path::Path>,
 ) -> CliResult<AlignRun> {
     let mut sim = AlignSimulation::new(config.clone(), fixation, depth_error, seed)?;
     let first = annotated_frame(&sim)?;
-    let run = sim.run(max).map_err(|e| CliError::Run(e.to_string()))?;
+    let mut recorder = crate::foxglove::open(mcap, None)?;
+    let mut failed = None;
+    let run = sim
+        .run_observed(max, |sim, r| {
+            if let (Some(recorder), None) = (&mut recorder, &failed) {
+                failed = record_frame(recorder, sim, r, config.period).err();
+            }
+        })
+        .map_err(|e| CliError::Run(e.to_string()))?;
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    crate::foxglove::finish(recorder)?;
     let last = annotated_frame(&sim)?;
     Ok(AlignRun { records: run.records, aligned_at: run.aligned_at, frames: vec![first, last] })
 }
@@ -313,8 +358,9 @@ impl Runner for AlignRunner {
                 Fixation::Open => ("~35", "~48"),
                 Fixation::Closed => ("~1", "~3"),
             };
-            let run = simulate(&library, fixation, depth_error, options.seed, max)?;
             let stem = format!("{}_depth{:.0}pct", fixation.stem(), depth_error * 100.0);
+            let mcap = options.mcap.as_ref().map(|d| d.join(format!("{name}_{stem}.mcap")));
+            let run = simulate(&library, fixation, depth_error, options.seed, max, mcap.as_deref())?;
             let label = format!("{}, depth error {:+.0} %", fixation.name(), depth_error * 100.0);
             let rows: Vec<Vec<f64>> = run.records.iter().map(row).collect();
             write_csv(&dir.join(format!("align_{stem}.csv")), &HEADER, &rows)?;

@@ -37,6 +37,10 @@ pub struct RunOptions {
     pub progress: bool,
     /// A pan-tilt camera's URL that overrides a scenario's `head` (the triangle's).
     pub head: Option<String>,
+    /// A directory for Foxglove recordings of the scenarios whose camera images exist (rail,
+    /// align): `NAME.mcap` there (align: `NAME_<fixation>_depth<E>pct.mcap`, one a
+    /// condition), of the first seed's run.
+    pub mcap: Option<PathBuf>,
 }
 
 impl RunOptions {

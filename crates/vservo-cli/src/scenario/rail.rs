@@ -457,23 +457,73 @@ pub fn annotated_frame(sim: &RailSimulation) -> (u32, u32, Vec<u8>) {
     (w, h, rgb)
 }
 
-/// Runs the simulation for `iterations`, keeping annotated frames at `frame_at`.
+/// Runs the simulation for `iterations`, keeping annotated frames at `frame_at`, every
+/// image recorded for Foxglove into `mcap` if given.
 pub fn simulate(
     config: &RailConfig,
     source: &str,
     seed: u64,
     iterations: usize,
     frame_at: &[usize],
+    mcap: Option<&std::path::Path>,
 ) -> CliResult<RailRun> {
     let mut frames = Vec::new();
+    let mut recorder = crate::foxglove::open(mcap, None)?;
+    let mut failed = None;
     let run = rail::simulate(&config.to_library(source)?, seed, iterations, |sim, r| {
         if frame_at.contains(&r.iteration) {
             let (w, h, rgb) = annotated_frame(sim);
             frames.push((r.iteration, w, h, rgb));
         }
+        if let (Some(recorder), None) = (&mut recorder, &failed) {
+            failed = record_frame(recorder, sim, r).err();
+        }
     })
     .map_err(|e| CliError::Run(format!("{source}: {e}")))?;
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    crate::foxglove::finish(recorder)?;
     Ok(RailRun { records: run.records, detected_at: run.detected_at, frames })
+}
+
+/// One iteration for Foxglove: the camera's image, the support and the estimated centre,
+/// `rail.csv`'s columns as the numbers (non-finite ones left out).
+fn record_frame(
+    recorder: &mut crate::foxglove::Recorder,
+    sim: &RailSimulation,
+    r: &RailRecord,
+) -> CliResult<()> {
+    use crate::foxglove::{Annotations, Calibration, FrameNumbers, Point};
+    let tracker = sim.tracker();
+    let centre = tracker.centre().filter(|_| r.tracking);
+    let state = if r.tracking { "tracking" } else { "detecting" };
+    let mut numbers = FrameNumbers {
+        frame: r.iteration as u64,
+        time: r.time,
+        state: state.into(),
+        state_code: i32::from(r.tracking),
+        centre: centre.map(|c| Point { x: c.u, y: c.v }),
+        support_area: tracker.support().map(|m| m.as_slice().iter().filter(|&&b| b).count() as u64),
+        ..Default::default()
+    };
+    for (name, value) in HEADER.iter().zip(row(r)) {
+        if value.is_finite() {
+            numbers.extra.insert((*name).to_string(), value);
+        }
+    }
+    let annotations = Annotations {
+        outline: if r.tracking {
+            tracker.support().map(vservo_foxglove::support_outline).unwrap_or_default()
+        } else {
+            Vec::new()
+        },
+        centre: centre.map(|c| (c.u, c.v)),
+        text: state.into(),
+    };
+    recorder
+        .frame(r.time, sim.image(), &numbers, &annotations, &Calibration::from_intrinsics(sim.camera()))
+        .map_err(crate::foxglove::error)
 }
 
 /// The columns of `rail.csv`.
@@ -659,7 +709,12 @@ impl Runner for RailRunner {
         let runs = options.runs.max(1);
         let mut all = batch::run_seeds(runs, options.seed, options.progress, name, |seed| {
             let at: &[usize] = if seed == options.seed { &frame_at } else { &[] };
-            simulate(&config, source, seed, iterations, at)
+            let mcap = options
+                .mcap
+                .as_ref()
+                .filter(|_| seed == options.seed)
+                .map(|d| d.join(format!("{name}.mcap")));
+            simulate(&config, source, seed, iterations, at, mcap.as_deref())
         })?;
         if let Some(i) = all.iter().position(|r| r.detected_at.is_none()) {
             return Err(CliError::Run(format!(

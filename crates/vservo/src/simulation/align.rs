@@ -322,11 +322,22 @@ impl AlignSimulation {
     /// Steps until both angular errors have stayed under the tolerance for the settle steps,
     /// or `max` steps.
     pub fn run(&mut self, max: usize) -> Result<AlignRun> {
+        self.run_observed(max, |_, _| {})
+    }
+
+    /// [`AlignSimulation::run`], calling `observe` after every step with the simulation
+    /// (its image is the step's) and the step's record.
+    pub fn run_observed(
+        &mut self,
+        max: usize,
+        mut observe: impl FnMut(&AlignSimulation, &AlignRecord),
+    ) -> Result<AlignRun> {
         let tol = self.config.tolerance_deg;
         let mut records = Vec::new();
         let mut since: Option<usize> = None;
         for _ in 0..max {
             let r = self.step()?;
+            observe(self, &r);
             if r.angle_x_deg.abs() < tol && r.angle_y_deg.abs() < tol {
                 since.get_or_insert(r.iteration);
             } else {

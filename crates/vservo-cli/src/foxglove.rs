@@ -1,0 +1,95 @@
+//! `--mcap FILE` and `--foxglove HOST:PORT`: the commands' runs recorded for Foxglove through
+//! the `vservo-foxglove` crate (the channels are listed there and in the README).
+
+use std::path::Path;
+
+use vservo::camera::CameraIntrinsics;
+use vservo::detection::SupportMask;
+use vservo::image::GrayImage;
+use vservo::tracking::TrackUpdate;
+pub use vservo_foxglove::{Annotations, Calibration, FrameNumbers, Point, Recorder};
+use vservo_foxglove::{FoxgloveError, ImageFormat, RecorderOptions, Sinks};
+
+use crate::error::{CliError, CliResult};
+
+/// The frames' format in the commands' recordings: PNG, lossless and the cheapest of the
+/// compressed formats per byte written (see the report of issue 23 for the costs).
+pub const IMAGE_FORMAT: ImageFormat = ImageFormat::Png;
+
+/// A recording error: a bad file or address is the user's input, anything else a run failure.
+pub fn error(e: FoxgloveError) -> CliError {
+    match e {
+        FoxgloveError::Server { .. } => CliError::Input(e.to_string()),
+        other => CliError::Run(other.to_string()),
+    }
+}
+
+/// The recorder of `--mcap FILE` and `--foxglove HOST:PORT` (either, both or none).
+pub fn open(mcap: Option<&Path>, live: Option<&(String, u16)>) -> CliResult<Option<Recorder>> {
+    if mcap.is_none() && live.is_none() {
+        return Ok(None);
+    }
+    if let Some(dir) = mcap.and_then(Path::parent).filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| CliError::io(dir, e))?;
+    }
+    let sinks = Sinks { mcap: mcap.map(Path::to_path_buf), live: live.cloned() };
+    let recorder = Recorder::new(&sinks, RecorderOptions { image: IMAGE_FORMAT, time_origin_ns: 0 })
+        .map_err(|e| match (&e, mcap) {
+            (FoxgloveError::File { .. }, Some(p)) => CliError::Input(format!("--mcap {}: {e}", p.display())),
+            _ => error(e),
+        })?;
+    Ok(Some(recorder))
+}
+
+/// `HOST:PORT` or `PORT` (host 127.0.0.1) of `--foxglove`.
+pub fn parse_address(text: &str) -> Result<(String, u16), String> {
+    let (host, port) = match text.rsplit_once(':') {
+        Some((h, p)) => (if h.is_empty() { "127.0.0.1" } else { h }, p),
+        None => ("127.0.0.1", text),
+    };
+    let port: u16 =
+        port.parse().map_err(|_| format!("`{text}`: expected HOST:PORT or PORT (a port 0 to 65535)"))?;
+    Ok((host.trim_start_matches('[').trim_end_matches(']').to_string(), port))
+}
+
+/// Records one tracked frame: the image, the support's outline and centre, the tracker's
+/// numbers with `extra` (pan, tilt, rates, ...) filled in by `more`.
+pub fn track_frame(
+    recorder: &mut Recorder,
+    frame: usize,
+    image: &GrayImage,
+    update: &TrackUpdate,
+    support: Option<&SupportMask>,
+    camera: &CameraIntrinsics,
+    more: impl FnOnce(&mut FrameNumbers),
+) -> CliResult<()> {
+    let mut numbers = FrameNumbers::from_track(frame as u64, update);
+    more(&mut numbers);
+    let annotations = Annotations::from_track(update, support);
+    recorder
+        .frame(update.time, image, &numbers, &annotations, &Calibration::from_intrinsics(camera))
+        .map_err(error)
+}
+
+/// Closes a recorder, if any.
+pub fn finish(recorder: Option<Recorder>) -> CliResult<()> {
+    match recorder {
+        Some(r) => r.finish().map(|_| ()).map_err(error),
+        None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_address;
+
+    #[test]
+    fn addresses() {
+        assert_eq!(parse_address("8765"), Ok(("127.0.0.1".into(), 8765)));
+        assert_eq!(parse_address(":8765"), Ok(("127.0.0.1".into(), 8765)));
+        assert_eq!(parse_address("0.0.0.0:9000"), Ok(("0.0.0.0".into(), 9000)));
+        assert_eq!(parse_address("[::1]:9000"), Ok(("::1".into(), 9000)));
+        assert!(parse_address("host:99999").is_err());
+        assert!(parse_address("host").is_err());
+    }
+}
