@@ -25,11 +25,12 @@
 //! cannot drift from what the app decodes; and one [`foxglove::Context`] feeds both an MCAP
 //! file and the WebSocket server, so `vservo follow --foxglove` serves exactly the channels
 //! the file holds, through the same code. With `default-features = false` it adds the `mcap`
-//! writer, prost and a dozen small crates, no C library and no async runtime; the WebSocket
-//! server (tokio, tungstenite) comes only with this crate's `live` feature. Hand-encoding the
-//! protobuf of four schemas with the `mcap` crate would be small too, but it would duplicate
-//! the schema descriptors and a WebSocket server on top. Measured numbers (compile time,
-//! per-frame cost) are in the report of issue 23 and BENCHMARKS.md.
+//! writer, prost and their small dependencies (37 crates beyond those `vservo-cli` already
+//! had, `cargo tree -e normal`), no C library and no async runtime; the WebSocket server
+//! (tokio, tungstenite: 47 crates more) comes only with this crate's `live` feature. Hand-
+//! encoding the protobuf of four schemas with the `mcap` crate would be small too, but it
+//! would duplicate the schema descriptors, and need a WebSocket server of its own on top.
+//! The per-frame cost is in BENCHMARKS.md.
 //!
 //! The MCAP is written uncompressed ([`foxglove::McapWriteOptions::compression`] `None`): the
 //! images are PNG / JPEG already, and zstd / lz4 are C libraries this crate keeps out.
