@@ -225,8 +225,8 @@ fn photo_rail(growth: Option<&str>) -> Option<RailConfig> {
 /// end of the quick run (160 iterations: the first move at 8 cm/s and its stop), at `seed`.
 fn photo_rail_errors(config: &RailConfig, seed: u64) -> Vec<f64> {
     let source = "rail with coffee.png on grass.png";
-    let run =
-        vservo_cli::scenario::rail::simulate(config, source, seed, config.quick_iterations, &[], None).unwrap();
+    let run = vservo_cli::scenario::rail::simulate(config, source, seed, config.quick_iterations, &[], None)
+        .unwrap();
     let detected = run.detected_at.expect("the square is detected");
     run.records
         .iter()
