@@ -579,7 +579,7 @@ fn video_config_from(truth: &Truth) -> TrackerConfig {
 }
 
 #[test]
-fn a_support_left_on_a_still_occluder_is_an_appearance_loss_and_the_object_is_taken_back() {
+fn a_support_left_on_a_still_occluder_is_lost_and_the_object_is_taken_back() {
     // The target (10 cm at 1 m: 30 px) moves 3 px a frame behind a still strip 12 cm wide
     // at 0.8 m (45 px), hidden for a few frames.
     let target =
@@ -591,7 +591,6 @@ fn a_support_left_on_a_still_occluder_is_an_appearance_loss_and_the_object_is_ta
     eprintln!("{}", states.join(" "));
     let false_frames = false_frames(&run, &truth);
     assert!(false_frames.len() <= 2, "tracking off the target at frames {false_frames:?}");
-    // The motion alone follows the post.
     let motion_only =
         run_tracker(TrackerConfig { appearance: None, ..video_config_from(&truth[0]) }, &images);
     let motion_false = self::false_frames(&motion_only, &truth);
@@ -600,10 +599,15 @@ fn a_support_left_on_a_still_occluder_is_an_appearance_loss_and_the_object_is_ta
         false_frames.len(),
         motion_false.len()
     );
-    assert!(motion_false.len() > 10, "without the appearance model: {motion_false:?}");
+    // Not asserted: which check declares the loss. Before issue 22's estimator change (level 1
+    // converged to the full resolution's tolerance) the motion alone stayed on the post
+    // (29 frames off the target) and the appearance model's check declared the loss; since,
+    // the motion's own check (motion_unexplained) comes first and the motion alone is not
+    // fooled here. What is asserted: no frame tracking the post, a loss, and only the target
+    // taken back.
     assert!(
-        run.iter().any(|(s, _)| matches!(s, TrackState::Lost(LossReason::AppearanceLost { .. }))),
-        "the support left on the post is an appearance loss: {states:?}"
+        run.iter().any(|(s, _)| matches!(s, TrackState::Lost(_))),
+        "the support left on the post is lost: {states:?}"
     );
     // Back on the target within 10 frames of its coming out whole, to the end.
     let out = (20..60).find(|&k| truth[k].visible > 0.99 && truth[k].centre.u > 128.0).unwrap();
