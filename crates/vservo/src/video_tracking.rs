@@ -6,19 +6,14 @@
 //! image, detected only when its region is over 200 px). A video holds smaller objects, seen
 //! whole only as they come in, that turn and scale: the video configuration detects regions
 //! from 50 px, makes the detected region whole from the motion's evidence
-//! ([`RegionRefinement`]), grows the support to the whole object ([`SupportGrowth`]) without
-//! recentring the reported centre on it (the legs of a walker and a crossing object would pull
-//! the grown support's centre of gravity), and keeps an appearance model of the object
-//! ([`AppearanceModel`]): a support that stops looking like the object is lost, and after a
-//! loss only the same object is taken back. [`TrackerConfig::for_video`] is the full-size case.
+//! ([`RegionRefinement`]) and grows the support to the whole object ([`SupportGrowth`]).
 //!
 //! A tracker may work on a level of the input's pyramid (the electronic pan-tilt camera tracks
 //! on level 1, a quarter of the pixels). Its settings are then those of the same object seen
 //! at the level's size: with `s = 2^level`,
 //!
 //! ```text
-//! lengths (pixels):  erosion, closing radius, refinement margin, growth per frame,
-//!                    appearance search radii                                       ⌈L / s⌉ (at least 1)
+//! lengths (pixels):  erosion, closing radius, refinement margin, growth per frame   ⌈L / s⌉ (at least 1)
 //! areas (pixels²):   smallest detected region                                      ⌈A / s²⌉ (at least 9, a 3×3 block)
 //! gray levels:       thresholds, evidence                                          unchanged
 //! ```
@@ -29,7 +24,7 @@
 //! little, and its reach in input pixels only grows.
 
 use crate::motion::{MotionConfig, MotionModelKind};
-use crate::tracking::{AppearanceModel, RegionRefinement, SupportGrowth, TrackerConfig};
+use crate::tracking::{RegionRefinement, SupportGrowth, TrackerConfig};
 
 /// Smallest detected region on a video's full-size frames (pixels).
 pub const VIDEO_MIN_AREA: usize = 50;
@@ -66,18 +61,12 @@ pub fn video_tracker_config(
     motion.levels = 4;
     let base = TrackerConfig::default();
     let refinement = RegionRefinement::default();
-    let growth = SupportGrowth { recentre: false, ..SupportGrowth::default() };
-    let appearance = AppearanceModel::default();
+    let growth = SupportGrowth::default();
     let mut config = TrackerConfig {
         motion,
         support_erosion: length(base.support_erosion),
         refinement: Some(RegionRefinement { margin: length(refinement.margin), ..refinement }),
         support_growth: support_growth.then_some(SupportGrowth { margin: length(growth.margin), ..growth }),
-        appearance: Some(AppearanceModel {
-            search_radius: length(appearance.search_radius),
-            max_search_radius: length(appearance.max_search_radius),
-            ..appearance
-        }),
         ..base
     };
     config.detection.min_area = area(VIDEO_MIN_AREA);
@@ -90,9 +79,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn level_zero_is_the_track_command_of_before_with_the_appearance_model() {
-        // `vservo track`'s own configuration before it moved here, with the appearance model
-        // and the centre not recentred on the grown support (issue 21).
+    fn level_zero_is_the_track_command_of_before() {
+        // `vservo track`'s own configuration before it moved here.
         let mut before = TrackerConfig {
             motion: {
                 let mut m = MotionConfig::new(MotionModelKind::Affine);
@@ -100,12 +88,10 @@ mod tests {
                 m
             },
             refinement: Some(RegionRefinement::default()),
-            support_growth: Some(SupportGrowth { recentre: false, ..SupportGrowth::default() }),
-            appearance: Some(AppearanceModel::default()),
+            support_growth: Some(SupportGrowth::default()),
             ..TrackerConfig::default()
         };
         before.detection.min_area = 50;
-        assert_eq!(TrackerConfig::for_video(), before);
         assert_eq!(video_tracker_config(MotionModelKind::Affine, true, 0), before);
     }
 

@@ -329,10 +329,16 @@ impl TrackerConfig {
     /// torso box, median errors 0.8–1.1 px instead of 7.6–12.7 px with recentring, the legs
     /// and the second walker pulling the grown support's centre of gravity), and the appearance model
     /// ([`AppearanceModel::default`]): a support that stops looking like the object is lost,
-    /// and after a loss only the same object is taken back. The affine model on full-size
-    /// frames: [`crate::video_tracking::video_tracker_config`] gives the other models and the
-    /// pyramid levels.
+    /// and after a loss only the same object is taken back. Not yet what the commands use
+    /// ([`crate::video_tracking::video_tracker_config`]): on the older generated videos it
+    /// costs precision and, on a turning and scaling object, the track (README, "Hard scenes").
     pub fn for_video() -> Self {
-        crate::video_tracking::video_tracker_config(crate::motion::MotionModelKind::Affine, true, 0)
+        let mut config = Self {
+            support_growth: Some(SupportGrowth { recentre: false, ..SupportGrowth::default() }),
+            appearance: Some(AppearanceModel::default()),
+            ..Self::default()
+        };
+        config.detection.min_area = 50;
+        config
     }
 }
