@@ -10,26 +10,7 @@
 # (default 20) of track.mp4, scaled to 480 px wide, is OUT_DIR/track-vtest.png.
 set -eu
 
-clip=
-for candidate in /usr/share/doc/opencv-doc/examples/data/vtest.avi \
-    /usr/share/opencv4/samples/data/vtest.avi; do
-    if [ -f "$candidate" ]; then clip=$candidate; break; fi
-done
-if [ -z "$clip" ]; then
-    echo "skipped: vtest.avi not found (apt-get install opencv-doc)"
-    exit 0
-fi
-if ! command -v ffmpeg >/dev/null 2>&1; then
-    echo "skipped: ffmpeg is not installed (vservo reads .avi through it)"
-    exit 0
-fi
-
-root=$(cd "$(dirname "$0")/../.." && pwd)
-vservo=${VSERVO:-$root/target/release/vservo}
-if [ ! -x "$vservo" ]; then
-    echo "building $vservo"
-    (cd "$root" && cargo build --release -p vservo-cli)
-fi
+. "$(dirname "$0")/vtest-clip.sh"
 
 out=${1:-$(mktemp -d /tmp/vservo-vtest-XXXXXX)}
 at=${2:-20}

@@ -10,26 +10,7 @@
 # binary (default: target/release/vservo, built when absent).
 set -eu
 
-clip=
-for candidate in /usr/share/doc/opencv-doc/examples/data/vtest.avi \
-    /usr/share/opencv4/samples/data/vtest.avi; do
-    if [ -f "$candidate" ]; then clip=$candidate; break; fi
-done
-if [ -z "$clip" ]; then
-    echo "skipped: vtest.avi not found (apt-get install opencv-doc)"
-    exit 0
-fi
-if ! command -v ffmpeg >/dev/null 2>&1; then
-    echo "skipped: ffmpeg is not installed (vservo reads .avi through it)"
-    exit 0
-fi
-
-root=$(cd "$(dirname "$0")/../.." && pwd)
-vservo=${VSERVO:-$root/target/release/vservo}
-if [ ! -x "$vservo" ]; then
-    echo "building $vservo"
-    (cd "$root" && cargo build --release -p vservo-cli)
-fi
+. "$(dirname "$0")/vtest-clip.sh"
 
 out=$(mktemp -d /tmp/vservo-vtest-XXXXXX)
 if [ $# -gt 0 ] && [ "$1" != "--" ]; then out=$1; shift; fi
