@@ -43,8 +43,10 @@ pub struct InputArgs {
     #[arg(long, default_value_t = 60.0)]
     pub hfov: f64,
     /// Camera calibration: a ROS camera_info YAML or an OpenCV calibration YAML (K, lens
-    /// distortion, size). Replaces --hfov; without it a recording's CameraInfo is used
-    /// (`vservo track`; `eptz` and `follow` refuse it for now).
+    /// distortion plumb_bob / rational_polynomial / equidistant, size). Replaces --hfov;
+    /// without it a recording's CameraInfo is used (`track`, `eptz`). The tracker's centre
+    /// and the control law then work in undistorted coordinates; `eptz` resamples its view
+    /// through the lens (a fisheye becomes a dewarped pan-tilt view).
     #[arg(long)]
     pub camera: Option<PathBuf>,
     /// The image topic of a recording (.mcap, ROS 2 bag); without it, its only one.
@@ -65,19 +67,6 @@ impl InputArgs {
             }
         }
         check_frame_timeout(self.frame_timeout_or(DEFAULT_FRAME_TIMEOUT)).map(|_| ())
-    }
-
-    /// Refuses `--camera` in a command that does not use a lens calibration yet (`eptz`,
-    /// `follow`: their views and control laws take the pinhole camera of `--hfov`).
-    pub fn refuse_calibration(&self, command: &str) -> CliResult<()> {
-        match &self.camera {
-            Some(path) => Err(CliError::Input(format!(
-                "--camera {}: `vservo {command}` does not use a calibration file yet (give --hfov; \
-                 `vservo track` takes --camera)",
-                path.display()
-            ))),
-            None => Ok(()),
-        }
     }
 
     /// `--frame-timeout`, or the command's `default` (seconds).

@@ -334,13 +334,13 @@ fn calibration_and_topic_flags_say_what_is_wrong() {
     let (video, _) = small_video("reserved-flags", 3);
     let input = video.join("video.y4m");
     let cases = [
-        // track reads calibration files: a missing one is named.
+        // track and eptz read calibration files: a missing one is named.
         ("track", "--camera", "no-such-cam.yaml", "--camera"),
         // A topic only means something in a recording.
         ("track", "--topic", "/image", "is not a recording"),
         ("eptz", "--topic", "/image", "is not a recording"),
-        // eptz's view and law use the pinhole camera of --hfov for now.
-        ("eptz", "--camera", "cam.yaml", "does not use a calibration file yet"),
+        // eptz reads calibration files too.
+        ("eptz", "--camera", "no-such-cam.yaml", "--camera"),
     ];
     for (command, flag, value, expected) in cases {
         let out = temp_dir(&format!("reserved-{command}"));
@@ -348,6 +348,51 @@ fn calibration_and_topic_flags_say_what_is_wrong() {
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{command} {flag}: {stderr}");
         assert!(stderr.contains(expected), "{command} {flag}: {stderr}");
+    }
+    std::fs::remove_dir_all(&video).unwrap();
+}
+
+/// `eptz` takes `--camera` (a ROS camera_info YAML, plumb_bob and equidistant): it runs
+/// through the lens and says which calibration it used.
+#[test]
+fn eptz_takes_a_calibration_file() {
+    let (video, _) = small_video("eptz-camera", 12);
+    let input = video.join("video.y4m");
+    for (model, d) in
+        [("plumb_bob", "[-0.2, 0.05, 0.0, 0.0, 0.0]"), ("equidistant", "[-0.01, 0.002, 0.0, 0.0]")]
+    {
+        let yaml = video.join(format!("{model}.yaml"));
+        std::fs::write(
+            &yaml,
+            format!(
+                "image_width: 160\nimage_height: 120\ncamera_name: test\ncamera_matrix:\n  rows: 3\n  cols: 3\n  \
+                 data: [140.0, 0.0, 79.5, 0.0, 140.0, 59.5, 0.0, 0.0, 1.0]\ndistortion_model: {model}\n\
+                 distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: {d}\n"
+            ),
+        )
+        .unwrap();
+        let out = temp_dir(&format!("eptz-camera-{model}"));
+        let o = vservo(&[
+            "eptz",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--view",
+            "64x48",
+            "--view-hfov",
+            "20",
+            "--no-video",
+            "-q",
+            "--camera",
+            yaml.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{model}: {}", String::from_utf8_lossy(&o.stderr));
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["frames"], 12, "{summary}");
+        assert_eq!(summary["camera"]["distortion_model"], model, "{summary}");
+        assert_eq!(summary["camera"]["fx"], 140.0, "{summary}");
+        let _ = std::fs::remove_dir_all(&out);
     }
     std::fs::remove_dir_all(&video).unwrap();
 }

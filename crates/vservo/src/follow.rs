@@ -20,6 +20,7 @@ use crate::camera::{CameraIntrinsics, NormalizedPoint};
 use crate::control::image_motion::VelocityTrackingLaw;
 use crate::error::{finite, positive, Error, Result};
 use crate::image::GrayImage;
+use crate::lens::{CalibratedCamera, LensDistortion};
 use crate::robot::Robot;
 use crate::tracking::{TrackState, TrackUpdate, Tracker, TrackerConfig};
 
@@ -95,7 +96,8 @@ pub struct HeadFollowerConfig {
 /// What one [`HeadFollower::update`] did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HeadFollowerUpdate {
-    /// The tracker's result on the frame.
+    /// The tracker's result on the frame (with a lens, its centre, normalized centre and
+    /// velocities undistorted).
     pub track: TrackUpdate,
     /// The head's joint positions at the frame (as measured), radians.
     pub joint_positions: Vector2<f64>,
@@ -143,6 +145,8 @@ pub struct HeadFollower {
     law: VelocityTrackingLaw,
     period: f64,
     last: Option<(Vector2<f64>, f64)>,
+    /// The camera's lens, when it distorts.
+    lens: Option<CalibratedCamera>,
 }
 
 impl HeadFollower {
@@ -151,7 +155,20 @@ impl HeadFollower {
         let tracker = Tracker::new(config.camera, config.tracker)?;
         let law = VelocityTrackingLaw::new(positive("lambda", config.lambda)?, None)?;
         let period = positive("command period", config.period)?;
-        Ok(Self { tracker, law, period, last: None })
+        Ok(Self { tracker, law, period, last: None, lens: None })
+    }
+
+    /// The loop for a head camera whose lens distorts (`config.camera` its `K`): the
+    /// tracker works on the frames' pixels with `K`, and its centre and velocities are
+    /// undistorted ([`CalibratedCamera::undistort_track_update`]) before the law, which
+    /// works in undistorted normalized coordinates. (The tracker removes the head's
+    /// measured rotation, `L(s) ŵ`, in its own, distorted, coordinates: exact on the axis,
+    /// to first order in the distortion elsewhere.)
+    pub fn with_lens(config: HeadFollowerConfig, distortion: LensDistortion) -> Result<Self> {
+        let camera = config.camera;
+        let mut out = Self::new(config)?;
+        out.lens = (distortion != LensDistortion::None).then(|| CalibratedCamera::new(camera, distortion));
+        Ok(out)
     }
 
     /// The tracker.
@@ -186,8 +203,14 @@ impl HeadFollower {
             }
             None => Vector2::zeros(),
         };
-        let track = self.tracker.update(frame, time, measured)?;
+        let mut track = self.tracker.update(frame, time, measured)?;
         self.last = Some((q, time));
+        if let Some(camera) = &self.lens {
+            let support = self.tracker.support().map(|m| (m, 1.0));
+            camera.undistort_track_update_over(&mut track, support).map_err(|e| Error::OutOfView {
+                detail: format!("the tracked centre at frame time {time} s: {e}"),
+            })?;
+        }
         let rotation = law_rotation(&self.law, &track, |s| Some((s, Matrix2::identity())))?;
         let joint_rates = if rotation == Vector2::zeros() {
             Vector2::zeros()

@@ -259,34 +259,9 @@ impl LensDistortion {
                 if rd < 1e-15 {
                     return Ok(pd);
                 }
-                let mut theta = rd.min(1.5);
-                let mut residual = f64::INFINITY;
-                for i in 0..MAX_ITERATIONS {
-                    residual = theta_d(theta, &k) - rd;
-                    if residual.abs() <= TOLERANCE {
-                        if !(0.0..std::f64::consts::FRAC_PI_2).contains(&theta) {
-                            break;
-                        }
-                        let scale = theta.tan() / rd;
-                        return Ok(NormalizedPoint::new(xd * scale, yd * scale));
-                    }
-                    let slope = theta_d_prime(theta, &k);
-                    if slope <= 0.0 || !slope.is_finite() {
-                        return Err(LensError::NoConvergence {
-                            x: xd,
-                            y: yd,
-                            iterations: i,
-                            residual: residual.abs(),
-                        });
-                    }
-                    theta -= residual / slope;
-                }
-                Err(LensError::NoConvergence {
-                    x: xd,
-                    y: yd,
-                    iterations: MAX_ITERATIONS,
-                    residual: residual.abs(),
-                })
+                let theta = solve_theta(xd, yd, rd, &k, std::f64::consts::FRAC_PI_2)?;
+                let scale = theta.tan() / rd;
+                Ok(NormalizedPoint::new(xd * scale, yd * scale))
             }
             _ => {
                 let mut p = pd;
@@ -311,6 +286,88 @@ impl LensDistortion {
             }
         }
     }
+}
+
+impl LensDistortion {
+    /// Where the lens puts the ray of direction `ray` (camera frame, any positive length):
+    /// the distorted normalized point. The radial-tangential models see only rays in front
+    /// of the camera (`z > 0`, through the pinhole point `(x/z, y/z)`); the equidistant model
+    /// sees any ray short of straight behind, from its angle to the axis
+    /// `θ = atan2(√(x² + y²), z)` in `[0, π)`, so a fisheye of more than 180° is described.
+    pub fn distort_ray(&self, ray: &nalgebra::Vector3<f64>) -> Result<NormalizedPoint, LensError> {
+        let (x, y, z) = (ray.x, ray.y, ray.z);
+        if !(x.is_finite() && y.is_finite() && z.is_finite()) {
+            return Err(LensError::OutOfDomain { x, y });
+        }
+        match *self {
+            LensDistortion::Equidistant { k } => {
+                let r = x.hypot(y);
+                if r < 1e-12 * z.abs() || r == 0.0 {
+                    if z > 0.0 {
+                        return Ok(NormalizedPoint::new(0.0, 0.0));
+                    }
+                    return Err(LensError::OutOfDomain { x, y });
+                }
+                let theta = r.atan2(z);
+                let scale = theta_d(theta, &k) / r;
+                Ok(NormalizedPoint::new(x * scale, y * scale))
+            }
+            _ => {
+                if z <= 0.0 {
+                    return Err(LensError::OutOfDomain { x, y });
+                }
+                self.distort(NormalizedPoint::new(x / z, y / z))
+            }
+        }
+    }
+
+    /// The unit ray (camera frame) whose image through the lens is the distorted normalized
+    /// point `pd`: the inverse of [`distort_ray`](Self::distort_ray). Equidistant rays reach
+    /// up to (not including) π from the axis; the other models' rays are in front.
+    pub fn undistort_ray(&self, pd: NormalizedPoint) -> Result<nalgebra::Vector3<f64>, LensError> {
+        match *self {
+            LensDistortion::Equidistant { k } => {
+                let (xd, yd) = (pd.x, pd.y);
+                if !(xd.is_finite() && yd.is_finite()) {
+                    return Err(LensError::OutOfDomain { x: xd, y: yd });
+                }
+                let rd = xd.hypot(yd);
+                if rd < 1e-15 {
+                    return Ok(nalgebra::Vector3::new(0.0, 0.0, 1.0));
+                }
+                let theta = solve_theta(xd, yd, rd, &k, std::f64::consts::PI)?;
+                let (s, c) = theta.sin_cos();
+                Ok(nalgebra::Vector3::new(s * xd / rd, s * yd / rd, c))
+            }
+            _ => {
+                let p = self.undistort(pd)?;
+                Ok(nalgebra::Vector3::new(p.x, p.y, 1.0).normalize())
+            }
+        }
+    }
+}
+
+/// Newton's method on `θ_d(θ) = r_d` from `θ = min(r_d, 1.5)`, for `θ` in `[0, max)`: the
+/// equidistant model's angle of the ray imaged at distorted radius `rd` (of the point
+/// `(xd, yd)`, named in the error).
+fn solve_theta(xd: f64, yd: f64, rd: f64, k: &[f64; 4], max: f64) -> Result<f64, LensError> {
+    let mut theta = rd.min(1.5);
+    let mut residual = f64::INFINITY;
+    for i in 0..MAX_ITERATIONS {
+        residual = theta_d(theta, k) - rd;
+        if residual.abs() <= TOLERANCE {
+            if !(0.0..max).contains(&theta) {
+                break;
+            }
+            return Ok(theta);
+        }
+        let slope = theta_d_prime(theta, k);
+        if slope <= 0.0 || !slope.is_finite() {
+            return Err(LensError::NoConvergence { x: xd, y: yd, iterations: i, residual: residual.abs() });
+        }
+        theta -= residual / slope;
+    }
+    Err(LensError::NoConvergence { x: xd, y: yd, iterations: MAX_ITERATIONS, residual: residual.abs() })
 }
 
 fn radial_tangential(x: f64, y: f64, r2: f64, radial: f64, p: [f64; 2]) -> NormalizedPoint {
@@ -381,6 +438,66 @@ impl CalibratedCamera {
         self.distortion.undistort(self.intrinsics.to_normalized(pixel))
     }
 
+    /// The image pixel of a ray (camera frame): [`LensDistortion::distort_ray`], then `K`.
+    pub fn ray_to_pixel(&self, ray: &nalgebra::Vector3<f64>) -> Result<PixelPoint, LensError> {
+        Ok(self.intrinsics.to_pixel(self.distortion.distort_ray(ray)?))
+    }
+
+    /// The unit ray (camera frame) seen at an image pixel: `K⁻¹`, then
+    /// [`LensDistortion::undistort_ray`].
+    pub fn pixel_to_ray(&self, pixel: PixelPoint) -> Result<nalgebra::Vector3<f64>, LensError> {
+        self.distortion.undistort_ray(self.intrinsics.to_normalized(pixel))
+    }
+
+    /// The angle (radians) between the optical axis and the ray of the image's edge pixel
+    /// on the principal point's row (`far_side`: the last column's outer edge, else the
+    /// first column's), or of the last point inward from it whose ray the lens model gives (a
+    /// lens whose model folds before the image's edge): half the horizontal field of view on
+    /// that side. `vertical` takes the principal point's column and the rows instead.
+    pub fn half_field_of_view(&self, vertical: bool, far_side: bool) -> f64 {
+        let k = &self.intrinsics;
+        let edge = |side: u32| if far_side { f64::from(side) - 0.5 } else { -0.5 };
+        let target = if vertical {
+            PixelPoint::new(k.u0(), edge(k.height()))
+        } else {
+            PixelPoint::new(edge(k.width()), k.v0())
+        };
+        self.angle_towards(target)
+    }
+
+    /// The largest angle (radians) to the optical axis of the rays of the image's four
+    /// outer corners (each, as [`half_field_of_view`](Self::half_field_of_view), the last
+    /// point towards it whose ray the model gives): no image pixel sees a ray beyond it.
+    pub fn max_ray_angle(&self) -> f64 {
+        let (w, h) = (f64::from(self.intrinsics.width()), f64::from(self.intrinsics.height()));
+        [(-0.5, -0.5), (w - 0.5, -0.5), (-0.5, h - 0.5), (w - 0.5, h - 0.5)]
+            .iter()
+            .map(|&(u, v)| self.angle_towards(PixelPoint::new(u, v)))
+            .fold(0.0, f64::max)
+    }
+
+    /// The angle of the ray at `target`, or (bisecting from the principal point) of the last
+    /// point towards it whose ray the model gives.
+    fn angle_towards(&self, target: PixelPoint) -> f64 {
+        let k = &self.intrinsics;
+        let pixel =
+            |t: f64| PixelPoint::new(k.u0() + t * (target.u - k.u0()), k.v0() + t * (target.v - k.v0()));
+        let angle = |t: f64| self.pixel_to_ray(pixel(t)).ok().map(|r| r.z.clamp(-1.0, 1.0).acos());
+        if let Some(a) = angle(1.0) {
+            return a;
+        }
+        let (mut inside, mut outside) = (0.0, 1.0);
+        for _ in 0..50 {
+            let t = 0.5 * (inside + outside);
+            if angle(t).is_some() {
+                inside = t;
+            } else {
+                outside = t;
+            }
+        }
+        angle(inside).unwrap_or(0.0)
+    }
+
     /// Where a pinhole camera with the same `K` would have seen what is at `pixel`: the
     /// undistorted point in pixels (`K · undistort(K⁻¹ pixel)`).
     pub fn undistort_pixel(&self, pixel: PixelPoint) -> Result<PixelPoint, LensError> {
@@ -392,13 +509,36 @@ impl CalibratedCamera {
     /// `s = undistort(K⁻¹ s_d)` (and its pixels through `K`), and the image velocities by the
     /// inverse Jacobian of the lens at `s`, `ṡ = J(s)⁻¹ ṡ_d` — to first order, as the
     /// velocities are measured over one frame. The support, the motion model and the
-    /// areas stay in the frame's (distorted) pixels.
+    /// areas stay in the frame's (distorted) pixels. See
+    /// [`undistort_track_update_over`](Self::undistort_track_update_over) for the centre of
+    /// an extended object.
     pub fn undistort_track_update(&self, update: &mut crate::tracking::TrackUpdate) -> Result<(), LensError> {
+        self.undistort_track_update_over(update, None)
+    }
+
+    /// As [`undistort_track_update`](Self::undistort_track_update), and, given the tracker's
+    /// support `(mask, scale)` (a mask pixel `i` at frame pixel `(i + ½) scale − ½`; scale 1
+    /// for a tracker on the frames themselves), the centre moved by the lens's bend over the
+    /// support, [`support_centroid_offset`](Self::support_centroid_offset): the tracker's
+    /// centre is a centre of gravity in the distorted frame, and the undistortion of a
+    /// region's centre of gravity is not the centre of gravity of the undistorted region
+    /// (by a second-order term in the region's size, most of a pixel for a 60-pixel object
+    /// off the axis of a barrel lens).
+    pub fn undistort_track_update_over(
+        &self,
+        update: &mut crate::tracking::TrackUpdate,
+        support: Option<(&crate::detection::SupportMask, f64)>,
+    ) -> Result<(), LensError> {
         if self.distortion == LensDistortion::None {
             return Ok(());
         }
         let Some(centre) = update.centre else { return Ok(()) };
-        let s = self.to_normalized(centre)?;
+        let mut s = self.to_normalized(centre)?;
+        if let Some((mask, scale)) = support {
+            let offset = self.support_centroid_offset(mask, scale)?;
+            s.x += offset.x;
+            s.y += offset.y;
+        }
         let j = self.distortion.jacobian(s)?;
         let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
         let inverse = |v: nalgebra::Vector2<f64>| {
@@ -413,6 +553,85 @@ impl CalibratedCamera {
         update.object_motion = update.object_motion.map(inverse);
         update.object_motion_filtered = update.object_motion_filtered.map(inverse);
         Ok(())
+    }
+}
+
+impl CalibratedCamera {
+    /// Most support pixels [`support_centroid_offset`](Self::support_centroid_offset)
+    /// undistorts (a larger support is subsampled on a regular grid).
+    pub const CENTROID_PIXELS: usize = 4096;
+
+    /// `Δ = c_u − undistort(K⁻¹ c_d)` (normalized): the support's centre of gravity `c_u`
+    /// in the lens model's own undistorted domain, less the undistortion of its centre of
+    /// gravity `c_d` in the frame. The domain is where the model is defined:
+    ///
+    /// - radial-tangential models (plumb_bob, rational_polynomial): the normalized image
+    ///   plane, each pixel `p` at `undistort(K⁻¹ p)` weighted by its area there `1 / det J`
+    ///   — exact for a planar object parallel to the image plane (whose pinhole image is an
+    ///   affine image of it);
+    /// - equidistant (fisheye): the sphere of ray directions, each pixel's unit ray weighted
+    ///   by its solid angle `sin θ / (r_d θ_d'(θ))` per unit of distorted area, the mean ray
+    ///   normalized — exact for a disc facing the camera at any angle (its image on the
+    ///   sphere is a circle), where the image plane's centre of gravity is far off at the
+    ///   wide angles a fisheye sees.
+    ///
+    /// Zero for the pinhole camera and an empty support. `scale` places mask pixel `i` at
+    /// frame pixel `(i + ½) scale − ½`. At most [`Self::CENTROID_PIXELS`] pixels are
+    /// undistorted, on a regular grid over the mask.
+    pub fn support_centroid_offset(
+        &self,
+        mask: &crate::detection::SupportMask,
+        scale: f64,
+    ) -> Result<nalgebra::Vector2<f64>, LensError> {
+        if self.distortion == LensDistortion::None {
+            return Ok(nalgebra::Vector2::zeros());
+        }
+        let count = mask.as_slice().iter().filter(|&&b| b).count();
+        if count == 0 {
+            return Ok(nalgebra::Vector2::zeros());
+        }
+        let stride = ((count as f64 / Self::CENTROID_PIXELS as f64).sqrt().ceil() as usize).max(1);
+        let (mut du, mut dv, mut n) = (0.0, 0.0, 0usize);
+        let (mut ux, mut uy, mut area) = (0.0, 0.0, 0.0);
+        let mut sphere = nalgebra::Vector3::zeros();
+        for v in (0..mask.height()).step_by(stride) {
+            for (u, _) in mask.row(v).iter().enumerate().step_by(stride).filter(|(_, &b)| b) {
+                let pixel = PixelPoint::new((u as f64 + 0.5) * scale - 0.5, (v as f64 + 0.5) * scale - 0.5);
+                du += pixel.u;
+                dv += pixel.v;
+                n += 1;
+                if let LensDistortion::Equidistant { k } = self.distortion {
+                    let d = self.intrinsics.to_normalized(pixel);
+                    let ray = self.distortion.undistort_ray(d)?;
+                    let rd = d.x.hypot(d.y);
+                    let theta = ray.z.clamp(-1.0, 1.0).acos();
+                    // dΩ / dA_d = sin θ / (r_d θ_d'(θ)), → 1 on the axis.
+                    let weight = if rd < 1e-9 { 1.0 } else { theta.sin() / (rd * theta_d_prime(theta, &k)) };
+                    sphere += weight * ray;
+                } else {
+                    let s = self.to_normalized(pixel)?;
+                    let j = self.distortion.jacobian(s)?;
+                    let weight = 1.0 / (j[0][0] * j[1][1] - j[0][1] * j[1][0]);
+                    ux += weight * s.x;
+                    uy += weight * s.y;
+                    area += weight;
+                }
+            }
+        }
+        if n == 0 {
+            return Ok(nalgebra::Vector2::zeros());
+        }
+        let centre = self.to_normalized(PixelPoint::new(du / n as f64, dv / n as f64))?;
+        let (cx, cy) = if matches!(self.distortion, LensDistortion::Equidistant { .. }) {
+            if sphere.z <= 1e-9 {
+                // The mean ray at or behind 90°: no pinhole point; keep the frame's centre.
+                return Ok(nalgebra::Vector2::zeros());
+            }
+            (sphere.x / sphere.z, sphere.y / sphere.z)
+        } else {
+            (ux / area, uy / area)
+        };
+        Ok(nalgebra::Vector2::new(cx - centre.x, cy - centre.y))
     }
 }
 

@@ -16,6 +16,18 @@
 //! K = [f 0 u0; 0 f v0; 0 0 1],  f = (w / 2) / tan(hfov / 2),  (u0, v0) = ((w-1)/2, (h-1)/2)
 //! ```
 //!
+//! An input camera with lens distortion ([`VirtualPanTilt::with_input_camera`], a
+//! [`CalibratedCamera`]: plumb_bob, rational_polynomial or an equidistant fisheye) is no
+//! homography: each view pixel's ray is carried into the input and through its lens,
+//!
+//! ```text
+//! p_in = K_in · distort_ray(R K_view⁻¹ p_view)     view pixels → input (image) pixels
+//! ```
+//!
+//! and `H` above then maps the input's *undistorted* pixels `K_in · undistort(K_in⁻¹ p)` (those
+//! of the pinhole camera of the same `K`) to the view. The reach grows with the lens's field
+//! of view: half the input's field, from the rays of its edges, less half the view's.
+//!
 //! The view's body rates for joint rates `(ṗan, ṫilt)` are
 //! `ω = (ṫilt, ṗan cos tilt, -ṗan sin tilt)`, so the rotation `(ωx, ωy)` a control law
 //! commands is integrated as `ṫilt = ωx`, `ṗan = ωy / cos tilt`.
@@ -28,6 +40,7 @@ use crate::error::{finite, positive, Error, Result};
 use crate::follow::law_rotation;
 pub use crate::follow::ViewState;
 use crate::image::GrayImage;
+use crate::lens::{CalibratedCamera, LensDistortion};
 use crate::tracking::{InitialRegion, TrackState, TrackUpdate, Tracker, TrackerConfig};
 
 /// Side (pixels) under which no pyramid level is made.
@@ -296,6 +309,10 @@ impl<'a> Sampler<'a> {
 pub struct VirtualPanTilt {
     config: VirtualPanTiltConfig,
     input: CameraIntrinsics,
+    /// The input's lens, when it distorts.
+    lens: Option<CalibratedCamera>,
+    /// The largest angle to the axis of a ray an input pixel sees (lens only).
+    max_input_angle: f64,
     view: CameraIntrinsics,
     pan: f64,
     tilt: f64,
@@ -303,6 +320,8 @@ pub struct VirtualPanTilt {
     tilt_limit: f64,
     homography: Matrix3<f64>,
     inverse: Matrix3<f64>,
+    /// `R K_view⁻¹`: view pixels to rays in the input's frame.
+    view_rays: Matrix3<f64>,
     pyramid: U8Pyramid,
     /// Pyramid levels every resampling builds at least (level 0 included).
     keep_levels: usize,
@@ -314,11 +333,62 @@ impl VirtualPanTilt {
     pub fn new(config: VirtualPanTiltConfig) -> Result<Self> {
         let input =
             intrinsics("input horizontal field of view (degrees)", config.input_size, config.input_hfov_deg)?;
+        let half_fov = |side: u32, focal: f64| (0.5 * f64::from(side) / focal).atan();
+        let limits = (half_fov(input.width(), input.px()), half_fov(input.height(), input.py()));
+        Self::build(config, input, None, limits)
+    }
+
+    /// A view of an input taken by a calibrated camera (`K` and lens; see the module): the
+    /// configuration's `input_hfov_deg` is not used, `input_size` must be the camera's
+    /// image size. The input's half fields of view, for the limits, are the angles of the
+    /// rays of its edges on the principal point's row and column (the narrower side).
+    /// Refuses what [`new`](Self::new) refuses and a camera of another size.
+    ///
+    /// ```
+    /// use vservo::camera::CameraIntrinsics;
+    /// use vservo::lens::{CalibratedCamera, LensDistortion};
+    /// use vservo::virtual_camera::{VirtualPanTilt, VirtualPanTiltConfig};
+    /// // A 180° equidistant fisheye (θ = r_d): a pinhole input of this focal length
+    /// // would reach ±27°, this one ±75°.
+    /// let focal = 320.0 / std::f64::consts::FRAC_PI_2;
+    /// let k = CameraIntrinsics::centred(focal, 640, 640)?;
+    /// let fisheye = CalibratedCamera::new(k, LensDistortion::from_model("equidistant", &[0.0; 4])?);
+    /// let config = VirtualPanTiltConfig { input_size: (640, 640), view_size: (320, 240), view_hfov_deg: 30.0, ..Default::default() };
+    /// let view = VirtualPanTilt::with_input_camera(config, fisheye)?;
+    /// assert!((view.pan_limit().to_degrees() - 75.0).abs() < 0.1);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn with_input_camera(config: VirtualPanTiltConfig, camera: CalibratedCamera) -> Result<Self> {
+        let input = *camera.intrinsics();
+        let (w, h) = config.input_size;
+        if (input.width() as usize, input.height() as usize) != (w, h) {
+            return Err(Error::SizeMismatch {
+                what: "virtual camera input (the calibration's image size)",
+                expected: format!("{w}x{h}"),
+                got: format!("{}x{}", input.width(), input.height()),
+            });
+        }
+        let side = |vertical: bool| {
+            camera.half_field_of_view(vertical, false).min(camera.half_field_of_view(vertical, true))
+        };
+        let limits = (side(false), side(true));
+        let lens = (*camera.distortion() != LensDistortion::None).then_some(camera);
+        Self::build(config, input, lens, limits)
+    }
+
+    /// The view of `input` (and its `lens`) whose half fields of view are `input_half`
+    /// (horizontal, vertical; radians).
+    fn build(
+        config: VirtualPanTiltConfig,
+        input: CameraIntrinsics,
+        lens: Option<CalibratedCamera>,
+        input_half: (f64, f64),
+    ) -> Result<Self> {
         let view =
             intrinsics("view horizontal field of view (degrees)", config.view_size, config.view_hfov_deg)?;
         let half_fov = |side: u32, focal: f64| (0.5 * f64::from(side) / focal).atan();
-        let pan_limit = half_fov(input.width(), input.px()) - half_fov(view.width(), view.px());
-        let tilt_limit = half_fov(input.height(), input.py()) - half_fov(view.height(), view.py());
+        let pan_limit = input_half.0 - half_fov(view.width(), view.px());
+        let tilt_limit = input_half.1 - half_fov(view.height(), view.py());
         if pan_limit < 0.0 || tilt_limit < 0.0 {
             return Err(Error::InvalidParameter {
                 name: "view field of view (degrees, horizontal or vertical)",
@@ -326,9 +396,12 @@ impl VirtualPanTilt {
                 allowed: "no wider than the input's in either direction",
             });
         }
+        let max_input_angle = lens.map_or(std::f64::consts::FRAC_PI_2, |c| c.max_ray_angle());
         let mut out = Self {
             config,
             input,
+            lens,
+            max_input_angle,
             view,
             pan: 0.0,
             tilt: 0.0,
@@ -336,6 +409,7 @@ impl VirtualPanTilt {
             tilt_limit,
             homography: Matrix3::identity(),
             inverse: Matrix3::identity(),
+            view_rays: Matrix3::identity(),
             pyramid: U8Pyramid::default(),
             keep_levels: 1,
         };
@@ -347,9 +421,13 @@ impl VirtualPanTilt {
     pub fn config(&self) -> &VirtualPanTiltConfig {
         &self.config
     }
-    /// The input camera's intrinsics (from its field of view).
+    /// The input camera's intrinsics (from its field of view, or its calibration's `K`).
     pub fn input_camera(&self) -> &CameraIntrinsics {
         &self.input
+    }
+    /// The input camera's lens, when it distorts ([`with_input_camera`](Self::with_input_camera)).
+    pub fn input_lens(&self) -> Option<&CalibratedCamera> {
+        self.lens.as_ref()
     }
     /// The view's intrinsics.
     pub fn view_camera(&self) -> &CameraIntrinsics {
@@ -389,6 +467,7 @@ impl VirtualPanTilt {
         let r = view_rotation(pan, tilt);
         self.homography = k_matrix(&self.view) * r.transpose() * k_inverse(&self.input);
         self.inverse = k_matrix(&self.input) * r * k_inverse(&self.view);
+        self.view_rays = r * k_inverse(&self.view);
         Ok(())
     }
 
@@ -444,22 +523,48 @@ impl VirtualPanTilt {
     pub fn rotation(&self) -> Matrix3<f64> {
         view_rotation(self.pan, self.tilt)
     }
-    /// `H = K_view Rᵀ K_in⁻¹`: input pixels to view pixels (homogeneous).
+    /// `H = K_view Rᵀ K_in⁻¹`: input pixels to view pixels (homogeneous); with a lens, the
+    /// input's undistorted pixels (see the module).
     pub fn homography(&self) -> &Matrix3<f64> {
         &self.homography
     }
-    /// `H⁻¹ = K_in R K_view⁻¹`: view pixels to input pixels.
+    /// `H⁻¹ = K_in R K_view⁻¹`: view pixels to input pixels (undistorted, with a lens).
     pub fn inverse_homography(&self) -> &Matrix3<f64> {
         &self.inverse
     }
-    /// An input pixel's place in the view (`None` for a ray at or behind the view's image
-    /// plane's horizon).
+    /// An input (image) pixel's place in the view (`None` for a ray at or behind the view's
+    /// image plane's horizon, or a pixel the input's lens model does not give a ray for).
     pub fn input_to_view(&self, p: PixelPoint) -> Option<PixelPoint> {
-        apply(&self.homography, p)
+        match &self.lens {
+            None => apply(&self.homography, p),
+            Some(camera) => {
+                let ray = camera.pixel_to_ray(p).ok()?;
+                let q = k_matrix(&self.view) * self.rotation().transpose() * ray;
+                (q.z > 1e-12).then(|| PixelPoint::new(q.x / q.z, q.y / q.z))
+            }
+        }
     }
-    /// A view pixel's place in the input (`None` behind the input camera).
+    /// A view pixel's place in the input (image) pixels (`None` behind the input camera, or
+    /// beyond what its lens sees).
     pub fn view_to_input(&self, p: PixelPoint) -> Option<PixelPoint> {
-        apply(&self.inverse, p)
+        match &self.lens {
+            None => apply(&self.inverse, p),
+            Some(camera) => {
+                let ray = self.view_rays * Vector3::new(p.u, p.v, 1.0);
+                self.lens_pixel(camera, &ray)
+            }
+        }
+    }
+
+    /// The input pixel of a ray (input frame) through the lens, `None` beyond the largest
+    /// angle an input pixel sees (where a folding model would give a wrong pixel).
+    fn lens_pixel(&self, camera: &CalibratedCamera, ray: &Vector3<f64>) -> Option<PixelPoint> {
+        let angle = (ray.z / ray.norm()).clamp(-1.0, 1.0).acos();
+        // NaN (a zero ray) is refused with the angles beyond.
+        if angle.is_nan() || angle > self.max_input_angle + 1e-9 {
+            return None;
+        }
+        camera.ray_to_pixel(ray).ok()
     }
     /// An input point (normalized) in the view's normalized coordinates,
     /// `π(Rᵀ (x, y, 1))`, and the Jacobian of that map there (to carry image velocities:
@@ -500,6 +605,10 @@ impl VirtualPanTilt {
         let (vw, vh) = self.config.view_size;
         input.check_size("virtual camera input", iw, ih)?;
         out.check_size("virtual camera view", vw, vh)?;
+        if self.lens.is_some() {
+            self.render_lens(input, out);
+            return Ok(());
+        }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
             // SAFETY: the CPU has AVX2 and FMA (checked just above).
@@ -586,6 +695,82 @@ impl VirtualPanTilt {
     }
 }
 
+impl VirtualPanTilt {
+    /// [`resample`](Self::resample) through the input's lens: each view pixel's input pixel
+    /// by [`view_to_input`](Self::view_to_input) (no homography), the level of detail from
+    /// the mapped pixel's neighbours (one a span), then the same trilinear sampling.
+    fn render_lens(&mut self, input: &GrayImage, out: &mut GrayImage) {
+        let (vw, vh) = self.config.view_size;
+        let (w1, h1) = (vw as f64 - 1.0, vh as f64 - 1.0);
+        // The deepest level the view needs: corners, edge middles, centre.
+        let samples = [
+            (0.0, 0.0),
+            (w1, 0.0),
+            (0.0, h1),
+            (w1, h1),
+            (0.5 * w1, 0.5 * h1),
+            (0.5 * w1, 0.0),
+            (0.0, 0.5 * h1),
+            (w1, 0.5 * h1),
+            (0.5 * w1, h1),
+        ];
+        let max_lod = samples.iter().map(|&(u, v)| self.lens_level_of_detail(u, v)).fold(0.0f64, f64::max);
+        self.pyramid.build(input, (max_lod.ceil() as usize + 2).max(self.keep_levels));
+        let this = &*self;
+        let (iw, ih) = this.config.input_size;
+        let (x_max, y_max) = (iw as f64 - 0.5, ih as f64 - 0.5);
+        let top = this.pyramid.count;
+        let gray = this.config.outside_gray;
+        let inv_scale: Vec<f32> = (0..=top).map(|l| 1.0 / (1u32 << l) as f32).collect();
+        for v in 0..vh {
+            let row = out.row_mut(v);
+            for start in (0..vw).step_by(SPAN) {
+                let end = (start + SPAN).min(vw);
+                let lod = this
+                    .lens_level_of_detail(0.5 * (start + end - 1) as f64, v as f64)
+                    .clamp(0.0, top as f64);
+                let l = (lod.floor() as usize).min(top);
+                let f = (lod - l as f64) as f32;
+                let (mut xs, mut ys, mut inside) = ([0f32; SPAN], [0f32; SPAN], [false; SPAN]);
+                for k in 0..end - start {
+                    if let Some(p) = this.view_to_input(PixelPoint::new((start + k) as f64, v as f64)) {
+                        xs[k] = p.u as f32;
+                        ys[k] = p.v as f32;
+                        inside[k] = p.u >= -0.5 && p.v >= -0.5 && p.u <= x_max && p.v <= y_max;
+                    }
+                }
+                let fine = Sampler::new(this.pyramid.level(input, l), inv_scale[l]);
+                let mut values = [0f32; SPAN];
+                fine.sample_span(&xs, &ys, &mut values);
+                if f > 1e-3 && l < top {
+                    let coarse = Sampler::new(this.pyramid.level(input, l + 1), inv_scale[l + 1]);
+                    let mut coarse_values = [0f32; SPAN];
+                    coarse.sample_span(&xs, &ys, &mut coarse_values);
+                    for (a, b) in values.iter_mut().zip(&coarse_values) {
+                        *a += f * (b - *a);
+                    }
+                }
+                for ((o, &value), &ok) in row[start..end].iter_mut().zip(&values).zip(&inside) {
+                    *o = if ok { (value + 0.5) as u8 } else { gray };
+                }
+            }
+        }
+    }
+
+    /// The level of detail at view pixel `(u, v)` through the lens: `log2` of the longer of
+    /// the input steps of the view pixel's right and lower neighbours.
+    fn lens_level_of_detail(&self, u: f64, v: f64) -> f64 {
+        let map = |u: f64, v: f64| self.view_to_input(PixelPoint::new(u, v));
+        match (map(u, v), map(u + 1.0, v), map(u, v + 1.0)) {
+            (Some(p), Some(a), Some(b)) => {
+                let scale = (a.u - p.u).hypot(a.v - p.v).max((b.u - p.u).hypot(b.v - p.v));
+                scale.max(1e-9).log2()
+            }
+            _ => 0.0,
+        }
+    }
+}
+
 /// The options of an [`ElectronicPanTilt`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ElectronicPanTiltConfig {
@@ -618,7 +803,9 @@ impl Default for ElectronicPanTiltConfig {
 /// What one [`ElectronicPanTilt::update`] did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ElectronicPanTiltUpdate {
-    /// The tracker's result on the input frame.
+    /// The tracker's result on the input frame, its centre in input pixels (with a lens,
+    /// undistorted: `K_in · undistort(K_in⁻¹ c)`, and its normalized centre and velocities
+    /// undistorted).
     pub track: TrackUpdate,
     /// Pan (radians) the view image of this frame was rendered at.
     pub pan: f64,
@@ -669,12 +856,32 @@ pub struct ElectronicPanTilt {
     last_time: Option<f64>,
     /// The pyramid level the tracker works on.
     level: usize,
+    /// The input's lens, when it distorts: the tracker's centre is undistorted with it.
+    lens: Option<CalibratedCamera>,
 }
 
 impl ElectronicPanTilt {
     /// The loop, looking straight ahead. Refuses a bad geometry, tracker or gain.
     pub fn new(config: ElectronicPanTiltConfig) -> Result<Self> {
-        let mut view = VirtualPanTilt::new(config.camera)?;
+        Self::build(config, None)
+    }
+
+    /// The loop on the frames of a calibrated camera (`K` and lens, for example a fisheye):
+    /// the view resampled through the lens ([`VirtualPanTilt::with_input_camera`]), the
+    /// tracker on the input's (distorted) pixels with its `K`, and its centre and
+    /// velocities undistorted ([`CalibratedCamera::undistort_track_update`]) before the law,
+    /// which works in undistorted normalized coordinates. Refuses what [`new`](Self::new)
+    /// refuses and a camera of another size than the configured input.
+    pub fn with_input_camera(config: ElectronicPanTiltConfig, camera: CalibratedCamera) -> Result<Self> {
+        Self::build(config, Some(camera))
+    }
+
+    fn build(config: ElectronicPanTiltConfig, camera: Option<CalibratedCamera>) -> Result<Self> {
+        let mut view = match camera {
+            Some(c) => VirtualPanTilt::with_input_camera(config.camera, c)?,
+            None => VirtualPanTilt::new(config.camera)?,
+        };
+        let lens = view.input_lens().copied();
         let level = config.tracking_level;
         let (iw, ih) = config.camera.input_size;
         let scale = 2f64.powi(level as i32);
@@ -736,6 +943,7 @@ impl ElectronicPanTilt {
             command: Vector2::zeros(),
             last_time: None,
             level,
+            lens,
         })
     }
 
@@ -785,8 +993,15 @@ impl ElectronicPanTilt {
         let scale = f64::from(1u32 << self.level);
         track.centre =
             track.centre.map(|c| PixelPoint::new((c.u + 0.5) * scale - 0.5, (c.v + 0.5) * scale - 0.5));
+        if let Some(camera) = &self.lens {
+            // The centre in undistorted input pixels (those H maps) and normalized coordinates.
+            let support = self.tracker.support().map(|m| (m, scale));
+            camera.undistort_track_update_over(&mut track, support).map_err(|e| Error::OutOfView {
+                detail: format!("the tracked centre at frame time {time} s: {e}"),
+            })?;
+        }
         let view_centre = match (&track.state, track.centre, track.centre_normalized) {
-            (TrackState::Tracking, Some(c), Some(_)) => self.view.input_to_view(c),
+            (TrackState::Tracking, Some(c), Some(_)) => apply(self.view.homography(), c),
             _ => None,
         };
         let view = &self.view;

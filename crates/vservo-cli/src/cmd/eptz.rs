@@ -14,7 +14,9 @@ use vservo::virtual_camera::{ElectronicPanTilt, ElectronicPanTiltConfig, ViewSta
 use vservo_video::y4m::Mark;
 use vservo_video::{FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
 
-use crate::args::{open_input_timed, parse_size, InputArgs, TrackerArgs, DEFAULT_FRAME_TIMEOUT};
+use crate::args::{
+    calibrated_camera, open_input_timed, parse_size, InputArgs, TrackerArgs, DEFAULT_FRAME_TIMEOUT,
+};
 use crate::bench::BenchCase;
 use crate::error::{CliError, CliResult};
 
@@ -28,7 +30,11 @@ blue square and the state at the top left), DIR/eptz.csv \
 H row-major: input pixels to view pixels) and DIR/summary.json. Pan turns the view right, \
 tilt up; both are limited to keep the view inside the input. The state is the tracker's \
 (detecting, tracking, lost), or at_limit while the view waits at a limit with the object's \
-centre beyond it (out of the view's reach).")]
+centre beyond it (out of the view's reach). With --camera (or a recording's camera_info), \
+the view is resampled through the lens (a fisheye input becomes a dewarped pan-tilt view, \
+whose reach grows with the lens's field of view), the law works in undistorted coordinates, \
+H maps the input's undistorted pixels (K undistort(K^-1 p)) to the view, and the video does \
+not draw the support's outline.")]
 pub struct EptzArgs {
     /// The video: a .y4m file, `-` (Y4M on stdin), a directory or glob of images, or any
     /// file ffmpeg reads.
@@ -131,6 +137,10 @@ pub struct EptzSummary {
     pub max_abs_tilt_deg: f64,
     /// The video written, if any.
     pub video: Option<String>,
+    /// The calibration used (--camera or the recording's CameraInfo), if any: where it came
+    /// from, the lens model, K.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub camera: Option<serde_json::Value>,
 }
 
 fn median(values: &mut [f64]) -> Option<f64> {
@@ -166,11 +176,20 @@ fn record_view(
     let level = Annotations::from_track(&update.track, tracker.support());
     let h = &update.homography;
     let to_view = [0, 1, 2].map(|r| [0, 1, 2].map(|c| h[(r, c)]));
-    let mut drawn = Annotations {
-        outline: level.outline.iter().map(|&(x, y)| ((x + 0.5) * s - 0.5, (y + 0.5) * s - 0.5)).collect(),
-        ..level
-    }
-    .mapped(&to_view);
+    let outline: Vec<(f64, f64)> =
+        level.outline.iter().map(|&(x, y)| ((x + 0.5) * s - 0.5, (y + 0.5) * s - 0.5)).collect();
+    let mut drawn = match eptz.view().input_lens() {
+        // Through a lens, each outline point by the lens and the view (not a homography).
+        Some(_) => {
+            let outline = outline
+                .iter()
+                .filter_map(|&(x, y)| eptz.view().input_to_view(vservo::camera::PixelPoint::new(x, y)))
+                .map(|p| (p.u, p.v))
+                .collect();
+            Annotations { outline, ..level }
+        }
+        None => Annotations { outline, ..level }.mapped(&to_view),
+    };
     drawn.centre = update.view_centre.map(|c| (c.u, c.v));
     let mut numbers = FrameNumbers::from_track(index as u64, &update.track);
     numbers.pan_deg = Some(update.pan.to_degrees());
@@ -231,14 +250,13 @@ fn progress_spinner(quiet: bool) -> indicatif::ProgressBar {
 pub fn run(args: &EptzArgs) -> CliResult<()> {
     let input = &args.source;
     input.check()?;
-    input.refuse_calibration("eptz")?;
     check_angle("--hfov", input.hfov)?;
     check_angle("--view-hfov", args.view_hfov)?;
     if !(args.lambda.is_finite() && args.lambda > 0.0) {
         return Err(CliError::Input(format!("--lambda: {} is not a positive gain (1/s)", args.lambda)));
     }
     let started = Instant::now();
-    let (mut source, _recording) = open_input_timed(
+    let (mut source, recording) = open_input_timed(
         &args.input,
         input.fps,
         input.topic.as_deref(),
@@ -256,8 +274,16 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
     };
     let fps = input.fps.or(source.frame_rate()).unwrap_or(vservo_video::DEFAULT_SEQUENCE_FPS);
     let config = loop_config(args, first.image.dimensions(), 1.0 / fps)?;
-    let mut eptz =
-        ElectronicPanTilt::new(config).map_err(|e| CliError::Input(format!("{}: {e}", args.input)))?;
+    // --camera (or the recording's CameraInfo) replaces --hfov: the view is resampled
+    // through the calibration's lens and the law works in undistorted coordinates.
+    let (iw, ih) = first.image.dimensions();
+    let calibrated = calibrated_camera(iw, ih, input.camera.as_deref(), recording.as_ref())?;
+    let mut eptz = match &calibrated {
+        Some((camera, _)) => ElectronicPanTilt::with_input_camera(config, *camera),
+        None => ElectronicPanTilt::new(config),
+    }
+    .map_err(|e| CliError::Input(format!("{}: {e}", args.input)))?;
+    let lens = eptz.view().input_lens().is_some();
     std::fs::create_dir_all(&args.out).map_err(|e| CliError::io(&args.out, e))?;
     let (mut writer, video_path) = if args.no_video {
         (None, None)
@@ -325,7 +351,9 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
         if let Some(w) = &mut writer {
             // What the view follows: the support and centre through this frame's H, the
             // view's centre, and the state the CSV names.
-            let support = eptz.tracker().support().map(|m| (m, usize::from(args.track_level)));
+            // (Through a lens the support's outline is not H's image of it: not drawn.)
+            let support =
+                eptz.tracker().support().filter(|_| !lens).map(|m| (m, usize::from(args.track_level)));
             let centre = update.track.centre.map(|c| (c.u, c.v));
             let state = update.view_state.column(&update.track.state);
             let marks = overlay.marks(args.view, h, support, centre, state);
@@ -353,6 +381,7 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
         max_abs_pan_deg: max_pan,
         max_abs_tilt_deg: max_tilt,
         video: video_path.as_ref().map(|p| p.display().to_string()),
+        camera: calibrated.map(|(_, description)| description),
     };
     let summary_path = args.out.join("summary.json");
     let text = serde_json::to_string_pretty(&summary).map_err(|e| CliError::Run(e.to_string()))?;

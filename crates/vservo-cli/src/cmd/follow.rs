@@ -8,12 +8,13 @@ use std::time::{Duration, Instant};
 
 use clap::Args;
 use vservo::follow::{HeadFollower, HeadFollowerConfig, ViewState};
+use vservo::lens::LensDistortion;
 use vservo::robot::PanTiltHead;
 use vservo::tracking::{FrameSource, TrackState};
 use vservo_ptz::PtzHead;
 use vservo_video::{open_video, TimedSource, VideoError};
 
-use crate::args::{InputArgs, TrackerArgs};
+use crate::args::{calibrated_camera, InputArgs, TrackerArgs};
 use crate::cmd::track::{
     camera_from_hfov, track_row_as, write_summary, Episode, TrackSummary, TRACK_CSV_HEADER,
 };
@@ -33,7 +34,7 @@ when they arrive (when the head's angles are read), not by the stream's nominal 
 backlog is skipped (the newest frame is taken; summary.json counts frames_skipped). The head is stopped at \
 the end, on Ctrl-C and on every error; its watchdog stops it if the loop stalls. The state \
 column says at_limit while the law pushes a joint into its limit (the object beyond the head's \
-reach; summary.json counts frames_at_limit).")]
+reach; summary.json counts frames_at_limit). With --camera (K and lens, replacing --hfov), x,y are the centre undistorted, in the pixels of the pinhole camera of the same K, and the law works in undistorted normalized coordinates.")]
 pub struct FollowArgs {
     /// The camera's video.
     pub input: String,
@@ -95,7 +96,6 @@ fn stats(values: &mut [f64]) -> serde_json::Value {
 /// Runs `vservo follow`.
 pub fn run(args: &FollowArgs) -> CliResult<()> {
     args.source.check()?;
-    args.source.refuse_calibration("follow")?;
     if let Some(topic) = &args.source.topic {
         // A head follows live video; a recording's frames were not taken by this head.
         return Err(CliError::Input(format!(
@@ -182,6 +182,7 @@ fn follow(args: &FollowArgs, head: &mut PtzHead) -> CliResult<serde_json::Value>
     let (mut read, mut tracked, mut skipped, mut at_limit) = (0usize, 0usize, 0usize, 0usize);
     let mut episodes = Vec::new();
     let mut size = None;
+    let mut lens_description = None;
     let mut first_time = None;
     let mut detected_at: Option<f64> = None;
     let (mut centre_errors, mut head_ms, mut loop_ms) = (Vec::new(), Vec::new(), Vec::new());
@@ -225,13 +226,21 @@ fn follow(args: &FollowArgs, head: &mut PtzHead) -> CliResult<serde_json::Value>
             None => {
                 size = Some((w, h));
                 options.check_boxes((w, h))?;
-                let camera = camera_from_hfov(w, h, options.hfov)?;
-                follower.insert(HeadFollower::new(HeadFollowerConfig {
+                // --camera's K and lens replace --hfov's pinhole camera.
+                let (camera, distortion) = match calibrated_camera(w, h, options.camera.as_deref(), None)? {
+                    Some((calibrated, description)) => {
+                        lens_description = Some(description);
+                        (*calibrated.intrinsics(), *calibrated.distortion())
+                    }
+                    None => (camera_from_hfov(w, h, options.hfov)?, LensDistortion::None),
+                };
+                let config = HeadFollowerConfig {
                     camera,
                     tracker: config.clone(),
                     lambda: args.lambda,
                     period: 1.0 / fps,
-                })?)
+                };
+                follower.insert(HeadFollower::with_lens(config, distortion)?)
             }
         };
         // The head's angles at the frame: read now, as the frame has just come.
@@ -318,6 +327,9 @@ fn follow(args: &FollowArgs, head: &mut PtzHead) -> CliResult<serde_json::Value>
     let q = head.refresh().map_err(|e| CliError::Run(e.to_string()))?;
     let link = head.link_stats();
     json["frames_skipped"] = serde_json::json!(skipped);
+    if let Some(description) = lens_description {
+        json["camera"] = description;
+    }
     // Frames tracked with a joint pushed into its limit: the object beyond the head's reach.
     json["frames_at_limit"] = serde_json::json!(at_limit);
     json["centre_error_px"] = stats(&mut centre_errors);

@@ -232,8 +232,9 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
             )?;
         }
         if let Some((camera, _)) = &lens {
+            // The centre of gravity in the lens's undistorted domain, over the support.
             camera
-                .undistort_track_update(&mut update)
+                .undistort_track_update_over(&mut update, tracker.support().map(|m| (m, 1.0)))
                 .map_err(|e| CliError::Run(format!("{}: frame {}: centre: {e}", args.input, frame.index)))?;
         }
         processed += 1;
