@@ -737,6 +737,23 @@ mod tests {
     }
 
     #[test]
+    fn half_fields_of_view_come_from_the_edge_rays() {
+        // An ideal 180° equidistant fisheye across 640 pixels: θ = r_d, f = 320 / (π/2).
+        let focal = 320.0 / std::f64::consts::FRAC_PI_2;
+        let k = CameraIntrinsics::new(focal, focal, 319.5, 239.5, 640, 480).unwrap();
+        let camera = CalibratedCamera::new(k, LensDistortion::from_model("equidistant", &[0.0; 4]).unwrap());
+        assert!((camera.half_field_of_view(false, true) - 320.0 / focal).abs() < 1e-9);
+        assert!((camera.half_field_of_view(true, false) - 240.0 / focal).abs() < 1e-9);
+        assert!((camera.max_ray_angle() - 400.0 / focal).abs() < 1e-9, "{}", camera.max_ray_angle());
+        // Strong barrel folds before the edge: the last point that undistorts.
+        let lens = LensDistortion::from_model("plumb_bob", &[-0.28, 0.0, 0.0, 0.0, 0.0]).unwrap();
+        let k = CameraIntrinsics::new(200.0, 200.0, 319.5, 239.5, 640, 480).unwrap();
+        let folded = CalibratedCamera::new(k, lens).half_field_of_view(false, true);
+        // x_d(r) = r (1 - 0.28 r²) peaks at r = 1/√0.84.
+        assert!((folded - (1.0 / 0.84f64.sqrt()).atan()).abs() < 5e-3, "{}", folded.to_degrees());
+    }
+
+    #[test]
     fn fisheye_reaches_beyond_45_degrees() {
         // θ = 80°: a pinhole camera would need x = tan 80° ≈ 5.67.
         let lens = fisheye();
@@ -755,6 +772,18 @@ mod tests {
             let d = lens.distort(p).unwrap();
             let back = lens.undistort(d).unwrap();
             prop_assert!((back.x - x).abs() < 1e-10 && (back.y - y).abs() < 1e-10, "{:?} {:?} -> {:?} -> {:?}", lens, p, d, back);
+        }
+
+        #[test]
+        fn undistort_ray_inverts_distort_ray(theta in 0.0f64..2.6, phi in -3.2f64..3.2, model in 0usize..3) {
+            // Pinhole models see rays in front (θ < 35° here, inside their one-to-one
+            // region); the fisheye up to 149°.
+            let lens = [plumb_bob(), rational(), fisheye()][model];
+            let theta = if model < 2 { theta * 0.23 } else { theta };
+            let ray = nalgebra::Vector3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
+            let d = lens.distort_ray(&(2.5 * ray)).unwrap();
+            let back = lens.undistort_ray(d).unwrap();
+            prop_assert!((back - ray).norm() < 1e-9, "{:?} {:?} -> {:?} -> {:?}", lens, ray, d, back);
         }
 
         #[test]
