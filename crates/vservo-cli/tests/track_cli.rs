@@ -358,8 +358,8 @@ fn calibration_and_topic_flags_say_what_is_wrong() {
 fn eptz_takes_a_calibration_file() {
     let (video, _) = small_video("eptz-camera", 12);
     let input = video.join("video.y4m");
-    for (model, d) in
-        [("plumb_bob", "[-0.2, 0.05, 0.0, 0.0, 0.0]"), ("equidistant", "[-0.01, 0.002, 0.0, 0.0]")]
+    for (model, cols, d) in
+        [("plumb_bob", 5, "[-0.2, 0.05, 0.0, 0.0, 0.0]"), ("equidistant", 4, "[-0.01, 0.002, 0.0, 0.0]")]
     {
         let yaml = video.join(format!("{model}.yaml"));
         std::fs::write(
@@ -367,7 +367,7 @@ fn eptz_takes_a_calibration_file() {
             format!(
                 "image_width: 160\nimage_height: 120\ncamera_name: test\ncamera_matrix:\n  rows: 3\n  cols: 3\n  \
                  data: [140.0, 0.0, 79.5, 0.0, 140.0, 59.5, 0.0, 0.0, 1.0]\ndistortion_model: {model}\n\
-                 distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: {d}\n"
+                 distortion_coefficients:\n  rows: 1\n  cols: {cols}\n  data: {d}\n"
             ),
         )
         .unwrap();

@@ -54,6 +54,7 @@ pub struct VirtualPanTiltConfig {
     /// Input image size (pixels).
     pub input_size: (usize, usize),
     /// Input horizontal field of view (degrees); the principal point is the image centre.
+    /// Not used by [`VirtualPanTilt::with_input_camera`], whose calibration gives `K`.
     pub input_hfov_deg: f64,
     /// View image size (pixels).
     pub view_size: (usize, usize),
@@ -846,6 +847,11 @@ pub struct ElectronicPanTiltUpdate {
 ///
 /// The command is integrated at the next frame over the real interval, so the view of a
 /// frame is rendered where the view was when the frame was taken, as a real head would be.
+///
+/// With a calibrated input ([`ElectronicPanTilt::with_input_camera`]), `s_in` is the
+/// tracker's centre undistorted (its centre of gravity over the support taken in the lens
+/// model's undistorted domain, [`CalibratedCamera::undistort_track_update_over`]) and the
+/// view is resampled through the lens.
 #[derive(Debug, Clone)]
 pub struct ElectronicPanTilt {
     view: VirtualPanTilt,
