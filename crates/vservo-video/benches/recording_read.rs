@@ -2,7 +2,8 @@
 //! `sensor_msgs/msg/Image` messages (as rosbag2 stores them), both from files in the page
 //! cache, on one core: frames per second of the whole read (parse, decode, the gray image).
 //! The MCAP file with uncompressed chunks (what `rosbags` writes) and with zstd chunks
-//! (rosbag2's default).
+//! (rosbag2's default); then the floors of two stages, the file read alone and the zstd
+//! decompression alone.
 //!
 //! `cargo bench -p vservo-video --bench recording_read`
 
@@ -98,6 +99,31 @@ fn read(c: &mut Criterion) {
     group.bench_function("y4m_again", |b| b.iter(|| read_all(Y4mReader::open(&y4m).unwrap())));
     group.bench_function("mcap_zstd", |b| {
         b.iter(|| read_all(McapSource::open(&zstd, &RecordingOptions::default()).unwrap()))
+    });
+    // The stages' floors, for the costs above: the plain file read whole into a reused
+    // buffer (the copy out of the page cache that every reader makes), and the zstd
+    // decompression alone of the same messages in chunks of the mcap writer's default size
+    // (1 MiB) and level.
+    let mut buffer = vec![0u8; std::fs::metadata(&plain).unwrap().len() as usize];
+    group.bench_function("file_read_only", |b| {
+        b.iter(|| {
+            use std::io::Read;
+            std::fs::File::open(&plain).unwrap().read_exact(&mut buffer).unwrap();
+            buffer[1]
+        })
+    });
+    let messages: Vec<u8> = (0..FRAMES).flat_map(|k| image_message(k, &frame(k))).collect();
+    let chunks: Vec<(usize, Vec<u8>)> =
+        messages.chunks(1 << 20).map(|c| (c.len(), zstd::bulk::compress(c, 0).unwrap())).collect();
+    let mut decoder = zstd::bulk::Decompressor::new().unwrap();
+    let mut out = vec![0u8; 1 << 20];
+    group.bench_function("zstd_decompress_only", |b| {
+        b.iter(|| {
+            chunks
+                .iter()
+                .map(|(n, c)| decoder.decompress_to_buffer(&c[..], &mut out[..*n]).unwrap())
+                .sum::<usize>()
+        })
     });
     group.finish();
     let _ = std::fs::remove_dir_all(y4m.parent().unwrap());

@@ -268,15 +268,72 @@ impl<'a> Image<'a> {
     /// ```
     pub fn decode(bytes: &'a [u8]) -> Result<Self, CdrError> {
         let mut r = CdrReader::new(bytes)?;
-        let header = header(&mut r)?;
-        let height = r.u32("height")?;
-        let width = r.u32("width")?;
-        let encoding = r.string("encoding")?;
-        let is_bigendian = r.u8("is_bigendian")? != 0;
-        let step = r.u32("step")?;
-        let data = r.bytes("data")?;
-        Ok(Self { header, height, width, encoding, is_bigendian, step, data })
+        let f = image_fields(&mut r)?;
+        let data = r.take(f.data_len, "data")?;
+        Ok(Self {
+            header: f.header,
+            height: f.height,
+            width: f.width,
+            encoding: f.encoding,
+            is_bigendian: f.is_bigendian,
+            step: f.step,
+            data,
+        })
     }
+}
+
+/// The fields of a `sensor_msgs/msg/Image` before its pixels, and where the pixels are: what
+/// a reader needs to read the pixels straight from a file into the frame, without holding
+/// the whole message first.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ImageFields<'a> {
+    /// The header.
+    pub header: Header<'a>,
+    /// Rows.
+    pub height: u32,
+    /// Columns.
+    pub width: u32,
+    /// The pixel encoding.
+    pub encoding: &'a str,
+    /// Whether multi-byte samples are big-endian.
+    pub is_bigendian: bool,
+    /// Bytes a row.
+    pub step: u32,
+    /// Byte offset of the first pixel, from the start of the message.
+    pub data_offset: usize,
+    /// The pixel count the message declares (`data`'s length).
+    pub data_len: usize,
+}
+
+impl<'a> ImageFields<'a> {
+    /// Decodes the start of a serialized `sensor_msgs/msg/Image`, up to and including the
+    /// length of `data`; `prefix` may end anywhere after that (the pixels are not read).
+    ///
+    /// ```
+    /// let bytes = [
+    ///     0, 1, 0, 0, /* header */ 3, 0, 0, 0, 4, 0, 0, 0, 2, 0, 0, 0, b'c', 0, 0, 0,
+    ///     1, 0, 0, 0, /* height */ 2, 0, 0, 0, /* width */
+    ///     6, 0, 0, 0, b'm', b'o', b'n', b'o', b'8', 0, /* is_bigendian */ 0, 0,
+    ///     2, 0, 0, 0, /* step */ 2, 0, 0, 0, /* data: cut before the pixels */
+    /// ];
+    /// let f = vservo_video::cdr::ImageFields::decode(&bytes)?;
+    /// assert_eq!((f.width, f.encoding, f.data_offset, f.data_len), (2, "mono8", 48, 2));
+    /// # Ok::<(), vservo_video::cdr::CdrError>(())
+    /// ```
+    pub fn decode(prefix: &'a [u8]) -> Result<Self, CdrError> {
+        image_fields(&mut CdrReader::new(prefix)?)
+    }
+}
+
+fn image_fields<'a>(r: &mut CdrReader<'a>) -> Result<ImageFields<'a>, CdrError> {
+    let header = header(r)?;
+    let height = r.u32("height")?;
+    let width = r.u32("width")?;
+    let encoding = r.string("encoding")?;
+    let is_bigendian = r.u8("is_bigendian")? != 0;
+    let step = r.u32("step")?;
+    let data_len = r.u32("data")? as usize;
+    Ok(ImageFields { header, height, width, encoding, is_bigendian, step, data_offset: r.offset(), data_len })
 }
 
 /// `sensor_msgs/msg/CompressedImage`: `Header header`, `string format`, `uint8[] data`.

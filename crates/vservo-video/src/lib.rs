@@ -14,6 +14,7 @@ pub mod cdr;
 pub mod error;
 pub mod ffmpeg;
 pub mod image_msg;
+mod mcap_records;
 pub mod mcap_source;
 pub mod ros_bag;
 pub mod score;

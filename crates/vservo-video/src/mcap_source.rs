@@ -1,9 +1,11 @@
 //! Frames from robotics recordings: the image messages of one topic of an MCAP file (or of
 //! the MCAP files of a ROS 2 bag, [`crate::ros_bag`]), as a [`FrameSource`] of gray images.
 //!
-//! The file is read from start to end by the `mcap` crate's streaming reader (chunks
-//! decompressed as they come, zstd or lz4), one record at a time: memory is one chunk and a
-//! few frames, whatever the file's size. The messages read are:
+//! The file is read from start to end, one record at a time ([`crate::mcap_records`]): a
+//! frame's pixels are copied once, from the file (uncompressed chunks, as `rosbags` writes
+//! them) or from its chunk decompressed (zstd or lz4, rosbag2's default) into the frame;
+//! the messages of other topics are passed over unread. Memory is one chunk and a few
+//! frames, whatever the file's size. The messages read are:
 //!
 //! | schema | message encoding | decoded by |
 //! | --- | --- | --- |
@@ -26,13 +28,15 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 use mcap::records::{op, Record};
-use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use vservo::image::GrayImage;
 use vservo::tracking::{Frame, FrameSource};
 
 use crate::cdr::{self, CameraInfo};
 use crate::error::{check_fps, VideoError};
-use crate::image_msg::{compressed_to_gray, decode_foxglove_json, decode_foxglove_protobuf, raw_to_gray};
+use crate::image_msg::{
+    compressed_to_gray, decode_foxglove_json, decode_foxglove_protobuf, raw_to_gray, RawEncoding, MAX_SIDE,
+};
+use crate::mcap_records::{Body, Item, RecordError, Records};
 
 /// How the messages of a channel are decoded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -216,8 +220,9 @@ pub const READ_AHEAD_FRAMES: usize = 16;
 /// before allocating.
 pub const MAX_RECORD_BYTES: usize = 1 << 30;
 
-/// Bytes asked of the file at a time (at least what the reader asks for).
-const READ_BLOCK_BYTES: usize = 1 << 20;
+/// Bytes of an image message read before its pixels: enough for the fields before them
+/// with any usual frame id and encoding; a longer start is read the slow way, whole.
+const IMAGE_PREFIX_BYTES: usize = 512;
 
 /// Reads the channels of an MCAP file from its summary section, without reading the data;
 /// `None` when the file has no summary (a file whose writer was interrupted).
@@ -276,121 +281,6 @@ pub fn summary_channels(path: &Path) -> crate::Result<Option<Vec<ChannelInfo>>> 
             })
             .collect(),
     ))
-}
-
-/// A streaming reader of the records of a sequence of MCAP files.
-struct Records {
-    label: String,
-    files: Vec<PathBuf>,
-    next_file: usize,
-    file: Option<File>,
-    reader: LinearReader,
-    /// Bytes of the current file fed to the reader.
-    offset: u64,
-    schemas: HashMap<u16, (String, String)>,
-}
-
-/// A record the source cares about.
-enum Item {
-    /// A channel (id, info).
-    Channel(u16, ChannelInfo),
-    /// A message of a channel: channel id, log time, data.
-    Message(u16, u64, Vec<u8>),
-}
-
-impl Records {
-    fn new(label: String, files: Vec<PathBuf>) -> Self {
-        Self {
-            label,
-            files,
-            next_file: 0,
-            file: None,
-            reader: LinearReader::new(),
-            offset: 0,
-            schemas: HashMap::new(),
-        }
-    }
-
-    fn file_name(&self) -> String {
-        let i = self.next_file.saturating_sub(1);
-        self.files.get(i).map_or(self.label.clone(), |p| p.display().to_string())
-    }
-
-    /// The next channel or message, with `keep(channel)` deciding which messages' data to
-    /// copy out (the others are passed over).
-    fn next(&mut self, keep: &dyn Fn(u16) -> bool) -> Result<Option<Item>, (String, u64)> {
-        loop {
-            if self.file.is_none() {
-                let Some(path) = self.files.get(self.next_file) else { return Ok(None) };
-                let file = File::open(path).map_err(|e| (format!("{}: {e}", path.display()), 0))?;
-                self.next_file += 1;
-                self.file = Some(file);
-                self.offset = 0;
-                self.schemas.clear();
-                self.reader = LinearReader::new_with_options(
-                    LinearReaderOptions::default().with_record_length_limit(MAX_RECORD_BYTES),
-                );
-            }
-            let file = self.file.as_mut().expect("opened above");
-            let event = match self.reader.next_event() {
-                None => {
-                    self.file = None;
-                    continue;
-                }
-                Some(Err(e)) => {
-                    return Err((format!("{}: {e}", self.files[self.next_file - 1].display()), self.offset))
-                }
-                Some(Ok(event)) => event,
-            };
-            match event {
-                LinearReadEvent::ReadRequest(need) => {
-                    // Large blocks: fewer reads and fewer compactions of the reader's buffer.
-                    let buffer = self.reader.insert(need.max(READ_BLOCK_BYTES));
-                    let read = file.read(buffer).map_err(|e| (format!("reading: {e}"), self.offset))?;
-                    self.reader.notify_read(read);
-                    self.offset += read as u64;
-                }
-                LinearReadEvent::Record { opcode, data } => match opcode {
-                    op::SCHEMA | op::CHANNEL => {
-                        let record =
-                            mcap::parse_record(opcode, data).map_err(|e| (e.to_string(), self.offset))?;
-                        match record {
-                            Record::Schema { header, .. } => {
-                                self.schemas.insert(header.id, (header.name, header.encoding));
-                            }
-                            Record::Channel(c) => {
-                                let schema =
-                                    self.schemas.get(&c.schema_id).map(|s| s.0.clone()).unwrap_or_default();
-                                let info = ChannelInfo {
-                                    topic: c.topic,
-                                    schema,
-                                    message_encoding: c.message_encoding,
-                                };
-                                return Ok(Some(Item::Channel(c.id, info)));
-                            }
-                            _ => {}
-                        }
-                    }
-                    op::MESSAGE => {
-                        // Channel id (u16), sequence (u32), log time (u64), publish time
-                        // (u64), then the data: read in place, copied only when kept.
-                        if data.len() < 22 {
-                            return Err((
-                                format!("message record of {} bytes, shorter than its header", data.len()),
-                                self.offset,
-                            ));
-                        }
-                        let channel = u16::from_le_bytes([data[0], data[1]]);
-                        if keep(channel) {
-                            let log_time = u64::from_le_bytes(data[6..14].try_into().expect("8 bytes"));
-                            return Ok(Some(Item::Message(channel, log_time, data[22..].to_vec())));
-                        }
-                    }
-                    _ => {}
-                },
-            }
-        }
-    }
 }
 
 /// Every channel of the files, by a full read when a file has no summary.
@@ -645,11 +535,24 @@ impl McapSource {
                         self.channel_ids.insert(id, MessageKind::RosCameraInfo);
                     }
                 }
-                Item::Message(id, log_time, data) => {
+                Item::Message(id, log_time, body) => {
                     if self.channel_ids.get(&id) == Some(&MessageKind::RosCameraInfo) {
+                        let data = match body {
+                            Body::Memory(data) => data,
+                            Body::File { len } => match self.records.read_body(len) {
+                                Ok(data) => data,
+                                Err((what, offset)) => {
+                                    return Some(Pending::Error(self.error(
+                                        Some(self.message_index),
+                                        offset,
+                                        what,
+                                    )))
+                                }
+                            },
+                        };
                         let mut stats = self.stats.lock().unwrap_or_else(|p| p.into_inner());
                         if stats.camera_info.is_none() && stats.camera_info_error.is_none() {
-                            match CameraInfo::decode(&data) {
+                            match CameraInfo::decode(data) {
                                 Ok(info) => stats.camera_info = Some(info),
                                 Err(e) => stats.camera_info_error = Some(e.to_string()),
                             }
@@ -658,7 +561,16 @@ impl McapSource {
                     }
                     let index = self.message_index;
                     self.message_index += 1;
-                    return Some(match decode(self.kind, &data) {
+                    let decoded = match body {
+                        Body::Memory(data) => decode(self.kind, data),
+                        Body::File { len } => match decode_from_file(&mut self.records, self.kind, len) {
+                            Ok(decoded) => decoded,
+                            Err((what, offset)) => {
+                                return Some(Pending::Error(self.error(Some(index), offset, what)))
+                            }
+                        },
+                    };
+                    return Some(match decoded {
                         Ok((stamp, image)) => {
                             let by_header = stamp.is_some();
                             let stamp_ns = stamp.unwrap_or(log_time.min(i64::MAX as u64) as i64);
@@ -670,6 +582,51 @@ impl McapSource {
             }
         }
     }
+}
+
+/// The result of decoding a message: its stamp and image, or the byte offset in the
+/// message and what was wrong.
+type Decoded = Result<(Option<i64>, GrayImage), (usize, String)>;
+
+/// Decodes an image message whose `len` bytes are next in the file. A mono8
+/// `sensor_msgs/msg/Image` with rows end to end (the common camera frame) has its pixels
+/// read from the file straight into the frame; any other message is read whole into a
+/// reused buffer and decoded by [`decode`], which gives the same image and the same errors.
+fn decode_from_file(records: &mut Records, kind: MessageKind, len: usize) -> Result<Decoded, RecordError> {
+    if kind != MessageKind::RosImage {
+        return Ok(decode(kind, records.read_body(len)?));
+    }
+    let mut start = [0u8; IMAGE_PREFIX_BYTES];
+    let start = &mut start[..len.min(IMAGE_PREFIX_BYTES)];
+    records.read_body_part(start)?;
+    if let Ok(f) = cdr::ImageFields::decode(start) {
+        let (w, h) = (f.width as usize, f.height as usize);
+        let plain = RawEncoding::parse(f.encoding) == Some(RawEncoding::Mono8)
+            && (1..=MAX_SIDE).contains(&f.width)
+            && (1..=MAX_SIDE).contains(&f.height)
+            && f.step == f.width
+            && f.data_len >= w * h
+            && f.data_offset + f.data_len <= len;
+        if plain {
+            let stamp = f.header.stamp_ns();
+            let mut pixels = vec![0u8; w * h];
+            let in_start = (start.len() - f.data_offset).min(w * h);
+            pixels[..in_start].copy_from_slice(&start[f.data_offset..f.data_offset + in_start]);
+            records.read_body_part(&mut pixels[in_start..])?;
+            records.skip_body()?;
+            return Ok(GrayImage::from_vec(w, h, pixels)
+                .map(|image| (stamp, image))
+                .map_err(|e| (0, e.to_string())));
+        }
+    }
+    let mut data = std::mem::take(&mut records.record);
+    data.clear();
+    data.extend_from_slice(start);
+    data.resize(len, 0);
+    let read = records.read_body_part(&mut data[start.len()..]);
+    let decoded = read.map(|()| decode(kind, &data));
+    records.record = data;
+    decoded
 }
 
 /// Decodes one image message: its stamp (ns) when set, and the gray image; an error is the
