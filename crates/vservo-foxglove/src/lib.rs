@@ -280,8 +280,17 @@ pub struct MotionParameters {
     pub q2: f64,
 }
 
+impl MotionParameters {
+    /// The parameters in the model's order (`c1, c2, a1, a2, a3, a4, q1, q2`), as
+    /// `track.csv` writes them.
+    pub fn params(&self) -> [f64; 8] {
+        [self.c1, self.c2, self.a1, self.a2, self.a3, self.a4, self.q1, self.q2]
+    }
+}
+
 impl FrameNumbers {
-    /// The tracker's numbers of a frame (pan, tilt and rates left for the caller).
+    /// The tracker's numbers of a frame (pan, tilt and rates left for the caller): the
+    /// per-frame fields of the `/vservo/track` messages and of `track.csv`'s rows alike.
     pub fn from_track(frame: u64, update: &TrackUpdate) -> Self {
         let (state_code, reason) = match &update.state {
             TrackState::Detecting => (0, None),

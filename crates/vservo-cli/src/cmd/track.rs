@@ -21,6 +21,7 @@ use crate::args::{
 };
 use crate::bench::BenchCase;
 use crate::error::{CliError, CliResult};
+use crate::foxglove::FrameNumbers;
 use crate::overlay::annotation_marks;
 use crate::scenario::batch::progress_bar;
 
@@ -306,25 +307,22 @@ pub fn track_row(frame: usize, u: &TrackUpdate) -> String {
     track_row_as(frame, u, u.state.name())
 }
 
-/// [`track_row`] with `state` in the state column (`vservo follow`'s `at_limit`).
+/// [`track_row`] with `state` in the state column (`vservo follow`'s `at_limit`). The fields
+/// are [`FrameNumbers::from_track`]'s, the ones `--mcap` writes, so the two cannot differ.
 pub fn track_row_as(frame: usize, u: &TrackUpdate, state: &str) -> String {
+    let n = FrameNumbers::from_track(frame as u64, u);
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
-    let (x, y) = u.centre.map_or((None, None), |c| (Some(c.u), Some(c.v)));
     let params =
-        u.motion.map_or(vec![String::new(); 8], |m| m.params().iter().map(|p| format!("{p}")).collect());
-    let reason = match &u.state {
-        TrackState::Lost(r) => r.name(),
-        _ => "",
-    };
+        n.motion.map_or(vec![String::new(); 8], |m| m.params().iter().map(|p| format!("{p}")).collect());
     format!(
-        "{frame},{},{},{},{},{},{},{},{reason}",
-        opt(x),
-        opt(y),
-        state,
-        u.support_area,
-        opt(u.support_share),
-        opt(u.mean_weight),
-        params.join(",")
+        "{frame},{},{},{state},{},{},{},{},{}",
+        opt(n.centre.map(|c| c.x)),
+        opt(n.centre.map(|c| c.y)),
+        n.support_area.unwrap_or(0),
+        opt(n.support_share),
+        opt(n.mean_weight),
+        params.join(","),
+        n.reason.unwrap_or_default()
     )
 }
 
