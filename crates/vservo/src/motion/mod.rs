@@ -4,7 +4,13 @@
 //! - [`pyramid`]: Gaussian pyramids, built rows-first, reusable from one frame to the next;
 //! - [`model`]: the constant, affine and quadratic models in pixel coordinates about an
 //!   origin, and their conversion to SPEC section 5's normalized-coordinate parameters;
-//! - [`estimator`]: the coarse-to-fine incremental IRLS with Tukey's biweight;
+//! - [`estimator`]: the coarse-to-fine incremental IRLS with Tukey's biweight: the public
+//!   API and the pass loop; its parts, a file each with its equation: `levels.rs` (the
+//!   coarse-to-fine schedule and warm start), `support.rs` (the support at every level),
+//!   `fused_pass.rs` (one sweep: warp, residual, weight, moments) with `gather.rs` (bilinear
+//!   warp and residual) and `gradient.rs`, `robust_weights.rs` (Tukey's biweight and its
+//!   scale), `normal_equations.rs`, `diagnostics.rs` (energy, conditioning, the increment's
+//!   size), `interpolation_bias.rs` (the correction), `isa.rs` (instruction sets);
 //! - [`synthetic`]: procedural band-limited textures, sampled exactly under a known warp, for
 //!   tests and benchmarks.
 //!
@@ -23,10 +29,19 @@
 //! assert!((dx - 1.25).abs() < 0.02 && (dy + 0.5).abs() < 0.02);
 //! ```
 
+mod diagnostics;
 pub mod estimator;
+mod fused_pass;
+mod gather;
+mod gradient;
 mod interpolation_bias;
+mod isa;
+mod levels;
 pub mod model;
+mod normal_equations;
 pub mod pyramid;
+mod robust_weights;
+mod support;
 pub mod synthetic;
 
 pub use estimator::{MotionConfig, MotionEstimate, MotionEstimator, DEFAULT_LEVELS};
