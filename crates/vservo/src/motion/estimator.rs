@@ -21,6 +21,7 @@ use crate::image::{GrayImage, GrayImageF32};
 use crate::motion::diagnostics::{
     corner_displacement, corner_displacement_params, reciprocal_condition, translation_energy,
 };
+use crate::motion::extrapolation::Extrapolation;
 use crate::motion::fused_pass::{dispatch_pass, PassInput, PassSums, RowScratch};
 pub(crate) use crate::motion::isa::Isa;
 use crate::motion::levels::{coarse_search, level_tolerance, mean_difference, stages, to_finer_level, Frame};
@@ -28,8 +29,9 @@ use crate::motion::model::{MotionModel, MotionModelKind};
 use crate::motion::normal_equations::{normal_equations, solve};
 use crate::motion::pyramid::{Pyramid, PyramidSource};
 use crate::motion::robust_weights::{
-    finer_level_cutoff, initial_cutoff, median_abs, tukey_cutoff, SCALE_SAMPLE,
+    finer_level_cutoff, initial_cutoff, median_abs, tukey_cutoff, MAD_TO_SIGMA, SCALE_SAMPLE,
 };
+use crate::motion::stopping_rule::{converged, resolvable_displacement};
 use crate::motion::support::{build_supports, check_support, needed_pixels, LevelSupport};
 use crate::motion::{interpolation_bias, MotionFailure};
 
@@ -60,8 +62,9 @@ pub struct MotionConfig {
     /// Gauss-Newton increments per level and stage, at most.
     pub max_passes: usize,
     /// Convergence at level 0: the increment moves no corner of the support's bounding box
-    /// by more than this, in pixels (0.05 level pixels at the coarser levels). The
-    /// increment is applied even so: the error left is far smaller than the last increment.
+    /// by more than this, in pixels (0.05 level pixels at the coarser levels), or by less
+    /// than the noise resolves there (`stopping_rule.rs`). The increment is applied even
+    /// so: the error left is far smaller than the last increment.
     pub tolerance: f64,
     /// Smallest mean squared gradient along the weakest direction, (gray levels / px)², over
     /// the weighted support at level 0; below it the estimate fails as texture-less.
@@ -465,7 +468,7 @@ impl MotionEstimator {
     }
 
     /// The passes of one level, stage by stage, until the increment is below the level's
-    /// tolerance or `max_passes`; then the estimate and the cut-off carried to the finer level.
+    /// tolerance or what the noise resolves (`stopping_rule.rs`), or `max_passes`; then the estimate and the cut-off carried to the finer level.
     fn run_level(&mut self, level: usize, coarsest: usize, frame0: &Frame, it: &mut Iterate) -> Result<()> {
         let frame = frame0.at_level(level);
         let stages = stages(self.config.model, level, coarsest);
@@ -473,9 +476,11 @@ impl MotionEstimator {
         for (si, &stage) in stages.iter().enumerate() {
             let final_stage = level == 0 && si + 1 == stages.len();
             it.converged = false;
+            let mut extrapolation = Extrapolation::default();
             for _ in 0..self.config.max_passes {
-                let change = self.increment(level, stage, &frame, final_stage, it)?;
-                if change < tolerance {
+                let (change, resolvable) =
+                    self.increment(level, stage, &frame, final_stage, &mut extrapolation, it)?;
+                if converged(change, tolerance, resolvable) {
                     it.converged = true;
                     break;
                 }
@@ -491,16 +496,18 @@ impl MotionEstimator {
     /// One Gauss-Newton increment of `stage` at `level`: the fused pass, the next pass's
     /// cut-off from its residuals, the normal equations solved and the increment applied
     /// (even when it ends the level: the error left is far smaller than the last increment).
-    /// Returns the increment's largest displacement of a corner of the support's box, level
-    /// pixels. Errors: the support left image 2, too little texture, divergence.
+    /// Returns the increment's largest displacement of a corner of the support's box and the
+    /// largest standard deviation the noise leaves there (`stopping_rule.rs`), level pixels.
+    /// Errors: the support left image 2, too little texture, divergence.
     fn increment(
         &mut self,
         level: usize,
         stage: MotionModelKind,
         frame: &Frame,
         final_stage: bool,
+        extrapolation: &mut Extrapolation,
         it: &mut Iterate,
-    ) -> Result<f64> {
+    ) -> Result<(f64, Option<f64>)> {
         let sums = self.pass(level, stage, frame, &it.theta, it.zeta, it.cutoff, level == 0);
         it.passes += 1;
         it.level_passes[level] = it.level_passes[level].saturating_add(1);
@@ -513,7 +520,8 @@ impl MotionEstimator {
         }
         it.high_count = sums.high;
         // The next pass's cut-off from this pass's residuals (MAD by selection).
-        if let Some(mad) = median_abs(&mut self.sample) {
+        let mad = median_abs(&mut self.sample);
+        if let Some(mad) = mad {
             it.cutoff = tukey_cutoff(mad, self.config.scale_floor, self.config.scale_ceiling);
         }
         let (h, g) = normal_equations(&sums, stage, self.config.illumination);
@@ -529,7 +537,11 @@ impl MotionEstimator {
             gradient_energy: energy,
             threshold: 1e-6,
         }))?;
+        let sigma = mad.map(|m| MAD_TO_SIGMA * m);
+        let parameters = stage.parameter_count();
+        let resolvable = sigma.and_then(|sigma| resolvable_displacement(&h, sigma, parameters, frame));
         it.last = Some((h, energy));
+        let delta = delta * extrapolation.factor(&delta);
         let scale = frame.parameter_scale();
         for k in 0..8 {
             it.theta[k] += delta[k] / scale[k];
@@ -547,7 +559,7 @@ impl MotionEstimator {
                 detail: format!("displacement of {reach:.1} px at a corner of the support"),
             }));
         }
-        Ok(change)
+        Ok((change, resolvable))
     }
 
     /// Takes out of `theta` the bias the interpolation put in, `-H⁻¹ Σ w J ε` with the last

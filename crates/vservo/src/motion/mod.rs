@@ -9,7 +9,7 @@
 //!   coarse-to-fine schedule and warm start), `support.rs` (the support at every level),
 //!   `fused_pass.rs` (one sweep: warp, residual, weight, moments) with `gather.rs` (bilinear
 //!   warp and residual) and `gradient.rs`, `robust_weights.rs` (Tukey's biweight and its
-//!   scale), `normal_equations.rs`, `diagnostics.rs` (energy, conditioning, the increment's
+//!   scale), `normal_equations.rs`, `stopping_rule.rs` (when a level's passes end), `diagnostics.rs` (energy, conditioning, the increment's
 //!   size), `interpolation_bias.rs` (the correction), `isa.rs` (instruction sets);
 //! - [`synthetic`]: procedural band-limited textures, sampled exactly under a known warp, for
 //!   tests and benchmarks.
@@ -31,6 +31,7 @@
 
 mod diagnostics;
 pub mod estimator;
+mod extrapolation;
 mod fused_pass;
 mod gather;
 mod gradient;
@@ -41,6 +42,7 @@ pub mod model;
 mod normal_equations;
 pub mod pyramid;
 mod robust_weights;
+mod stopping_rule;
 mod support;
 pub mod synthetic;
 

@@ -6,8 +6,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use crate::image::GrayImageF32;
-use crate::motion::model::MotionModel;
+use crate::image::{GrayImage, GrayImageF32};
+use crate::motion::model::{MotionModel, MotionModelKind};
 
 /// `T(u, v) = 128 + Σ_k A_k cos(2π (f_k · (u, v)) + φ_k)`, with random frequencies whose
 /// norms are log-uniform in `[0.005, max_frequency]` cycles per pixel (equal power per
@@ -111,6 +111,57 @@ pub fn similarity_pair(
     let mut a = t.render(width, height, None);
     add_noise(&mut a, 2.0, 1);
     let mut b = t.render(width, height, Some(&truth));
+    add_noise(&mut b, 2.0, 2);
+    (a.to_u8(), b.to_u8())
+}
+
+/// The known affine motion of the photo pairs, `d(p) = c + M (p - centre)` about the image
+/// centre: `(c1, c2, a1, a2, a3, a4)` = (1.3, -0.8, 0.01, -0.012, 0.008, -0.005), a
+/// translation of about 1.5 px with a rotation of about 0.01 rad and a scaling of 1 to 2 %.
+/// `scripts/peers/ecc.py` uses the same.
+pub fn photo_motion(w: usize, h: usize) -> MotionModel {
+    let centre = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
+    MotionModel::new(MotionModelKind::Affine, centre, [1.3, -0.8, 0.01, -0.012, 0.008, -0.005, 0.0, 0.0])
+}
+
+/// A pair of `w × h` images of a photograph under [`photo_motion`]: the photo's luma `P`
+/// (`sw × sh`) as a continuous image `T(x) = Σ_s P(s) G(s - x) / Σ_s G(s - x)` (Gaussian
+/// `σ = 0.7` photo pixels, 7 taps), image 1 `T(o + k p)`, image 2 `T(o + k A⁻¹(p))` with
+/// `A(p) = p + d(p)`, so `I2(p + d(p)) = I1(p)` exactly; `k = min(1, (sw - 24) / w,
+/// (sh - 24) / h)` (a centred crop at the photo's scale when it is large enough, else the
+/// photo magnified), `o` centring the view; then Gaussian noise `σ = 2` gray levels (seeds
+/// 1 and 2) and rounding to 8 bits. `scripts/peers/ecc.py` builds its pairs the same way
+/// (with numpy's noise).
+pub fn photo_pair(photo: &GrayImage, w: usize, h: usize) -> (GrayImage, GrayImage) {
+    let (sw, sh) = (photo.width(), photo.height());
+    let k = (1.0f64).min((sw as f64 - 24.0) / w as f64).min((sh as f64 - 24.0) / h as f64);
+    let (ou, ov) =
+        ((sw as f64 - 1.0 - k * (w as f64 - 1.0)) / 2.0, (sh as f64 - 1.0 - k * (h as f64 - 1.0)) / 2.0);
+    let sigma = 0.7f64;
+    let data = photo.as_slice();
+    let sample = |x: f64, y: f64| -> f32 {
+        let (cx, cy) = (x.round() as i64, y.round() as i64);
+        let g = |d: f64| (-d * d / (2.0 * sigma * sigma)).exp();
+        let wx: [f64; 7] = std::array::from_fn(|i| g((cx + i as i64 - 3) as f64 - x));
+        let wy: [f64; 7] = std::array::from_fn(|j| g((cy + j as i64 - 3) as f64 - y));
+        let (mut acc, mut norm) = (0.0, 0.0);
+        for (j, &gy) in wy.iter().enumerate() {
+            let jj = (cy + j as i64 - 3).clamp(0, sh as i64 - 1) as usize;
+            for (i, &gx) in wx.iter().enumerate() {
+                let ii = (cx + i as i64 - 3).clamp(0, sw as i64 - 1) as usize;
+                acc += gx * gy * f64::from(data[jj * sw + ii]);
+                norm += gx * gy;
+            }
+        }
+        (acc / norm) as f32
+    };
+    let truth = photo_motion(w, h);
+    let mut a = GrayImageF32::from_fn(w, h, |u, v| sample(ou + k * u as f64, ov + k * v as f64));
+    let mut b = GrayImageF32::from_fn(w, h, |u, v| {
+        let (pu, pv) = invert(&truth, u as f64, v as f64);
+        sample(ou + k * pu, ov + k * pv)
+    });
+    add_noise(&mut a, 2.0, 1);
     add_noise(&mut b, 2.0, 2);
     (a.to_u8(), b.to_u8())
 }
