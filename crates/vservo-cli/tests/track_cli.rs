@@ -351,3 +351,105 @@ fn calibration_and_topic_flags_say_what_is_wrong() {
     }
     std::fs::remove_dir_all(&video).unwrap();
 }
+
+/// The first frame where the torso is wholly in the image and seen, and its torso box there
+/// (the bounding box of its corners, whole pixels), as scripts/peers/tracker_presets.py takes them.
+fn start_and_box(video: &Path) -> (usize, [usize; 4]) {
+    let text = std::fs::read_to_string(video.join("truth.csv")).unwrap();
+    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no {name}"));
+    let (x1, y1, seen, in_image) = (col("x1"), col("y1"), col("visible_share"), col("in_image_share"));
+    for (k, line) in lines.enumerate() {
+        let f: Vec<f64> = line.split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect();
+        if f[seen] >= 0.999 && f[in_image] >= 0.999 {
+            let xs: Vec<f64> = (0..4).map(|i| f[x1 + 2 * i]).collect();
+            let ys: Vec<f64> = (0..4).map(|i| f[y1 + 2 * i]).collect();
+            let lo = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            // As scripts/peers/opencv_trackers.py's int_box: the corner rounded, the far edge kept.
+            let (u, v) = (lo(&xs).round(), lo(&ys).round());
+            let b = [u as usize, v as usize, (hi(&xs).round() - u) as usize, (hi(&ys).round() - v) as usize];
+            return (k, b);
+        }
+    }
+    panic!("the torso is never wholly in view");
+}
+
+/// `vservo score`'s figures of a hard preset (its frames at `size`) tracked from frame S, from
+/// the true torso box (`box_start`) or from detection.
+fn hard_preset_score(preset: &str, size: &str, box_start: bool) -> serde_json::Value {
+    let tag = if box_start { "box" } else { "detect" };
+    let video = temp_dir(&format!("hard-{preset}-{tag}-video"));
+    let out = temp_dir(&format!("hard-{preset}-{tag}-out"));
+    let dir = video.to_str().unwrap();
+    let o = vservo(&["synth-video", preset, "--out", dir, "--size", size]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (start, [u, v, w, h]) = start_and_box(&video);
+    let start_arg = start.to_string();
+    let input = video.join("video.y4m");
+    let boxed = format!("{u},{v},{w},{h}");
+    let mut args = vec!["track", input.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"];
+    args.extend(["--no-video", "--start", &start_arg]);
+    if box_start {
+        args.extend(["--start-box", &boxed]);
+    }
+    let o = vservo(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let truth = video.join("truth.csv");
+    let track = out.join("track.csv");
+    let o = vservo(&["score", truth.to_str().unwrap(), track.to_str().unwrap(), "--from", &start_arg]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let _ = std::fs::remove_dir_all(&video);
+    let _ = std::fs::remove_dir_all(&out);
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// Prints and returns `(on target, in sight, false, median error)` of a score.
+fn hard_figures(label: &str, s: &serde_json::Value) -> (u64, u64, u64, f64) {
+    let figures = (
+        s["on_target"].as_u64().unwrap(),
+        s["in_sight_frames"].as_u64().unwrap(),
+        s["false_tracking"].as_u64().unwrap(),
+        s["centre_error_median"].as_f64().unwrap_or(f64::NAN),
+    );
+    eprintln!(
+        "{label}: on target {} of {} in sight, false {}, median error {:.2} px",
+        figures.0, figures.1, figures.2, figures.3
+    );
+    figures
+}
+
+/// Issue 21's hard presets at a quarter of their pixels (320×240, for CI time; their full
+/// frame counts), tracked by the commands' one configuration from the true torso box and from
+/// detection. The full-size figures against OpenCV's CSRT are in BENCHMARKS.md ("Tracker",
+/// `scripts/peers/tracker_presets.py`).
+///
+/// Per preset: on-target frames at least, false frames at most and median error at most (px)
+/// from the true box; on-target frames at least and false frames at most from detection. Where
+/// the issue's targets are met (`walker`: every frame on target, no false frame) they are
+/// asserted; elsewhere the bounds are the figures measured with this configuration
+/// (2026-12-22, release build) with a few frames' margin, so that a regression fails. Not met:
+/// ≤ 1 % false frames on `crossing` (the second walker takes the track from the box), `post`
+/// (the support stays on the post) and `enter` (out-of-sight frames as it leaves).
+const HARD_BOUNDS: &[(&str, u64, u64, f64, u64, u64)] = &[
+    ("walker", 356, 3, 1.5, 354, 3),
+    ("crossing", 135, 140, 1.0, 270, 15),
+    ("post", 125, 140, 1.0, 123, 140),
+    ("enter", 255, 7, 1.5, 254, 7),
+];
+
+#[test]
+fn the_hard_presets_keep_their_object_from_the_box_and_from_detection() {
+    for &(preset, min_on_box, max_false_box, max_error_box, min_on_detect, max_false_detect) in HARD_BOUNDS {
+        let s = hard_preset_score(preset, "320x240", true);
+        let (on, _, false_frames, error) = hard_figures(&format!("{preset}, true box"), &s);
+        assert!(on >= min_on_box, "{preset}, true box: on target {on} < {min_on_box}");
+        assert!(false_frames <= max_false_box, "{preset}, true box: {false_frames} false frames");
+        assert!(error <= max_error_box, "{preset}, true box: median error {error} px");
+        let s = hard_preset_score(preset, "320x240", false);
+        let (on, _, false_frames, _) = hard_figures(&format!("{preset}, detection"), &s);
+        assert!(on >= min_on_detect, "{preset}, detection: on target {on} < {min_on_detect}");
+        assert!(false_frames <= max_false_detect, "{preset}, detection: {false_frames} false frames");
+    }
+}

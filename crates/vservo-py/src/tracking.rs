@@ -138,7 +138,7 @@ impl PyTrackUpdate {
 /// The tracker: detection by differencing, robust motion over the object's support, the
 /// centre integrated and its motion filtered. Defaults: those of `vservo track`
 /// (`vservo::video_tracking::video_tracker_config`: regions from 50 px, the region refined,
-/// the support grown to the whole object).
+/// the support grown to the whole object, the object's appearance kept).
 #[pyclass(name = "Tracker", module = "vservo")]
 pub struct PyTracker {
     inner: Tracker,

@@ -4,9 +4,28 @@
 //!
 //! The library's [`TrackerConfig::default`] is the paper's rail (a 60 px square on a 256 px
 //! image, detected only when its region is over 200 px). A video holds smaller objects, seen
-//! whole only as they come in, that turn and scale: the video configuration detects regions
-//! from 50 px, makes the detected region whole from the motion's evidence
-//! ([`RegionRefinement`]) and grows the support to the whole object ([`SupportGrowth`]).
+//! whole only as they come in, that turn and scale, and other things that move or stand in
+//! front: the video configuration detects regions from 50 px, makes the detected region whole
+//! from the motion's evidence ([`RegionRefinement`]), grows the support to the whole object
+//! ([`SupportGrowth`], a detected track recentred on it), and keeps the object's appearance
+//! ([`AppearanceModel`]: a support that stops looking like the object is lost, and only the
+//! same object is taken back).
+//!
+//! The three commands and Python use it as it is; they differ only where their input does,
+//! not in the tracker: `eptz` tracks on level 1 of its input (the view it renders is cut from
+//! the full frames, and a quarter of the pixels keeps it at the frame rate), scaled below;
+//! `track` and `follow` on level 0. A start box (`--start-box`, Python's `initial_region`)
+//! is the caller's statement of where the object is: it is not recentred on the grown
+//! support (see [`SupportGrowth::recentre`]).
+//!
+//! Why one configuration serves the generated videos of before (`translate`, `turn-scale`,
+//! `occluded`, `jump`) and the hard scenes (`walker`, `crossing`, `post`, `enter`), measured
+//! one change at a time (BENCHMARKS.md, "Tracker"): the appearance template was translated
+//! only, so an object that turns and scales decorrelated from it and was lost at its 8th frame
+//! (`turn-scale`: 6 of 100 frames tracked); it is now warped by the composed models (98 of
+//! 100, as without it). Not recentring the grown support moved the detected centre off the
+//! object (`translate` median 3.65 px against 0.22 px); recentring from a start box pulled a
+//! torso's centre to its legs. So a detected track is recentred and a given one is not.
 //!
 //! A tracker may work on a level of the input's pyramid (the electronic pan-tilt camera tracks
 //! on level 1, a quarter of the pixels). Its settings are then those of the same object seen
@@ -24,7 +43,7 @@
 //! little, and its reach in input pixels only grows.
 
 use crate::motion::{MotionConfig, MotionModelKind};
-use crate::tracking::{RegionRefinement, SupportGrowth, TrackerConfig};
+use crate::tracking::{AppearanceModel, RegionRefinement, SupportGrowth, TrackerConfig};
 
 /// Smallest detected region on a video's full-size frames (pixels).
 pub const VIDEO_MIN_AREA: usize = 50;
@@ -32,7 +51,8 @@ pub const VIDEO_MIN_AREA: usize = 50;
 /// The tracker of a user's video: `model` for the object's motion, the support grown to the
 /// whole object when `support_growth` is true, for a tracker working on level
 /// `pyramid_level` of the frames' pyramid (0: the frames themselves; see the module's
-/// scaling). The region is refined ([`RegionRefinement::default`], scaled); the rest is
+/// scaling). The region is refined ([`RegionRefinement::default`], scaled), the appearance
+/// kept ([`AppearanceModel::default`], its search radii scaled); the rest is
 /// [`TrackerConfig::default`] (its frame period, initial region and detection window are the
 /// caller's).
 ///
@@ -47,6 +67,7 @@ pub const VIDEO_MIN_AREA: usize = 50;
 /// assert_eq!(half.detection.min_area, 13);
 /// assert_eq!(half.support_growth.map(|g| g.margin), Some(8));
 /// assert!(video_tracker_config(MotionModelKind::Constant, false, 0).support_growth.is_none());
+/// assert_eq!(half.appearance.map(|a| a.max_search_radius), Some(32));
 /// ```
 pub fn video_tracker_config(
     model: MotionModelKind,
@@ -69,8 +90,18 @@ pub fn video_tracker_config(
         support_growth: support_growth.then_some(SupportGrowth { margin: length(growth.margin), ..growth }),
         ..base
     };
+    // Lost once the object's dominant part has left the view (the scorer's "in sight" is half
+    // the torso seen), not kept on the rim that is left.
+    config.loss.min_in_image_share = 0.5;
     config.detection.min_area = area(VIDEO_MIN_AREA);
     config.detection.closing_radius = length(config.detection.closing_radius);
+    let appearance = AppearanceModel::default();
+    config.appearance = Some(AppearanceModel {
+        search_radius: length(appearance.search_radius),
+        search_growth: appearance.search_growth / s as f64,
+        max_search_radius: length(appearance.max_search_radius),
+        ..appearance
+    });
     config
 }
 
@@ -79,8 +110,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn level_zero_is_the_track_command_of_before() {
-        // `vservo track`'s own configuration before it moved here.
+    fn level_zero_is_the_track_command_of_before_with_the_appearance_model() {
+        // `vservo track`'s own configuration before it moved here, and the appearance model.
         let mut before = TrackerConfig {
             motion: {
                 let mut m = MotionConfig::new(MotionModelKind::Affine);
@@ -89,9 +120,11 @@ mod tests {
             },
             refinement: Some(RegionRefinement::default()),
             support_growth: Some(SupportGrowth::default()),
+            appearance: Some(AppearanceModel::default()),
             ..TrackerConfig::default()
         };
         before.detection.min_area = 50;
+        before.loss.min_in_image_share = 0.5;
         assert_eq!(video_tracker_config(MotionModelKind::Affine, true, 0), before);
     }
 

@@ -12,9 +12,11 @@
 //! object at every frame, a cost the motion tracker does not otherwise pay, and it assumes a
 //! translation of the window that the support transport already measures better. The
 //! *template warped by the integrated motion* costs one pass over the support: the tracker
-//! already maps each support pixel `p` of the current frame to the pixel `q` of the track's
-//! first frame it shows (the support transport), so the template lives in that grid and is
-//! warped for free, by translation or by the composed affine models.
+//! already integrates the object's centre `s` and composes its motion models, so the
+//! template lives in the grid of the track's first frame and is warped for free: pixel `p` of
+//! the current frame is read at `q = s0 + L⁻¹ (p - s)`, `L` the composed models' linear part
+//! (the object's turn and change of size; a translated template decorrelated from a turning,
+//! scaling object within 8 frames).
 //!
 //! Each pixel `q` of the template holds a mean `μ(q)` and the variance `σ²(q)` of what was
 //! seen there around it (exponential forgetting, rate `α`), learnt only at frames whose score
@@ -148,6 +150,8 @@ pub(super) struct Template {
     variance: Vec<f32>,
     /// Frames in a row under the smallest score.
     pub below: usize,
+    /// Whether a frame was judged yet.
+    judged_once: bool,
     /// The patch of the last confirmed frame, offsets from its reported centre.
     pub patch: Vec<PatchPixel>,
     /// Pairs `(index in the current frame, index in the first frame)` of this frame.
@@ -161,6 +165,7 @@ impl Template {
             mean: vec![f32::NAN; w * h],
             variance: vec![0.0; w * h],
             below: 0,
+            judged_once: false,
             patch: Vec::new(),
             pairs: Vec::new(),
         }
@@ -186,13 +191,19 @@ impl Template {
             }
         }
         t.patch = patch.to_vec();
+        t.judged_once = !patch.is_empty();
         t
     }
 
     /// Scores the support of the current frame against the template and learns from it
-    /// when the score confirms the object (or cannot judge it). `to_first` maps a pixel of
-    /// the current frame to the first frame's. `None`: not judged (too flat, too little
-    /// known).
+    /// when the score confirms the object (or, before any frame was judged, cannot judge
+    /// it). `to_first` maps a pixel of the current frame to the first frame's. `None`: not
+    /// judged (too flat, too little known).
+    ///
+    /// Once a frame was judged, a support that falls where the template knows too little
+    /// counts as not looking like the object, and nothing is learnt from it: learning from it
+    /// would make the template that of whatever the support now covers (it did on the `post`
+    /// preset: 99 frames on the post).
     pub fn observe(
         &mut self,
         image: &GrayImage,
@@ -221,19 +232,22 @@ impl Template {
                 sums.add(f32::from(image.as_slice()[p]), t, s0 / (s0 + self.variance[q]));
             }
         }
-        let judged = sums.n >= 20 && 4 * sums.n >= self.pairs.len();
+        let known = sums.n >= 20 && 4 * sums.n >= self.pairs.len();
         let score = match sums.correlation() {
-            Some((r, contrast)) if judged && contrast >= f64::from(model.min_contrast) => Some(r),
+            Some((r, contrast)) if known && contrast >= f64::from(model.min_contrast) => Some(r),
             _ => None,
         };
-        if score.is_none_or(|s| s >= model.learn_score) {
+        let unknown = !known && self.judged_once;
+        if score.map_or(!self.judged_once, |s| s >= model.learn_score) {
             self.learn(image, model, s0);
             if score.is_some() {
                 self.keep_patch(w, centre, s0);
             }
         }
+        self.judged_once |= score.is_some();
         self.below = match score {
             Some(s) if s < model.min_score => self.below + 1,
+            None if unknown => self.below + 1,
             _ => 0,
         };
         score

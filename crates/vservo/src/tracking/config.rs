@@ -59,12 +59,24 @@ pub struct LossCriteria {
     /// less than `min_support_share` of the support is explained at the usual scale (an
     /// occluder over part of it leaves the rest explained).
     pub max_scale_ratio: f64,
+    /// Smallest share of the support (moved by the object's motion) inside the image: under
+    /// it, the object's dominant part has left the view and the track is lost
+    /// ([`LossReason::ObjectLeftImage`](super::LossReason::ObjectLeftImage)) rather than kept
+    /// on the rim that is left. 0: only the centre leaving the image counts.
+    pub min_in_image_share: f64,
 }
 
 impl Default for LossCriteria {
-    /// Share 0.25, mean weight 0.25, 20 pixels, scale ratio 4.
+    /// Share 0.25, mean weight 0.25, 20 pixels, scale ratio 4, no in-image share (the paper's
+    /// rail: lost when the centre leaves the image).
     fn default() -> Self {
-        Self { min_support_share: 0.25, min_mean_weight: 0.25, min_support_area: 20, max_scale_ratio: 4.0 }
+        Self {
+            min_support_share: 0.25,
+            min_mean_weight: 0.25,
+            min_support_area: 20,
+            max_scale_ratio: 4.0,
+            min_in_image_share: 0.0,
+        }
     }
 }
 
@@ -101,8 +113,8 @@ impl Default for RegionRefinement {
 /// camera's measured rotation, which does not depend on depth; zero for a still camera).
 /// Pixels of the object join the support, pixels that follow the background leave it, and
 /// texture-less pixels gather no evidence and stay as they are (holes inside the object are
-/// filled). With `recentre`, the reported centre is the grown support's centre of gravity
-/// (the object's centre) rather than the integrated detected centre.
+/// filled). With `recentre`, a track started from a detection reports the grown support's
+/// centre of gravity (the object's centre) rather than the integrated detected centre.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SupportGrowth {
     /// How far outside the support to look each frame (pixels): the growth per frame.
@@ -113,7 +125,16 @@ pub struct SupportGrowth {
     pub limit: f32,
     /// Forgetting factor of the evidence, in `(0, 1]`.
     pub decay: f32,
-    /// Report the grown support's centre of gravity as the object's centre.
+    /// Report the grown support's centre of gravity as the object's centre, for a track
+    /// started from a detection.
+    ///
+    /// A detected centre is the changed region's, which is off the object's (3.65 px median
+    /// on the `translate` preset, 0.22 px recentred). A region the caller gives
+    /// ([`TrackerConfig::initial_region`], [`Tracker::start_at`](super::Tracker::start_at))
+    /// says where the object is, and a re-acquired track starts at the centre its template
+    /// was kept around: they keep their own centre. Recentred, a torso box took the legs'
+    /// and a passing walker's pixels of the grown support into its centre (median errors
+    /// 7.6–12.7 px on the `walker`, `crossing`, `post` and `enter` presets, against 0.8–1.1 px).
     pub recentre: bool,
 }
 
@@ -322,23 +343,14 @@ impl Default for TrackerConfig {
 }
 
 impl TrackerConfig {
-    /// The tracker for real video, shared by `vservo track`, `eptz` and `follow`: the
-    /// defaults, regions from 50 pixels (objects smaller than the rail's square), the support
-    /// grown to the whole object ([`SupportGrowth::default`]) but the centre not recentred on
-    /// it (the integrated centre of the start box or detection: on the presets, from the true
-    /// torso box, median errors 0.8–1.1 px instead of 7.6–12.7 px with recentring, the legs
-    /// and the second walker pulling the grown support's centre of gravity), and the appearance model
+    /// The tracker for real video, the one `vservo track`, `eptz`, `follow` and Python's
+    /// `Tracker` use: [`crate::video_tracking::video_tracker_config`] with the affine model,
+    /// support growth, on the frames themselves (level 0). That is the defaults, regions from
+    /// 50 pixels, the support grown to the whole object ([`SupportGrowth::default`]; a detected
+    /// track recentred on it, a given region not) and the appearance model
     /// ([`AppearanceModel::default`]): a support that stops looking like the object is lost,
-    /// and after a loss only the same object is taken back. Not yet what the commands use
-    /// ([`crate::video_tracking::video_tracker_config`]): on the older generated videos it
-    /// costs precision and, on a turning and scaling object, the track (README, "Hard scenes").
+    /// and after a loss only the same object is taken back.
     pub fn for_video() -> Self {
-        let mut config = Self {
-            support_growth: Some(SupportGrowth { recentre: false, ..SupportGrowth::default() }),
-            appearance: Some(AppearanceModel::default()),
-            ..Self::default()
-        };
-        config.detection.min_area = 50;
-        config
+        crate::video_tracking::video_tracker_config(crate::motion::MotionModelKind::Affine, true, 0)
     }
 }

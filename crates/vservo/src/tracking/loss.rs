@@ -88,10 +88,13 @@ pub(super) struct LossMeasures {
     /// Share of the support with a robust weight over 0.2, and the mean weight.
     pub share: f64,
     pub mean_weight: f64,
+    /// Share of the moved support inside the image.
+    pub in_image_share: f64,
 }
 
 /// The first loss criterion the measures fail, in order: the motion unexplained, the centre
-/// out of the `(w, h)` image, the support collapsed, rejected, its weights gone.
+/// out of the `(w, h)` image, the object's dominant part out of it, the support collapsed,
+/// rejected, its weights gone.
 pub(super) fn judge_loss(
     loss: &LossCriteria,
     m: &LossMeasures,
@@ -103,6 +106,8 @@ pub(super) fn judge_loss(
         Some(LossReason::MotionUnexplained { scale: m.scale, typical: m.typical })
     } else if !inside {
         Some(LossReason::LeftImage { centre: c })
+    } else if m.in_image_share < loss.min_in_image_share {
+        Some(LossReason::ObjectLeftImage { share: m.in_image_share })
     } else if m.area < loss.min_support_area {
         Some(LossReason::SupportCollapsed { area: m.area })
     } else if m.share < loss.min_support_share {

@@ -47,6 +47,12 @@ pub enum LossReason {
         /// The last appearance score.
         score: f64,
     },
+    /// Less than [`LossCriteria::min_in_image_share`](super::LossCriteria::min_in_image_share)
+    /// of the support is inside the image: the object's dominant part has left the view.
+    ObjectLeftImage {
+        /// The share of the support inside the image.
+        share: f64,
+    },
     /// The centre left the image.
     LeftImage {
         /// The centre (pixels) when it left.
@@ -73,6 +79,9 @@ impl std::fmt::Display for LossReason {
             LossReason::AppearanceLost { score } => {
                 write!(f, "the support no longer looks like the object (appearance score {score:.2})")
             }
+            LossReason::ObjectLeftImage { share } => {
+                write!(f, "the object left the image (only {:.0} % of its support inside)", share * 100.0)
+            }
             LossReason::LeftImage { centre } => {
                 write!(f, "centre left the image at ({:.1}, {:.1})", centre.u, centre.v)
             }
@@ -91,6 +100,7 @@ impl LossReason {
             LossReason::TextureGone => "texture_gone",
             LossReason::EstimationFailed(_) => "estimation_failed",
             LossReason::AppearanceLost { .. } => "appearance_lost",
+            LossReason::ObjectLeftImage { .. } => "object_left_image",
             LossReason::LeftImage { .. } => "left_image",
         }
     }
@@ -162,8 +172,8 @@ pub(super) struct Track {
     /// Its centre then (pixels).
     pub(super) s0_px: PixelPoint,
     pub(super) position: IntegratedPosition,
-    /// Affine map `[a b c; d e f]` from the first frame to the current one (pixels), for
-    /// [`SupportTransport::Model`].
+    /// Affine map `[a b c; d e f]` from the first frame to the current one (pixels): the
+    /// composed models, for [`SupportTransport::Model`] and the appearance template.
     pub(super) transport: [f64; 6],
     /// Bounding box of `initial_support`.
     pub(super) initial_bbox: Option<[usize; 4]>,
@@ -188,6 +198,9 @@ pub(super) struct Track {
     pub(super) template: Option<Template>,
     /// The last frame whose appearance confirmed the object.
     pub(super) confirmed: Option<Confirmed>,
+    /// Whether the track started from a detection (not a caller's region or a
+    /// re-acquisition): only such a track is recentred ([`super::SupportGrowth::recentre`]).
+    pub(super) from_detection: bool,
 }
 
 /// A frame whose appearance confirmed the object: where it was and how it moved.

@@ -341,6 +341,36 @@ pub(super) fn first_frame_map(
     }
 }
 
+/// The pixel of the first frame (nearest) that pixel `(u, v)` of the current frame shows, for
+/// the appearance template: about the integrated centre `centre`, by the linear part `L` of
+/// the composed models (the object's turn and change of size),
+///
+/// ```text
+/// q = s0 + L⁻¹ (p - s)
+/// ```
+///
+/// The translation is the integrated centre's, as for [`SupportTransport::Translation`]:
+/// the composed models' own translation drifts from it while the support is partly occluded,
+/// and a template read off the object then scores a still occluder as the object (the `post`
+/// preset: 99 frames on the post). A singular `L` maps by the translation alone.
+pub(super) fn template_map(track: &Track, centre: PixelPoint) -> impl Fn(f64, f64) -> Option<(usize, usize)> {
+    let (w, h) = track.initial_support.dimensions();
+    let [a, b, _, d, e, _] = track.transport;
+    let det = a * e - b * d;
+    let inverse = if det.is_finite() && det.abs() > 1e-6 {
+        [e / det, -b / det, -d / det, a / det]
+    } else {
+        [1.0, 0.0, 0.0, 1.0]
+    };
+    let (s0, s) = (track.s0_px, centre);
+    move |u, v| {
+        let (du, dv) = (u - s.u, v - s.v);
+        let x = (s0.u + inverse[0] * du + inverse[1] * dv).round();
+        let y = (s0.v + inverse[2] * du + inverse[3] * dv).round();
+        (x >= 0.0 && y >= 0.0 && (x as usize) < w && (y as usize) < h).then_some((x as usize, y as usize))
+    }
+}
+
 /// The support of the current frame from the first one.
 pub(super) fn move_support(track: &mut Track, transport: SupportTransport, centre: PixelPoint) {
     let mask = &track.initial_support;

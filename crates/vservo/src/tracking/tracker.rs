@@ -165,6 +165,7 @@ impl Tracker {
         for (name, v) in [
             ("loss.min_support_share", config.loss.min_support_share),
             ("loss.min_mean_weight", config.loss.min_mean_weight),
+            ("loss.min_in_image_share", config.loss.min_in_image_share),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(Error::InvalidParameter { name, value: v, allowed: "a share in [0, 1]" });
@@ -357,6 +358,7 @@ impl Tracker {
         self.start_track(mask, Some(g), Some(dt))?;
         if let Some(t) = &mut self.track {
             t.warm = warm;
+            t.from_detection = true;
         }
         Ok(true)
     }
@@ -486,6 +488,7 @@ impl Tracker {
             left_out: None,
             template: self.config.appearance.map(|_| Template::new(mask_w, mask_h)),
             confirmed: None,
+            from_detection: false,
         });
         if let (Some(g), Some(t)) = (self.config.support_growth, &mut self.track) {
             // The detected pixels start inside, by as much as one frame's evidence can take away.
@@ -566,8 +569,16 @@ impl Tracker {
             self.advance_centre(track, frame, &model, fit.as_ref().map(|f| &f.0), update)?;
         let centre = self.transport_support(track, frame, &model, previous_centre);
         let (w, h) = frame.image.dimensions();
-        let measures =
-            LossMeasures { explained, scale, typical, centre, area: track.support_area, share, mean_weight };
+        let measures = LossMeasures {
+            explained,
+            scale,
+            typical,
+            centre,
+            area: track.support_area,
+            share,
+            mean_weight,
+            in_image_share: self.in_image_share(track),
+        };
         if let Some(reason) = judge_loss(&self.config.loss, &measures, (w, h)) {
             return Ok(Some(reason));
         }
@@ -760,10 +771,8 @@ impl Tracker {
     ) -> PixelPoint {
         let transport = self.config.support_transport;
         let previous_transport = track.transport;
-        if transport == SupportTransport::Model {
-            track.transport =
-                compose(&affine_at(model, previous_centre.u, previous_centre.v), &track.transport);
-        }
+        // Composed for every transport: the appearance template is warped by it.
+        track.transport = compose(&affine_at(model, previous_centre.u, previous_centre.v), &track.transport);
         let centre = self.camera.to_pixel(track.position.position());
         if let Some(g) = self.config.support_growth {
             let background = rotation_flow(&self.camera, frame.camera_rotation, frame.dt);
@@ -772,10 +781,31 @@ impl Tracker {
         }
         move_support(track, transport, centre);
         track.support_area = count_in(&track.support, track.support_bbox);
-        if self.config.support_growth.is_some_and(|g| g.recentre) {
+        if track.from_detection && self.config.support_growth.is_some_and(|g| g.recentre) {
             track.centre_offset = recentring_offset(track, transport);
         }
         centre
+    }
+
+    /// The share of the support, moved from the first frame, that falls inside the image:
+    /// its pixels inside (the support is clipped to the image) over the first frame's support
+    /// scaled by the transport's change of area. 1 when the criterion is off.
+    fn in_image_share(&self, track: &Track) -> f64 {
+        if self.config.loss.min_in_image_share <= 0.0 {
+            return 1.0;
+        }
+        let first = count_in(&track.initial_support, track.initial_bbox) as f64;
+        let scale = match self.config.support_transport {
+            SupportTransport::Translation => 1.0,
+            SupportTransport::Model => {
+                let t = &track.transport;
+                (t[0] * t[4] - t[1] * t[3]).abs()
+            }
+        };
+        if first * scale <= 0.0 {
+            return 1.0;
+        }
+        (track.support_area as f64 / (first * scale)).min(1.0)
     }
 
     /// Scores the support against the object's template (learning from a frame that
@@ -791,7 +821,10 @@ impl Tracker {
         let mut template = track.template.take()?;
         let centre = reported_centre(&self.camera, track);
         let integrated = self.camera.to_pixel(track.position.position());
-        let to_first = first_frame_map(track, self.config.support_transport, integrated, &track.transport);
+        // The template turns and scales with the composed models whatever the support's
+        // transport: a translated template decorrelates from an object that turns or scales
+        // (the `turn-scale` preset was lost at its 8th frame), though the motion follows it.
+        let to_first = template_map(track, integrated);
         let score =
             template.observe(frame.image, &track.support, track.support_bbox, to_first, centre, &model);
         update.appearance_score = score;
