@@ -3,9 +3,9 @@
 
 use std::path::Path;
 
-use vservo::camera::CameraIntrinsics;
 use vservo::detection::SupportMask;
 use vservo::image::GrayImage;
+use vservo::lens::CalibratedCamera;
 use vservo::tracking::TrackUpdate;
 pub use vservo_foxglove::{Annotations, Calibration, FrameNumbers, Point, Recorder};
 use vservo_foxglove::{FoxgloveError, ImageFormat, RecorderOptions, Sinks};
@@ -53,22 +53,27 @@ pub fn parse_address(text: &str) -> Result<(String, u16), String> {
 }
 
 /// Records one tracked frame: the image, the support's outline and centre, the tracker's
-/// numbers with `extra` (pan, tilt, rates, ...) filled in by `more`.
+/// numbers with `extra` (pan, tilt, rates, ...) filled in by `more`, and the camera that took
+/// the image (its lens too, when calibrated: [`Calibration::from_lens`]). With a `lens`, the
+/// update's centre is the undistorted one (as in track.csv, and so in the numbers), and the
+/// drawn centre is put back through the lens, onto the distorted frame it is drawn over.
 pub fn track_frame(
     recorder: &mut Recorder,
     frame: usize,
     image: &GrayImage,
     update: &TrackUpdate,
     support: Option<&SupportMask>,
-    camera: &CameraIntrinsics,
+    camera: &Calibration,
+    lens: Option<&CalibratedCamera>,
     more: impl FnOnce(&mut FrameNumbers),
 ) -> CliResult<()> {
     let mut numbers = FrameNumbers::from_track(frame as u64, update);
     more(&mut numbers);
-    let annotations = Annotations::from_track(update, support);
-    recorder
-        .frame(update.time, image, &numbers, &annotations, &Calibration::from_intrinsics(camera))
-        .map_err(error)
+    let mut annotations = Annotations::from_track(update, support);
+    if let (Some(lens), Some(centre)) = (lens, update.centre_normalized) {
+        annotations.centre = lens.to_pixel(centre).ok().map(|p| (p.u, p.v));
+    }
+    recorder.frame(update.time, image, &numbers, &annotations, camera).map_err(error)
 }
 
 /// Closes a recorder, if any.

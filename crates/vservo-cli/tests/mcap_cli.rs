@@ -226,6 +226,74 @@ fn track_and_eptz_write_an_mcap_of_their_frames() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `track --camera` (a barrel plumb_bob lens) records the lens with the frames it distorts:
+/// the calibration carries the model and D, the numbers are track.csv's undistorted centre,
+/// and the drawn centre is that centre put back through the lens onto the frame.
+#[test]
+fn track_with_a_calibration_records_the_lens() {
+    let dir = temp_dir("lens");
+    let (y4m, start_box) = video(&dir, 8, "320x240");
+    let d = [-0.2, 0.05, 0.001, -0.002, 0.0];
+    let yaml = dir.join("camera.yaml");
+    std::fs::write(
+        &yaml,
+        "image_width: 320\nimage_height: 240\ncamera_name: test\ncamera_matrix:\n  rows: 3\n  cols: 3\n  \
+         data: [280.0, 0.0, 159.5, 0.0, 280.0, 119.5, 0.0, 0.0, 1.0]\ndistortion_model: plumb_bob\n\
+         distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [-0.2, 0.05, 0.001, -0.002, 0.0]\n",
+    )
+    .unwrap();
+    let mcap = dir.join("track.mcap");
+    run_ok(
+        vservo()
+            .arg("track")
+            .arg(&y4m)
+            .args(["--start-box", &start_box, "--quiet", "--no-video", "--out"])
+            .arg(dir.join("track"))
+            .arg("--camera")
+            .arg(&yaml)
+            .arg("--mcap")
+            .arg(&mcap),
+    );
+    let (numbers, _) = check_recording(&mcap, 8);
+    let channels = read_mcap(&mcap);
+    for (_, data) in &channels[CAMERA_INFO_TOPIC].messages {
+        let c = foxglove::messages::CameraCalibration::decode(&data[..]).unwrap();
+        assert_eq!(c.distortion_model, "plumb_bob");
+        assert_eq!(c.d, d.to_vec());
+        assert_eq!(c.k, vec![280.0, 0.0, 159.5, 0.0, 280.0, 119.5, 0.0, 0.0, 1.0]);
+    }
+    let (header, rows) = csv(&dir.join("track/track.csv"));
+    let (cx, cy, state) = (column(&header, "x"), column(&header, "y"), column(&header, "state"));
+    let mut tracked = 0;
+    for ((n, row), (_, data)) in numbers.iter().zip(&rows).zip(&channels[ANNOTATIONS_TOPIC].messages) {
+        if row[state] != "tracking" {
+            continue;
+        }
+        tracked += 1;
+        let (x, y) = (n["centre"]["x"].as_f64().unwrap(), n["centre"]["y"].as_f64().unwrap());
+        assert!(close(x, &row[cx], 1e-3) && close(y, &row[cy], 1e-3), "{n} against {row:?}");
+        // The drawn centre: the undistorted one distorted again (plumb_bob, by hand).
+        let (xn, yn) = ((x - 159.5) / 280.0, (y - 119.5) / 280.0);
+        let r2 = xn * xn + yn * yn;
+        let radial = 1.0 + d[0] * r2 + d[1] * r2 * r2;
+        let xd = xn * radial + 2.0 * d[2] * xn * yn + d[3] * (r2 + 2.0 * xn * xn);
+        let yd = yn * radial + d[2] * (r2 + 2.0 * yn * yn) + 2.0 * d[3] * xn * yn;
+        let a = foxglove::messages::ImageAnnotations::decode(&data[..]).unwrap();
+        let p = a.circles[0].position.as_ref().unwrap();
+        let (u, v) = (280.0 * xd + 159.5, 280.0 * yd + 119.5);
+        assert!(
+            (p.x - u).abs() < 1e-6 && (p.y - v).abs() < 1e-6,
+            "drawn at {p:?}, the lens puts it at ({u}, {v})"
+        );
+        assert!(
+            (p.x - x).hypot(p.y - y) > 0.05,
+            "the lens moves the centre off the axis: {p:?} against ({x}, {y})"
+        );
+    }
+    assert!(tracked >= 6, "{tracked} of 8 frames tracked");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn run_writes_an_mcap_for_rail_and_for_each_align_condition() {
     let dir = temp_dir("run");

@@ -190,6 +190,37 @@ impl Calibration {
         Self::pinhole(camera.px(), camera.py(), camera.u0(), camera.v0(), camera.width(), camera.height())
     }
 
+    /// A calibrated camera (`--camera`, a recording's CameraInfo): K, and its lens model with
+    /// the coefficients in ROS's order (`D = [k1, k2, p1, p2, k3, ...]`; the fisheye as
+    /// `kannala_brandt`, Foxglove's name for ROS's `equidistant`, `[k1, k2, k3, k4]`). The
+    /// recorded frames are the distorted input, so Foxglove must see the lens.
+    ///
+    /// ```
+    /// use vservo::camera::CameraIntrinsics;
+    /// use vservo::lens::{CalibratedCamera, LensDistortion};
+    /// use vservo_foxglove::Calibration;
+    /// let k = CameraIntrinsics::new(500.0, 500.0, 319.5, 239.5, 640, 480)?;
+    /// let lens = LensDistortion::from_model("plumb_bob", &[-0.2, 0.05, 0.001, -0.002, 0.01])?;
+    /// let c = Calibration::from_lens(&CalibratedCamera::new(k, lens));
+    /// assert_eq!(c.distortion_model, "plumb_bob");
+    /// assert_eq!(c.d, vec![-0.2, 0.05, 0.001, -0.002, 0.01]);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn from_lens(camera: &vservo::lens::CalibratedCamera) -> Self {
+        use vservo::lens::LensDistortion;
+        let c = camera.intrinsics();
+        let (model, d) = match *camera.distortion() {
+            LensDistortion::None => return Self::from_intrinsics(c),
+            LensDistortion::PlumbBob { k, p } => ("plumb_bob", vec![k[0], k[1], p[0], p[1], k[2]]),
+            LensDistortion::RationalPolynomial { k, p } => {
+                ("rational_polynomial", vec![k[0], k[1], p[0], p[1], k[2], k[3], k[4], k[5]])
+            }
+            LensDistortion::Equidistant { k } => ("kannala_brandt", k.to_vec()),
+        };
+        let k = [c.px(), 0.0, c.u0(), 0.0, c.py(), c.v0(), 0.0, 0.0, 1.0];
+        Self::distorted(k, c.width(), c.height(), model, d)
+    }
+
     /// A distorted camera: K, and the model with its coefficients; P = K (the rectified view
     /// keeps the intrinsics).
     pub fn distorted(

@@ -183,6 +183,9 @@ fn follow(args: &FollowArgs, head: &mut PtzHead) -> CliResult<serde_json::Value>
     let mut episodes = Vec::new();
     let mut size = None;
     let mut lens_description = None;
+    // The camera the recording's frames were taken with (the lens too, when calibrated).
+    let mut recorded_camera = None;
+    let mut recorded_lens = None;
     let mut first_time = None;
     let mut detected_at: Option<f64> = None;
     let (mut centre_errors, mut head_ms, mut loop_ms) = (Vec::new(), Vec::new(), Vec::new());
@@ -230,9 +233,15 @@ fn follow(args: &FollowArgs, head: &mut PtzHead) -> CliResult<serde_json::Value>
                 let (camera, distortion) = match calibrated_camera(w, h, options.camera.as_deref(), None)? {
                     Some((calibrated, description)) => {
                         lens_description = Some(description);
+                        recorded_camera = Some(crate::foxglove::Calibration::from_lens(&calibrated));
+                        recorded_lens = Some(calibrated);
                         (*calibrated.intrinsics(), *calibrated.distortion())
                     }
-                    None => (camera_from_hfov(w, h, options.hfov)?, LensDistortion::None),
+                    None => {
+                        let camera = camera_from_hfov(w, h, options.hfov)?;
+                        recorded_camera = Some(crate::foxglove::Calibration::from_intrinsics(&camera));
+                        (camera, LensDistortion::None)
+                    }
                 };
                 let config = HeadFollowerConfig {
                     camera,
@@ -281,7 +290,7 @@ fn follow(args: &FollowArgs, head: &mut PtzHead) -> CliResult<serde_json::Value>
             deg(update.applied.y),
         )
         .map_err(|e| CliError::io(&csv_path, e))?;
-        if let Some(r) = &mut recorder {
+        if let (Some(r), Some(camera)) = (&mut recorder, &recorded_camera) {
             let tracker = follower.tracker();
             crate::foxglove::track_frame(
                 r,
@@ -289,7 +298,8 @@ fn follow(args: &FollowArgs, head: &mut PtzHead) -> CliResult<serde_json::Value>
                 &frame.image,
                 track,
                 tracker.support(),
-                tracker.camera(),
+                camera,
+                recorded_lens.as_ref(),
                 |n| {
                     n.pan_deg = Some(deg(-q.x));
                     n.tilt_deg = Some(deg(q.y));

@@ -177,6 +177,8 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
     let mut input_error = None;
     let mut size = None;
     let mut lens = None;
+    // The camera the recording's frames were taken with (the lens too, when calibrated).
+    let mut recorded_camera = None;
     loop {
         let frame = match source.next_frame() {
             Ok(Some(f)) => f,
@@ -206,6 +208,10 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
                     }
                     None => camera_from_hfov(w, h, input.hfov)?,
                 };
+                recorded_camera = Some(match &lens {
+                    Some((calibrated, _)) => crate::foxglove::Calibration::from_lens(calibrated),
+                    None => crate::foxglove::Calibration::from_intrinsics(&camera),
+                });
                 if !args.no_video {
                     video = Some(AnnotatedVideo::create(&args.out, w, h, fps)?);
                 }
@@ -219,24 +225,26 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
         if let Some(v) = &mut video {
             v.write(&frame.image, tracker.support(), &update)?;
         }
-        // The recording too: its annotations are drawn over the (distorted) frame.
-        if let Some(r) = &mut recorder {
+        if let Some((camera, _)) = &lens {
+            // The centre of gravity in the lens's undistorted domain, over the support.
+            camera
+                .undistort_track_update_over(&mut update, tracker.support().map(|m| (m, 1.0)))
+                .map_err(|e| CliError::Run(format!("{}: frame {}: centre: {e}", args.input, frame.index)))?;
+        }
+        // The recording: the numbers of track.csv, drawn over the (distorted) frame.
+        if let (Some(r), Some(camera)) = (&mut recorder, &recorded_camera) {
             let support = tracker.support();
+            let lens = lens.as_ref().map(|(calibrated, _)| calibrated);
             crate::foxglove::track_frame(
                 r,
                 frame.index,
                 &frame.image,
                 &update,
                 support,
-                tracker.camera(),
+                camera,
+                lens,
                 |_| {},
             )?;
-        }
-        if let Some((camera, _)) = &lens {
-            // The centre of gravity in the lens's undistorted domain, over the support.
-            camera
-                .undistort_track_update_over(&mut update, tracker.support().map(|m| (m, 1.0)))
-                .map_err(|e| CliError::Run(format!("{}: frame {}: centre: {e}", args.input, frame.index)))?;
         }
         processed += 1;
         if update.state == TrackState::Tracking {
