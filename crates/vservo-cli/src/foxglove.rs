@@ -52,9 +52,31 @@ pub fn parse_address(text: &str) -> Result<(String, u16), String> {
     Ok((host.trim_start_matches('[').trim_end_matches(']').to_string(), port))
 }
 
+/// The camera that took a recording's frames: its calibration as Foxglove reads it, and its
+/// lens when calibrated (to draw over the distorted frames).
+#[derive(Debug, Clone)]
+pub struct RecordedCamera {
+    /// `foxglove.CameraCalibration`'s fields.
+    pub calibration: Calibration,
+    /// The lens, when it distorts.
+    pub lens: Option<CalibratedCamera>,
+}
+
+impl RecordedCamera {
+    /// A pinhole camera (from `--hfov`).
+    pub fn pinhole(camera: &vservo::camera::CameraIntrinsics) -> Self {
+        RecordedCamera { calibration: Calibration::from_intrinsics(camera), lens: None }
+    }
+
+    /// A calibrated camera (`--camera`, a recording's CameraInfo).
+    pub fn calibrated(camera: &CalibratedCamera) -> Self {
+        RecordedCamera { calibration: Calibration::from_lens(camera), lens: Some(*camera) }
+    }
+}
+
 /// Records one tracked frame: the image, the support's outline and centre, the tracker's
 /// numbers with `extra` (pan, tilt, rates, ...) filled in by `more`, and the camera that took
-/// the image (its lens too, when calibrated: [`Calibration::from_lens`]). With a `lens`, the
+/// the image (its lens too, when calibrated: [`Calibration::from_lens`]). With a lens, the
 /// update's centre is the undistorted one (as in track.csv, and so in the numbers), and the
 /// drawn centre is put back through the lens, onto the distorted frame it is drawn over.
 pub fn track_frame(
@@ -63,17 +85,16 @@ pub fn track_frame(
     image: &GrayImage,
     update: &TrackUpdate,
     support: Option<&SupportMask>,
-    camera: &Calibration,
-    lens: Option<&CalibratedCamera>,
+    camera: &RecordedCamera,
     more: impl FnOnce(&mut FrameNumbers),
 ) -> CliResult<()> {
     let mut numbers = FrameNumbers::from_track(frame as u64, update);
     more(&mut numbers);
     let mut annotations = Annotations::from_track(update, support);
-    if let (Some(lens), Some(centre)) = (lens, update.centre_normalized) {
+    if let (Some(lens), Some(centre)) = (&camera.lens, update.centre_normalized) {
         annotations.centre = lens.to_pixel(centre).ok().map(|p| (p.u, p.v));
     }
-    recorder.frame(update.time, image, &numbers, &annotations, camera).map_err(error)
+    recorder.frame(update.time, image, &numbers, &annotations, &camera.calibration).map_err(error)
 }
 
 /// Closes a recorder, if any.

@@ -185,7 +185,6 @@ fn follow(args: &FollowArgs, head: &mut PtzHead) -> CliResult<serde_json::Value>
     let mut lens_description = None;
     // The camera the recording's frames were taken with (the lens too, when calibrated).
     let mut recorded_camera = None;
-    let mut recorded_lens = None;
     let mut first_time = None;
     let mut detected_at: Option<f64> = None;
     let (mut centre_errors, mut head_ms, mut loop_ms) = (Vec::new(), Vec::new(), Vec::new());
@@ -233,13 +232,12 @@ fn follow(args: &FollowArgs, head: &mut PtzHead) -> CliResult<serde_json::Value>
                 let (camera, distortion) = match calibrated_camera(w, h, options.camera.as_deref(), None)? {
                     Some((calibrated, description)) => {
                         lens_description = Some(description);
-                        recorded_camera = Some(crate::foxglove::Calibration::from_lens(&calibrated));
-                        recorded_lens = Some(calibrated);
+                        recorded_camera = Some(crate::foxglove::RecordedCamera::calibrated(&calibrated));
                         (*calibrated.intrinsics(), *calibrated.distortion())
                     }
                     None => {
                         let camera = camera_from_hfov(w, h, options.hfov)?;
-                        recorded_camera = Some(crate::foxglove::Calibration::from_intrinsics(&camera));
+                        recorded_camera = Some(crate::foxglove::RecordedCamera::pinhole(&camera));
                         (camera, LensDistortion::None)
                     }
                 };
@@ -299,7 +297,6 @@ fn follow(args: &FollowArgs, head: &mut PtzHead) -> CliResult<serde_json::Value>
                 track,
                 tracker.support(),
                 camera,
-                recorded_lens.as_ref(),
                 |n| {
                     n.pan_deg = Some(deg(-q.x));
                     n.tilt_deg = Some(deg(q.y));

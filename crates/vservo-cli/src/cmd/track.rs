@@ -209,8 +209,8 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
                     None => camera_from_hfov(w, h, input.hfov)?,
                 };
                 recorded_camera = Some(match &lens {
-                    Some((calibrated, _)) => crate::foxglove::Calibration::from_lens(calibrated),
-                    None => crate::foxglove::Calibration::from_intrinsics(&camera),
+                    Some((calibrated, _)) => crate::foxglove::RecordedCamera::calibrated(calibrated),
+                    None => crate::foxglove::RecordedCamera::pinhole(&camera),
                 });
                 if !args.no_video {
                     video = Some(AnnotatedVideo::create(&args.out, w, h, fps)?);
@@ -234,7 +234,6 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
         // The recording: the numbers of track.csv, drawn over the (distorted) frame.
         if let (Some(r), Some(camera)) = (&mut recorder, &recorded_camera) {
             let support = tracker.support();
-            let lens = lens.as_ref().map(|(calibrated, _)| calibrated);
             crate::foxglove::track_frame(
                 r,
                 frame.index,
