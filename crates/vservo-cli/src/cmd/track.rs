@@ -234,16 +234,7 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
         // The recording: the numbers of track.csv, drawn over the (distorted) frame.
         if let (Some(r), Some(camera)) = (&mut recorder, &recorded_camera) {
             let support = tracker.support();
-            crate::foxglove::track_frame(
-                r,
-                frame.index,
-                &frame.image,
-                &update,
-                support,
-                camera,
-                lens,
-                |_| {},
-            )?;
+            crate::foxglove::track_frame(r, frame.index, &frame.image, &update, support, camera, |_| {})?;
         }
         processed += 1;
         if update.state == TrackState::Tracking {
