@@ -173,6 +173,23 @@ fn check_recording(path: &Path, frames: usize) -> (Vec<serde_json::Value>, (u32,
     (numbers, size)
 }
 
+/// `vservo track` of `y4m` from `start_box` with `extra` flags, into `dir/track/`, recording
+/// `dir/track.mcap` (returned).
+fn track_with_mcap(dir: &Path, y4m: &Path, start_box: &str, extra: &[&std::ffi::OsStr]) -> PathBuf {
+    let mcap = dir.join("track.mcap");
+    run_ok(
+        vservo()
+            .arg("track")
+            .arg(y4m)
+            .args(["--start-box", start_box, "--quiet", "--no-video", "--out"])
+            .arg(dir.join("track"))
+            .args(extra)
+            .arg("--mcap")
+            .arg(&mcap),
+    );
+    mcap
+}
+
 fn close(a: f64, b: &str, tolerance: f64) -> bool {
     (a - b.parse::<f64>().unwrap()).abs() <= tolerance
 }
@@ -181,16 +198,7 @@ fn close(a: f64, b: &str, tolerance: f64) -> bool {
 fn track_and_eptz_write_an_mcap_of_their_frames() {
     let dir = temp_dir("eptz");
     let (y4m, start_box) = video(&dir, 12, "320x240");
-    let track_mcap = dir.join("track.mcap");
-    run_ok(
-        vservo()
-            .arg("track")
-            .arg(&y4m)
-            .args(["--start-box", &start_box, "--quiet", "--no-video", "--out"])
-            .arg(dir.join("track"))
-            .arg("--mcap")
-            .arg(&track_mcap),
-    );
+    let track_mcap = track_with_mcap(&dir, &y4m, &start_box, &[]);
     let (numbers, size) = check_recording(&track_mcap, 12);
     assert_eq!(size, (320, 240));
     let (header, rows) = csv(&dir.join("track/track.csv"));
@@ -242,18 +250,7 @@ fn track_with_a_calibration_records_the_lens() {
          distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [-0.2, 0.05, 0.001, -0.002, 0.0]\n",
     )
     .unwrap();
-    let mcap = dir.join("track.mcap");
-    run_ok(
-        vservo()
-            .arg("track")
-            .arg(&y4m)
-            .args(["--start-box", &start_box, "--quiet", "--no-video", "--out"])
-            .arg(dir.join("track"))
-            .arg("--camera")
-            .arg(&yaml)
-            .arg("--mcap")
-            .arg(&mcap),
-    );
+    let mcap = track_with_mcap(&dir, &y4m, &start_box, &["--camera".as_ref(), yaml.as_os_str()]);
     let (numbers, _) = check_recording(&mcap, 8);
     let channels = read_mcap(&mcap);
     for (_, data) in &channels[CAMERA_INFO_TOPIC].messages {
