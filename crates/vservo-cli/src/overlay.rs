@@ -27,6 +27,12 @@ pub const STATE_COLOUR: [u8; 3] = [255, 220, 0];
 /// the image's border, row by row.
 pub fn outline_pixels(w: usize, h: usize, mask: &[bool]) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
+    outline_pixels_into(w, h, mask, |x, y| out.push((x, y)));
+    out
+}
+
+/// [`outline_pixels`], each pixel given to `each` in the same order.
+fn outline_pixels_into(w: usize, h: usize, mask: &[bool], mut each: impl FnMut(usize, usize)) {
     for v in 0..h {
         let row = &mask[v * w..(v + 1) * w];
         // Most rows hold none: passed over in one vectorised pass.
@@ -48,24 +54,35 @@ pub fn outline_pixels(w: usize, h: usize, mask: &[bool]) -> Vec<(usize, usize)> 
                     || !mask[(v - 1) * w + x]
                     || !mask[(v + 1) * w + x]);
             if edge {
-                out.push((x, v));
+                each(x, v);
             }
         }
     }
-    out
 }
 
 /// The pixels [`annotate`] (`vservo track`) draws over a `w × h` frame, in drawing order: the support's
 /// outline (green) while tracking, then the centre (red cross).
 pub fn annotation_marks(w: usize, h: usize, support: Option<&SupportMask>, u: &TrackUpdate) -> Vec<Mark> {
     let mut marks = Vec::new();
+    annotation_marks_into(&mut marks, w, h, support, u);
+    marks
+}
+
+/// [`annotation_marks`] into `marks` (cleared first), which keeps its room from frame to frame.
+pub fn annotation_marks_into(
+    marks: &mut Vec<Mark>,
+    w: usize,
+    h: usize,
+    support: Option<&SupportMask>,
+    u: &TrackUpdate,
+) {
+    marks.clear();
     if let (Some(mask), TrackState::Tracking) = (support, &u.state) {
-        marks.extend(outline_pixels(w, h, mask.as_slice()).into_iter().map(|(x, y)| (x, y, SUPPORT_COLOUR)));
+        outline_pixels_into(w, h, mask.as_slice(), |x, y| marks.push((x, y, SUPPORT_COLOUR)));
     }
     if let Some(c) = u.centre {
         marks.extend(cross_pixels(w, h, c.u, c.v).map(|(x, y)| (x, y, CENTRE_COLOUR)));
     }
-    marks
 }
 
 /// The frame in RGB with the support's outline (green) and the centre (red cross).

@@ -312,3 +312,101 @@ fn the_csv_says_at_limit_while_the_object_is_beyond_the_views_reach() {
     assert_eq!(summary["tracked"].as_u64().unwrap() as usize + at_limit, 100);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `vservo eptz` on `post` (issue 21) with the settings the preset was made for (a 30° view in a
+/// 60° input, the post inside the view at its pan limit), shortened for CI to 320×240 with a
+/// 160×120 view, from the true torso box, scored by `vservo score` against the truth: the true
+/// centre carried into each frame's view by its `H`.
+///
+/// On the tracker's input (`--track-level 0`) the torso is kept behind the post: every issue
+/// figure holds. On level 1 (eptz's default), as at full size (BENCHMARKS.md, "eptz on post,
+/// and track's speed, round 3"), the tracker's support is taken by the post while the walker
+/// passes behind it, and the view, following that, waits at its limit while the walker walks
+/// away (`at_limit` with the walker within reach): what the view does with what it is given
+/// still holds (no `tracking` with the walker outside the view, every `at_limit` at the pan
+/// limit, the walker centred whenever the track is on it).
+#[test]
+fn eptz_on_post_never_says_tracking_with_the_object_outside_the_view() {
+    let dir = std::env::temp_dir().join(format!("vservo-eptz-post-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let video_dir = dir.join("video");
+    let status = vservo()
+        .args(["synth-video", "post", "--size", "320x240", "--out"])
+        .arg(&video_dir)
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let truth = video_dir.join("truth.csv");
+    let fields: Vec<Vec<f64>> = std::fs::read_to_string(&truth)
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("frame"))
+        .map(|l| l.split(',').take(12).map(|x| x.parse().unwrap()).collect())
+        .collect();
+    let f0 = &fields[0];
+    let xs = [f0[4], f0[6], f0[8], f0[10]];
+    let ys = [f0[5], f0[7], f0[9], f0[11]];
+    let (x0, y0) = (xs.iter().cloned().fold(f64::MAX, f64::min), ys.iter().cloned().fold(f64::MAX, f64::min));
+    let (x1, y1) = (xs.iter().cloned().fold(f64::MIN, f64::max), ys.iter().cloned().fold(f64::MIN, f64::max));
+    let (bx, by) = (x0.round(), y0.round());
+    let start_box = format!("{bx},{by},{},{}", x1.round() - bx, y1.round() - by);
+    // The pan limit: half the input's field less half the view's.
+    let pan_limit = 15.0;
+    for level in ["0", "1"] {
+        let out = dir.join(format!("level{level}"));
+        let run = vservo()
+            .arg("eptz")
+            .arg(video_dir.join("video.y4m"))
+            .args(["--hfov", "60", "--view", "160x120", "--view-hfov", "30", "--no-video", "--quiet"])
+            .args(["--track-level", level, "--start-box", &start_box, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        let (_, rows) = read_csv(&out.join("eptz.csv"));
+        for row in rows.iter().filter(|r| r[5] == "at_limit") {
+            let pan: f64 = row[1].parse().unwrap();
+            assert!(
+                (pan.abs() - pan_limit).abs() < 1e-6,
+                "level {level}, frame {}: at_limit at pan {pan}°",
+                row[0]
+            );
+        }
+        let scored = vservo()
+            .arg("score")
+            .arg(&truth)
+            .arg(out.join("eptz.csv"))
+            .args(["--input-size", "320x240", "--hfov", "60", "--view", "160x120", "--view-hfov", "30"])
+            .output()
+            .unwrap();
+        assert!(scored.status.success(), "{}", String::from_utf8_lossy(&scored.stderr));
+        let score: serde_json::Value = serde_json::from_slice(&scored.stdout).unwrap();
+        let view = &score["view"];
+        println!("level {level}: {view}");
+        let count = |k: &str| view[k].as_u64().unwrap();
+        // The walker goes 0.7 of the width right and back: out of the view's reach for 210 of
+        // the 360 frames, out of the view itself (past the image's right edge) for about 90.
+        assert_eq!(view["frames"], 360);
+        assert!((200..=220).contains(&count("beyond_reach")), "{view}");
+        assert!(count("outside_view") >= 80, "{view}");
+        assert_eq!(count("tracking_outside_view"), 0, "level {level}: {view}");
+        // Beyond reach and in the view, the view waits at its limit and says so; the rest of
+        // those frames the walker is behind the post or not yet found again.
+        assert!(
+            count("beyond_reach_in_view_at_limit") * 2 >= count("beyond_reach_in_view"),
+            "level {level}: {view}"
+        );
+        let on_target = &view["settled_offset_share_on_target"];
+        assert!(on_target["count"].as_u64().unwrap() >= 25, "level {level}: {view}");
+        assert_eq!(on_target["above_5_percent"], 0, "level {level}: {view}");
+        if level == "0" {
+            // Within reach and settled, every frame: the walker within 5 % of the view's width
+            // of its centre.
+            let settled = &view["settled_offset_share"];
+            assert!(settled["count"].as_u64().unwrap() >= 100, "{view}");
+            assert_eq!(settled["above_5_percent"], 0, "{view}");
+            assert_eq!(count("at_limit_within_reach"), 0, "{view}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

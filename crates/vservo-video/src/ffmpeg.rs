@@ -227,8 +227,26 @@ impl FrameSource for FfmpegSource {
     }
 }
 
-/// The video encoder `ffmpeg` offers: `libx264` (H.264) when it has it, else `mpeg4`.
+/// x264's preset for [`FfmpegWriter`]: its fastest. An annotated video is for looking at, and
+/// its encoder shares the machine with the tracker that feeds it: on a 640×480 `vservo track`
+/// run `medium` (x264's default) took 5.7 ms of CPU a frame and held the command to a third of
+/// its speed without the video, `ultrafast` 1.5 ms, for a file 3.7 times larger (BENCHMARKS.md,
+/// "eptz on post, and track's speed, round 3").
+pub const X264_PRESET: &str = "ultrafast";
+
+/// The video encoder `ffmpeg` offers: `libx264` (H.264) when it has it, else `mpeg4`. Asked of
+/// `ffmpeg -encoders` once a process (its start costs a tenth of a second of loading); a
+/// missing `ffmpeg` is asked again each time.
 pub fn mp4_encoder() -> crate::Result<&'static str> {
+    static ENCODER: std::sync::OnceLock<&'static str> = std::sync::OnceLock::new();
+    if let Some(encoder) = ENCODER.get() {
+        return Ok(encoder);
+    }
+    let encoder = ask_mp4_encoder()?;
+    Ok(ENCODER.get_or_init(|| encoder))
+}
+
+fn ask_mp4_encoder() -> crate::Result<&'static str> {
     let output = Command::new("ffmpeg")
         .args(["-hide_banner", "-loglevel", "error", "-encoders"])
         .stdin(Stdio::null())
@@ -262,8 +280,11 @@ impl FfmpegWriter {
         let mut command = Command::new("ffmpeg");
         command
             .args(["-nostdin", "-loglevel", "error", "-y", "-f", "yuv4mpegpipe", "-i", "-", "-c:v", encoder])
-            .args(["-pix_fmt", "yuv420p"])
-            .arg(output);
+            .args(["-pix_fmt", "yuv420p"]);
+        if encoder == "libx264" {
+            command.args(["-preset", X264_PRESET]);
+        }
+        command.arg(output);
         Self::from_command(command, width, height, fps)
     }
 

@@ -9,6 +9,7 @@
 //! Every source implements the library's [`vservo::tracking::FrameSource`]; [`open_video`]
 //! picks one from the form of the input's name.
 
+pub mod background;
 pub mod calibration;
 pub mod cdr;
 pub mod error;

@@ -23,8 +23,21 @@
 //!   median and maximum.
 //! - **lost episodes**: frames `k ≥ 1` with `T_{k-1}` and not `T_k`.
 //! - **on-target share**: on-target frames over the in-sight frames (1 is the best possible).
+//!
+//! # A virtual view (`vservo eptz`)
+//!
+//! [`score_view`] scores the view of an `eptz.csv` ([`read_view_csv`]): per frame the true
+//! centre carried into the view by the frame's `H`, **inside the view** or not; **beyond reach**
+//! when centring it would need a pan or tilt past the view's limits; its **offset** from the
+//! view's centre over the view's width, counted once **settled** (the object within reach, a
+//! settling time after the run first claims the object). The issue's figures: frames `tracking`
+//! with the object outside the view (none), frames `at_limit`, the settled offsets (≤ 5 %).
 
 use std::collections::BTreeMap;
+
+use nalgebra::{Matrix3, Vector3};
+use vservo::camera::PixelPoint;
+use vservo::virtual_camera::{VirtualPanTilt, VirtualPanTiltConfig};
 
 use crate::synthetic::{TruthRow, IN_SIGHT_SHARE};
 
@@ -51,6 +64,8 @@ pub enum ScoreError {
 pub struct TargetTruth {
     /// Frame index.
     pub frame: usize,
+    /// The frame's time (s), when the truth gives it.
+    pub time: Option<f64>,
     /// The target's true centre (pixels).
     pub centre: (f64, f64),
     /// The target's true outline (pixels), a polygon.
@@ -61,7 +76,13 @@ pub struct TargetTruth {
 
 impl From<&TruthRow> for TargetTruth {
     fn from(r: &TruthRow) -> Self {
-        Self { frame: r.frame, centre: r.centre, outline: r.corners.to_vec(), in_sight: r.in_sight }
+        Self {
+            frame: r.frame,
+            time: Some(r.time),
+            centre: r.centre,
+            outline: r.corners.to_vec(),
+            in_sight: r.in_sight,
+        }
     }
 }
 
@@ -155,7 +176,13 @@ pub fn inside_polygon(p: (f64, f64), polygon: &[(f64, f64)]) -> bool {
 /// use vservo_video::score::{score, TargetTruth, TrackSample};
 /// let square = vec![(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)];
 /// let truth: Vec<TargetTruth> = (0..3)
-///     .map(|frame| TargetTruth { frame, centre: (5.0, 5.0), outline: square.clone(), in_sight: frame != 1 })
+///     .map(|frame| TargetTruth {
+///         frame,
+///         time: None,
+///         centre: (5.0, 5.0),
+///         outline: square.clone(),
+///         in_sight: frame != 1,
+///     })
 ///     .collect();
 /// // On target at 0, `tracking` while the target is out of sight at 1, lost at 2.
 /// let track = vec![
@@ -313,10 +340,11 @@ impl<'a> Table<'a> {
 
 /// Reads a `truth.csv` of `vservo synth-video`: columns `frame`, `cx`, `cy`, `x1 … y4` (the
 /// outline), and `in_sight` (0/1) or, in older files without it, `visible_share` (in sight
-/// when at least [`IN_SIGHT_SHARE`]). Fields are plain (no quoting); `#` lines are comments.
+/// when at least [`IN_SIGHT_SHARE`]); `time` (s) when it has it. Fields are plain (no quoting); `#` lines are comments.
 pub fn read_truth_csv(text: &str) -> Result<Vec<TargetTruth>, ScoreError> {
     let table = Table::parse("truth", text)?;
     let frame = table.require("frame")?;
+    let time = table.column("time");
     let (cx, cy) = (table.require("cx")?, table.require("cy")?);
     let corners: Vec<(usize, usize)> = (1..=4)
         .map(|k| Ok((table.require(&format!("x{k}"))?, table.require(&format!("y{k}"))?)))
@@ -352,6 +380,7 @@ pub fn read_truth_csv(text: &str) -> Result<Vec<TargetTruth>, ScoreError> {
                 .collect::<Result<_, ScoreError>>()?;
             Ok(TargetTruth {
                 frame: table.number(line, f[frame], "frame")?,
+                time: time.map(|c| table.finite(line, f[c], "time")).transpose()?,
                 centre: (table.finite(line, f[cx], "cx")?, table.finite(line, f[cy], "cy")?),
                 outline,
                 in_sight,
@@ -387,6 +416,198 @@ pub fn read_track_csv(text: &str) -> Result<Vec<TrackSample>, ScoreError> {
         .collect()
 }
 
+/// One frame of a `vservo eptz` run, as its `eptz.csv` gives it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewSample {
+    /// Frame index.
+    pub frame: usize,
+    /// The state column: `tracking`, `at_limit`, `lost`, `detecting`.
+    pub state: String,
+    /// The view's homography of the frame, input pixels → view pixels.
+    pub homography: Matrix3<f64>,
+    /// The tracked centre in the view (pixels), if any.
+    pub view_centre: Option<(f64, f64)>,
+}
+
+impl ViewSample {
+    /// Whether the run claims the object at this frame: `tracking`, or `at_limit` (tracking with
+    /// the view waiting at its limit).
+    pub fn claims(&self) -> bool {
+        self.state == "tracking" || self.state == "at_limit"
+    }
+}
+
+/// What a frame of a view's run was, against the truth (see [`score_view`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewFrame {
+    /// Frame index.
+    pub frame: usize,
+    /// The state column.
+    pub state: String,
+    /// The object's true centre in the view (pixels; `None` behind it).
+    pub true_in_view: Option<(f64, f64)>,
+    /// Whether that centre is inside the view's image.
+    pub inside_view: bool,
+    /// Whether centring the object would need a pan or tilt past the view's limits.
+    pub beyond_reach: bool,
+    /// The true centre's distance from the view's centre, over the view's width.
+    pub offset_share: Option<f64>,
+    /// Whether the frame counts for the offset: the object within reach, `settle_s` or more
+    /// after the run's first claimed frame.
+    pub settled: bool,
+    /// Whether the tracked centre (the view's, carried back to the input) is on the object: the
+    /// run claims it, it is in sight, and the centre lies inside its true outline.
+    pub on_target: bool,
+}
+
+/// The figures of [`score_view`]: the frames, and counts and offsets over them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewScore {
+    /// Each scored frame.
+    pub frames: Vec<ViewFrame>,
+}
+
+impl ViewScore {
+    fn count(&self, f: impl Fn(&ViewFrame) -> bool) -> usize {
+        self.frames.iter().filter(|k| f(k)).count()
+    }
+    /// Frames with the object's true centre outside the view.
+    pub fn outside_view(&self) -> usize {
+        self.count(|k| !k.inside_view)
+    }
+    /// Frames in the state `tracking` with the true centre outside the view (the issue: none).
+    pub fn tracking_outside_view(&self) -> usize {
+        self.count(|k| k.state == "tracking" && !k.inside_view)
+    }
+    /// Frames `at_limit` with the true centre outside the view.
+    pub fn at_limit_outside_view(&self) -> usize {
+        self.count(|k| k.state == "at_limit" && !k.inside_view)
+    }
+    /// Frames with the object beyond the view's reach.
+    pub fn beyond_reach(&self) -> usize {
+        self.count(|k| k.beyond_reach)
+    }
+    /// Frames `at_limit`.
+    pub fn at_limit(&self) -> usize {
+        self.count(|k| k.state == "at_limit")
+    }
+    /// Frames `at_limit` with the object in fact within reach (the tracked centre is not on it).
+    pub fn at_limit_within_reach(&self) -> usize {
+        self.count(|k| k.state == "at_limit" && !k.beyond_reach)
+    }
+    /// Frames with the object beyond reach and in the view, and the state `at_limit`.
+    pub fn beyond_reach_in_view_at_limit(&self) -> usize {
+        self.count(|k| k.beyond_reach && k.inside_view && k.state == "at_limit")
+    }
+    /// Frames with the object beyond reach and in the view.
+    pub fn beyond_reach_in_view(&self) -> usize {
+        self.count(|k| k.beyond_reach && k.inside_view)
+    }
+    /// The settled offsets (share of the view's width), of every settled frame or only of those
+    /// on target.
+    pub fn settled_offsets(&self, on_target_only: bool) -> Vec<f64> {
+        let mut offsets: Vec<f64> = self
+            .frames
+            .iter()
+            .filter(|k| k.settled && (k.on_target || !on_target_only))
+            .filter_map(|k| k.offset_share)
+            .collect();
+        offsets.sort_by(f64::total_cmp);
+        offsets
+    }
+    /// Settled frames whose offset is above `share` of the view's width.
+    pub fn settled_above(&self, share: f64, on_target_only: bool) -> usize {
+        self.settled_offsets(on_target_only).iter().filter(|&&o| o > share).count()
+    }
+}
+
+/// Scores a `vservo eptz` run of the view `geometry` against the truth: per frame the true
+/// centre carried into the view by the frame's homography (inside the view or not), whether it
+/// is beyond the view's reach ([`VirtualPanTilt::beyond_reach`] of the input camera's
+/// normalized point), its offset from the view's centre, and whether the run's tracked centre,
+/// carried back to the input by `H⁻¹`, is on the object. Offsets count once settled: the object
+/// within reach, `settle_s` (s, the truth's times) or more after the first frame the run claims
+/// the object. Truth frames without a sample are left out. Errors: a bad geometry, a sample
+/// without a truth row, a truth without times.
+pub fn score_view(
+    truth: &[TargetTruth],
+    samples: &[ViewSample],
+    geometry: VirtualPanTiltConfig,
+    settle_s: f64,
+) -> Result<ViewScore, ScoreError> {
+    let view = VirtualPanTilt::new(geometry).map_err(|e| ScoreError::Mismatch(format!("the view: {e}")))?;
+    let by_frame: BTreeMap<usize, &TargetTruth> = truth.iter().map(|t| (t.frame, t)).collect();
+    let (w, h) = geometry.view_size;
+    let centre = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+    let mut first_claim = None;
+    let mut frames = Vec::with_capacity(samples.len());
+    for s in samples {
+        let Some(t) = by_frame.get(&s.frame) else {
+            return Err(ScoreError::Mismatch(format!("view frame {} has no truth row", s.frame)));
+        };
+        let Some(time) = t.time else {
+            return Err(ScoreError::Mismatch(format!("truth frame {} has no time", t.frame)));
+        };
+        if s.claims() {
+            first_claim.get_or_insert(time);
+        }
+        let true_in_view = map_point(&s.homography, t.centre);
+        let inside = true_in_view.is_some_and(|(u, v)| {
+            (-0.5..=w as f64 - 0.5).contains(&u) && (-0.5..=h as f64 - 0.5).contains(&v)
+        });
+        let normalized = view.input_camera().to_normalized(PixelPoint::new(t.centre.0, t.centre.1));
+        let beyond_reach = view.beyond_reach(normalized) != (0, 0);
+        let tracked = s.view_centre.and_then(|c| s.homography.try_inverse().and_then(|m| map_point(&m, c)));
+        frames.push(ViewFrame {
+            frame: s.frame,
+            state: s.state.clone(),
+            true_in_view,
+            inside_view: inside,
+            beyond_reach,
+            offset_share: true_in_view.map(|(u, v)| (u - centre.0).hypot(v - centre.1) / w as f64),
+            settled: !beyond_reach && first_claim.is_some_and(|t0| time >= t0 + settle_s),
+            on_target: s.claims() && t.in_sight && tracked.is_some_and(|c| inside_polygon(c, &t.outline)),
+        });
+    }
+    Ok(ViewScore { frames })
+}
+
+/// `M p` for a pixel `p`, `None` at or behind infinity.
+fn map_point(m: &Matrix3<f64>, (u, v): (f64, f64)) -> Option<(f64, f64)> {
+    let q = m * Vector3::new(u, v, 1.0);
+    (q.z > 1e-12).then(|| (q.x / q.z, q.y / q.z))
+}
+
+/// Reads a `vservo eptz` CSV: columns `frame`, `state`, `view_x`, `view_y` (empty without a
+/// centre) and `h11 … h33` (the homography, row-major); other columns are ignored.
+pub fn read_view_csv(text: &str) -> Result<Vec<ViewSample>, ScoreError> {
+    let table = Table::parse("track", text)?;
+    let frame = table.require("frame")?;
+    let state = table.require("state")?;
+    let (x, y) = (table.require("view_x")?, table.require("view_y")?);
+    let names = ["h11", "h12", "h13", "h21", "h22", "h23", "h31", "h32", "h33"];
+    let h: Vec<usize> = names.iter().map(|n| table.require(n)).collect::<Result<_, _>>()?;
+    table
+        .rows
+        .iter()
+        .map(|(line, f)| {
+            let line = *line;
+            let view_centre = match (f[x], f[y]) {
+                ("", "") => None,
+                (a, b) => Some((table.finite(line, a, "view_x")?, table.finite(line, b, "view_y")?)),
+            };
+            let values: Vec<f64> =
+                h.iter().zip(names).map(|(&c, n)| table.finite(line, f[c], n)).collect::<Result<_, _>>()?;
+            Ok(ViewSample {
+                frame: table.number(line, f[frame], "frame")?,
+                state: f[state].to_string(),
+                homography: Matrix3::from_row_slice(&values),
+                view_centre,
+            })
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -395,6 +616,7 @@ mod tests {
     fn square(frame: usize, x: f64, in_sight: bool) -> TargetTruth {
         TargetTruth {
             frame,
+            time: None,
             centre: (x, 50.0),
             outline: vec![(x - 10.0, 40.0), (x + 10.0, 40.0), (x + 10.0, 60.0), (x - 10.0, 60.0)],
             in_sight,

@@ -11,8 +11,8 @@ use vservo::image::GrayImage;
 use vservo::tracking::{FrameSource, InitialRegion, TrackState, TrackerConfig};
 use vservo::video_tracking::video_tracker_config;
 use vservo::virtual_camera::{ElectronicPanTilt, ElectronicPanTiltConfig, ViewState, VirtualPanTiltConfig};
-use vservo_video::y4m::Mark;
-use vservo_video::{FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
+use vservo_video::background::BackgroundWriter;
+use vservo_video::{FfmpegWriter, Y4mColour, Y4mWriter};
 
 use crate::args::{
     calibrated_camera, open_input_timed, parse_size, InputArgs, TrackerArgs, DEFAULT_FRAME_TIMEOUT,
@@ -71,41 +71,30 @@ pub struct EptzArgs {
     pub mcap: Option<PathBuf>,
 }
 
-/// Where the view video goes.
-enum ViewWriter {
-    Y4m(Y4mWriter<BufWriter<std::fs::File>>),
-    Mp4(FfmpegWriter),
-}
-
-impl ViewWriter {
-    fn create(dir: &Path, (w, h): (usize, usize), fps: f64) -> CliResult<(Self, PathBuf)> {
-        if vservo_video::ffmpeg::mp4_encoder().is_ok() {
-            let path = dir.join("eptz.mp4");
-            let writer = FfmpegWriter::create(&path, w, h, fps).map_err(|e| CliError::input(&path, e))?;
-            return Ok((ViewWriter::Mp4(writer), path));
-        }
-        let path = dir.join("eptz.y4m");
-        let file = std::fs::File::create(&path).map_err(|e| CliError::io(&path, e))?;
-        let writer = Y4mWriter::new(BufWriter::new(file), w, h, fps, Y4mColour::Yuv420)
+/// Where the view video goes: through ffmpeg as MP4 when it is installed, else Y4M, written
+/// on a thread of its own (the loop goes on with the next frame meanwhile).
+fn create_view_writer(
+    dir: &Path,
+    (w, h): (usize, usize),
+    fps: f64,
+) -> CliResult<(BackgroundWriter, PathBuf)> {
+    if vservo_video::ffmpeg::mp4_encoder().is_ok() {
+        let path = dir.join("eptz.mp4");
+        let writer = FfmpegWriter::create(&path, w, h, fps)
+            .and_then(|sink| BackgroundWriter::spawn(sink, VIDEO_QUEUE))
             .map_err(|e| CliError::input(&path, e))?;
-        Ok((ViewWriter::Y4m(writer), path))
+        return Ok((writer, path));
     }
-
-    /// Writes the view with the overlay's `marks` drawn over it.
-    fn write(&mut self, image: &GrayImage, marks: &[Mark]) -> Result<(), VideoError> {
-        match self {
-            ViewWriter::Y4m(w) => w.write_gray_marked(image, marks),
-            ViewWriter::Mp4(w) => w.write_gray_marked(image, marks),
-        }
-    }
-
-    fn finish(self) -> Result<(), VideoError> {
-        match self {
-            ViewWriter::Y4m(w) => w.finish().map(|_| ()),
-            ViewWriter::Mp4(w) => w.finish(),
-        }
-    }
+    let path = dir.join("eptz.y4m");
+    let file = std::fs::File::create(&path).map_err(|e| CliError::io(&path, e))?;
+    let writer = Y4mWriter::new(BufWriter::new(file), w, h, fps, Y4mColour::Yuv420)
+        .and_then(|sink| BackgroundWriter::spawn(sink, VIDEO_QUEUE))
+        .map_err(|e| CliError::input(&path, e))?;
+    Ok((writer, path))
 }
+
+/// Frames that may wait for the video's thread.
+const VIDEO_QUEUE: usize = 3;
 
 /// The CSV header of `eptz.csv`.
 pub const CSV_HEADER: &str = "frame,pan_deg,tilt_deg,view_x,view_y,state,h11,h12,h13,h21,h22,h23,h31,h32,h33";
@@ -288,7 +277,7 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
     let (mut writer, video_path) = if args.no_video {
         (None, None)
     } else {
-        let (w, p) = ViewWriter::create(&args.out, args.view, fps)?;
+        let (w, p) = create_view_writer(&args.out, args.view, fps)?;
         (Some(w), Some(p))
     };
     let csv_path = args.out.join("eptz.csv");

@@ -14,6 +14,8 @@ use vservo::image::GrayImage;
 use vservo::motion::MotionModelKind;
 use vservo::tracking::{FrameSource, TrackState, TrackUpdate, Tracker};
 use vservo::video_tracking::video_tracker_config;
+use vservo_video::background::{BackgroundWriter, MarkedFrameSink};
+use vservo_video::y4m::Mark;
 use vservo_video::{FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
 
 use crate::args::{
@@ -22,7 +24,7 @@ use crate::args::{
 use crate::bench::BenchCase;
 use crate::error::{CliError, CliResult};
 use crate::foxglove::FrameNumbers;
-use crate::overlay::annotation_marks;
+use crate::overlay::annotation_marks_into;
 use crate::scenario::batch::progress_bar;
 
 /// Arguments of `vservo track`.
@@ -111,7 +113,8 @@ pub struct TrackSummary<'a> {
     pub episodes: &'a [Episode],
     /// The error that ended the input early, if any.
     pub input_error: Option<&'a str>,
-    /// Wall-clock seconds of the processing.
+    /// Wall-clock seconds of the processing, from the first read to the annotated video
+    /// finished (its encoder's end included).
     pub elapsed: f64,
     /// The motion model's name.
     pub model: &'a str,
@@ -245,12 +248,13 @@ pub fn run(args: &TrackArgs) -> CliResult<()> {
     }
     bar.finish_and_clear();
     crate::foxglove::finish(recorder)?;
-    let elapsed = started.elapsed().as_secs_f64();
     csv.flush().map_err(|e| CliError::io(&csv_path, e))?;
+    // The video's last frames and the encoder's end count in the command's time.
     let video_file = match video {
         Some(v) => Some(v.finish()?),
         None => None,
     };
+    let elapsed = started.elapsed().as_secs_f64();
     if let Some(e) = &input_error {
         eprintln!("vservo: warning: {}: {e} (the {read} frames before it were processed)", args.input);
     }
@@ -325,11 +329,17 @@ pub fn track_row_as(frame: usize, u: &TrackUpdate, state: &str) -> String {
     )
 }
 
-/// The annotated output: through ffmpeg as MP4 when it is installed, else Y4M.
-enum AnnotatedVideo {
-    Mp4(FfmpegWriter, PathBuf),
-    Y4m(Y4mWriter<BufWriter<std::fs::File>>, PathBuf),
+/// The annotated output: through ffmpeg as MP4 when it is installed, else Y4M, written on a
+/// thread of its own (the tracker goes on with the next frame meanwhile).
+struct AnnotatedVideo {
+    writer: BackgroundWriter,
+    path: PathBuf,
+    /// The marks of the frame, kept from frame to frame.
+    marks: Vec<Mark>,
 }
+
+/// Frames that may wait for the video's thread.
+const VIDEO_QUEUE: usize = 3;
 
 impl AnnotatedVideo {
     fn create(dir: &Path, width: usize, height: usize, fps: f64) -> CliResult<Self> {
@@ -338,34 +348,33 @@ impl AnnotatedVideo {
         {
             let path = dir.join("track.mp4");
             if let Ok(w) = FfmpegWriter::create(&path, width, height, fps) {
-                return Ok(AnnotatedVideo::Mp4(w, path));
+                return Self::spawn(w, path);
             }
         }
         let path = dir.join("track.y4m");
         let file = std::fs::File::create(&path).map_err(|e| CliError::io(&path, e))?;
         let writer = Y4mWriter::new(BufWriter::new(file), width, height, fps, Y4mColour::Yuv420)
             .map_err(|e| CliError::Run(format!("{}: {e}", path.display())))?;
-        Ok(AnnotatedVideo::Y4m(writer, path))
+        Self::spawn(writer, path)
+    }
+
+    fn spawn(sink: impl MarkedFrameSink, path: PathBuf) -> CliResult<Self> {
+        let writer = BackgroundWriter::spawn(sink, VIDEO_QUEUE)
+            .map_err(|e| CliError::Run(format!("{}: {e}", path.display())))?;
+        Ok(Self { writer, path, marks: Vec::new() })
     }
 
     /// Writes the frame as [`annotate`](crate::overlay::annotate) draws it (without making the
     /// RGB image).
     fn write(&mut self, image: &GrayImage, support: Option<&SupportMask>, u: &TrackUpdate) -> CliResult<()> {
         let (w, h) = image.dimensions();
-        let marks = annotation_marks(w, h, support, u);
-        let result = match self {
-            AnnotatedVideo::Mp4(writer, _) => writer.write_gray_marked(image, &marks),
-            AnnotatedVideo::Y4m(writer, _) => writer.write_gray_marked(image, &marks),
-        };
-        result.map_err(|e| CliError::Run(format!("annotated video: {e}")))
+        annotation_marks_into(&mut self.marks, w, h, support, u);
+        self.writer.write(image, &self.marks).map_err(|e| CliError::Run(format!("annotated video: {e}")))
     }
 
     fn finish(self) -> CliResult<String> {
-        let (result, path) = match self {
-            AnnotatedVideo::Mp4(w, p) => (w.finish(), p),
-            AnnotatedVideo::Y4m(w, p) => (w.finish().map(|_| ()), p),
-        };
-        result.map_err(|e| CliError::Run(format!("{}: {e}", path.display())))?;
+        let path = self.path;
+        self.writer.finish().map_err(|e| CliError::Run(format!("{}: {e}", path.display())))?;
         Ok(path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())
     }
 }

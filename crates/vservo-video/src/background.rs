@@ -1,0 +1,202 @@
+//! A video written on a thread of its own: [`BackgroundWriter`] takes each annotated frame (a
+//! gray image and the [`Mark`]s drawn over it), hands a copy to its thread and returns, so the
+//! caller's next frame is tracked while this one is converted and written (or piped to an
+//! encoder, which then works on the other core instead of holding the caller at every write).
+//!
+//! The frame buffers go back and forth between the two threads: after the first few frames
+//! nothing is allocated. At most `depth` frames wait for the thread; a caller faster than the
+//! writer waits for it, as it would without the thread. Dropped without
+//! [`BackgroundWriter::finish`], the thread is left to write what it holds and end the video.
+
+use std::sync::mpsc::{self, Receiver, SyncSender};
+use std::thread::JoinHandle;
+
+use vservo::image::GrayImage;
+
+use crate::error::VideoError;
+use crate::ffmpeg::FfmpegWriter;
+use crate::y4m::{Mark, Y4mWriter};
+
+/// Where a [`BackgroundWriter`] writes: a sink of gray frames with coloured marks.
+pub trait MarkedFrameSink: Send + 'static {
+    /// Writes one frame with `marks` drawn over it.
+    fn write_marked(&mut self, image: &GrayImage, marks: &[Mark]) -> crate::Result<()>;
+    /// Ends the video (flushes the file, or waits for the encoder).
+    fn close(self) -> crate::Result<()>;
+}
+
+impl MarkedFrameSink for FfmpegWriter {
+    fn write_marked(&mut self, image: &GrayImage, marks: &[Mark]) -> crate::Result<()> {
+        self.write_gray_marked(image, marks)
+    }
+    fn close(self) -> crate::Result<()> {
+        self.finish()
+    }
+}
+
+impl<W: std::io::Write + Send + 'static> MarkedFrameSink for Y4mWriter<W> {
+    fn write_marked(&mut self, image: &GrayImage, marks: &[Mark]) -> crate::Result<()> {
+        self.write_gray_marked(image, marks)
+    }
+    fn close(self) -> crate::Result<()> {
+        self.finish().map(drop)
+    }
+}
+
+/// A frame on its way to the writing thread, or back for reuse.
+type Job = (GrayImage, Vec<Mark>);
+
+/// A [`MarkedFrameSink`] run on a thread of its own (see the module).
+///
+/// ```
+/// use vservo::image::GrayImage;
+/// use vservo_video::background::BackgroundWriter;
+/// use vservo_video::{Y4mColour, Y4mWriter};
+/// let path = std::env::temp_dir().join(format!("vservo-background-doc-{}.y4m", std::process::id()));
+/// let file = std::io::BufWriter::new(std::fs::File::create(&path)?);
+/// let mut writer = BackgroundWriter::spawn(Y4mWriter::new(file, 4, 2, 25.0, Y4mColour::Yuv420)?, 2)?;
+/// for k in 0..3 {
+///     writer.write(&GrayImage::filled(4, 2, k), &[(1, 1, [255, 0, 0])])?;
+/// }
+/// writer.finish()?;
+/// let mut reader = vservo_video::Y4mReader::open(&path)?;
+/// for k in 0..3 {
+///     let frame = vservo::tracking::FrameSource::next_frame(&mut reader)?.expect("three frames");
+///     assert_eq!(frame.image.at(0, 0), k);
+/// }
+/// # std::fs::remove_file(&path)?;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug)]
+pub struct BackgroundWriter {
+    jobs: Option<SyncSender<Job>>,
+    spare: Receiver<Job>,
+    thread: Option<JoinHandle<crate::Result<()>>>,
+}
+
+impl BackgroundWriter {
+    /// Starts the thread writing into `sink`, with at most `depth` (at least 1) frames
+    /// waiting for it.
+    pub fn spawn<S: MarkedFrameSink>(sink: S, depth: usize) -> crate::Result<Self> {
+        let (jobs, queue) = mpsc::sync_channel::<Job>(depth.max(1));
+        // Room for every buffer in flight: the thread never waits to give one back.
+        let (give_back, spare) = mpsc::sync_channel::<Job>(depth.max(1) + 2);
+        let thread = std::thread::Builder::new()
+            .name("video-writer".into())
+            .spawn(move || write_all(sink, &queue, &give_back))
+            .map_err(|e| VideoError::io("starting the video writer thread", e))?;
+        Ok(Self { jobs: Some(jobs), spare, thread: Some(thread) })
+    }
+
+    /// Hands a copy of `image` and `marks` to the thread. An error the thread met (a full
+    /// disk, an encoder that quit) is returned here, at the next write after it.
+    pub fn write(&mut self, image: &GrayImage, marks: &[Mark]) -> crate::Result<()> {
+        let (mut copy, mut copied_marks) = match self.spare.try_recv() {
+            Ok(job) => job,
+            Err(_) => (GrayImage::new(0, 0), Vec::new()),
+        };
+        if copy.dimensions() == image.dimensions() {
+            copy.as_mut_slice().copy_from_slice(image.as_slice());
+        } else {
+            copy = image.clone();
+        }
+        copied_marks.clear();
+        copied_marks.extend_from_slice(marks);
+        let sent = self.jobs.as_ref().map(|jobs| jobs.send((copy, copied_marks)));
+        match sent {
+            Some(Ok(())) => Ok(()),
+            // The thread ended: its error says why.
+            _ => Err(self.join().err().unwrap_or_else(|| stopped("the video writer thread stopped"))),
+        }
+    }
+
+    /// Writes the frames still waiting, ends the video ([`MarkedFrameSink::close`]) and
+    /// returns the first error met.
+    pub fn finish(mut self) -> crate::Result<()> {
+        self.join()
+    }
+
+    fn join(&mut self) -> crate::Result<()> {
+        self.jobs = None;
+        match self.thread.take() {
+            Some(thread) => {
+                thread.join().unwrap_or_else(|_| Err(stopped("the video writer thread panicked")))
+            }
+            None => Err(stopped("the video writer has already finished")),
+        }
+    }
+}
+
+fn stopped(what: &str) -> VideoError {
+    VideoError::io(what.to_string(), std::io::Error::other("no frame can be written"))
+}
+
+/// The thread: every frame of `queue` into `sink`, each buffer given back, then the close.
+fn write_all<S: MarkedFrameSink>(
+    mut sink: S,
+    queue: &Receiver<Job>,
+    give_back: &SyncSender<Job>,
+) -> crate::Result<()> {
+    for (image, marks) in queue {
+        sink.write_marked(&image, &marks)?;
+        // A full return queue only means the caller has buffers enough.
+        let _ = give_back.try_send((image, marks));
+    }
+    sink.close()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A sink that records what it gets, or fails at a given frame.
+    struct Recording {
+        frames: std::sync::Arc<std::sync::Mutex<Vec<(u8, usize)>>>,
+        fail_at: Option<usize>,
+    }
+
+    impl MarkedFrameSink for Recording {
+        fn write_marked(&mut self, image: &GrayImage, marks: &[Mark]) -> crate::Result<()> {
+            let mut frames = self.frames.lock().unwrap();
+            if Some(frames.len()) == self.fail_at {
+                return Err(VideoError::io("test sink", std::io::Error::other("disk full")));
+            }
+            frames.push((image.at(0, 0), marks.len()));
+            Ok(())
+        }
+        fn close(self) -> crate::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn frames_arrive_in_order_with_their_marks() {
+        let frames = std::sync::Arc::default();
+        let sink = Recording { frames: std::sync::Arc::clone(&frames), fail_at: None };
+        let mut writer = BackgroundWriter::spawn(sink, 2).unwrap();
+        for k in 0..20u8 {
+            let marks = vec![(0, 0, [1, 2, 3]); usize::from(k % 3)];
+            writer.write(&GrayImage::filled(3, 2, k), &marks).unwrap();
+        }
+        writer.finish().unwrap();
+        let got = frames.lock().unwrap().clone();
+        assert_eq!(got, (0..20u8).map(|k| (k, usize::from(k % 3))).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn the_sinks_error_comes_back_to_the_caller() {
+        let frames = std::sync::Arc::default();
+        let sink = Recording { frames: std::sync::Arc::clone(&frames), fail_at: Some(3) };
+        let mut writer = BackgroundWriter::spawn(sink, 1).unwrap();
+        let mut error = None;
+        for k in 0..50u8 {
+            if let Err(e) = writer.write(&GrayImage::filled(3, 2, k), &[]) {
+                error = Some(e);
+                break;
+            }
+        }
+        let error = error.expect("a write after the failure fails");
+        assert!(error.to_string().contains("disk full"), "{error}");
+        assert_eq!(frames.lock().unwrap().len(), 3);
+    }
+}
