@@ -718,6 +718,68 @@ mod tests {
         assert!(err.to_string().contains("in_sight"), "{err}");
     }
 
+    /// A 30° view at its 15° pan limit in a 60° input (view centre at input x = 468 px): a
+    /// centre on the view's centre is within reach with offset 0; one at x = 560 px is beyond
+    /// reach but in the view; one at x = 700 px is outside the view (counted as `tracking`
+    /// outside it); the settling time leaves frame 0 out.
+    #[test]
+    fn a_view_at_its_limit_is_scored_by_its_homography() {
+        let geometry = VirtualPanTiltConfig {
+            input_size: (640, 480),
+            input_hfov_deg: 60.0,
+            view_size: (320, 240),
+            view_hfov_deg: 30.0,
+            outside_gray: 128,
+        };
+        let mut view = VirtualPanTilt::new(geometry).unwrap();
+        view.set_orientation(view.pan_limit(), 0.0).unwrap();
+        let h = *view.homography();
+        let x_centre = 319.5 + 320.0 / 30f64.to_radians().tan() * view.pan_limit().tan();
+        assert!((x_centre - 468.0).abs() < 0.05, "{x_centre}");
+        let xs = [x_centre, x_centre, 560.0, 700.0];
+        let truth: Vec<TargetTruth> = xs
+            .iter()
+            .enumerate()
+            .map(|(k, &x)| TargetTruth {
+                frame: k,
+                time: Some(k as f64),
+                centre: (x, 239.5),
+                outline: vec![(x - 10.0, 230.0), (x + 10.0, 230.0), (x + 10.0, 250.0), (x - 10.0, 250.0)],
+                in_sight: true,
+            })
+            .collect();
+        let states = ["tracking", "tracking", "at_limit", "tracking"];
+        let samples: Vec<ViewSample> = states
+            .iter()
+            .enumerate()
+            .map(|(k, s)| ViewSample {
+                frame: k,
+                state: s.to_string(),
+                homography: h,
+                view_centre: Some((159.5, 119.5)),
+            })
+            .collect();
+        let v = score_view(&truth, &samples, geometry, 0.5).unwrap();
+        let inside: Vec<bool> = v.frames.iter().map(|f| f.inside_view).collect();
+        let beyond: Vec<bool> = v.frames.iter().map(|f| f.beyond_reach).collect();
+        assert_eq!(inside, [true, true, true, false]);
+        assert_eq!(beyond, [false, false, true, true]);
+        assert_eq!((v.tracking_outside_view(), v.at_limit(), v.at_limit_within_reach()), (1, 1, 0));
+        assert_eq!(v.beyond_reach_in_view_at_limit(), 1);
+        // Only frame 1 is settled (frame 0 is the first claim, 2 and 3 are beyond reach).
+        let settled = v.settled_offsets(false);
+        assert_eq!(settled.len(), 1);
+        assert!(settled[0] < 1e-3, "{settled:?}");
+        // The view's centre carried back is x = 468: on the square at frame 1, not at 2.
+        assert!(v.frames[1].on_target && !v.frames[2].on_target);
+        let text = "frame,pan_deg,tilt_deg,view_x,view_y,state,h11,h12,h13,h21,h22,h23,h31,h32,h33\n\
+                    0,15,0,,,lost,1,0,0,0,1,0,0,0,1\n1,15,0,3.5,4,at_limit,2,0,0,0,2,0,0,0,1\n";
+        let read = read_view_csv(text).unwrap();
+        assert_eq!((read[0].view_centre, read[1].view_centre), (None, Some((3.5, 4.0))));
+        assert!(!read[0].claims() && read[1].claims());
+        assert_eq!(read[1].homography[(1, 1)], 2.0);
+    }
+
     proptest::proptest! {
         /// Arbitrary bytes never panic the readers.
         #[test]
