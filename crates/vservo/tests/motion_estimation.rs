@@ -522,6 +522,38 @@ fn sequence_with_pyramid_reuse_and_warm_start() {
     assert!(wmin >= 0.0 && wmax <= 1.0);
 }
 
+/// `estimate_again` (both pyramids kept) and `estimate_against` (image 1's kept) give the
+/// estimates, bit for bit, and the weights of fresh estimators on the same images; without
+/// a previous pair, or with another size, they fail.
+#[test]
+fn pyramids_kept_for_another_support_or_another_image_2() {
+    let (w, h) = (160, 128);
+    let t = procedural(83);
+    let frames: Vec<GrayImage> =
+        (0..3).map(|k| t.render(w, h, |u, v| (u - 1.5 * k as f64, v + 0.5 * k as f64)).to_u8()).collect();
+    let left = GrayImage::from_fn(w, h, |u, _| u8::from(u < 100));
+    let mut kept = MotionEstimator::new(MotionConfig::new(Affine)).unwrap();
+    assert!(kept.estimate_again(None, None).is_err());
+    assert!(kept.estimate_against(&frames[1], None, None).is_err());
+    let fresh = |a: &GrayImage, b: &GrayImage, m: Option<&GrayImage>| {
+        let mut e = MotionEstimator::new(MotionConfig::new(Affine)).unwrap();
+        let r = e.estimate(a, b, m, None).unwrap();
+        (r, e.weights().clone())
+    };
+    kept.estimate(&frames[0], &frames[1], None, None).unwrap();
+    let again = kept.estimate_again(Some(&left), None).unwrap();
+    let (expected, weights) = fresh(&frames[0], &frames[1], Some(&left));
+    assert_eq!(again, expected);
+    assert_eq!(kept.weights().as_slice(), weights.as_slice());
+    let against = kept.estimate_against(&frames[2], None, None).unwrap();
+    let (expected, weights) = fresh(&frames[0], &frames[2], None);
+    assert_eq!(against, expected);
+    assert_eq!(kept.weights().as_slice(), weights.as_slice());
+    let (dx, dy) = against.model().displacement(80.0, 64.0);
+    assert!((dx - 3.0).abs() < 0.02 && (dy + 1.0).abs() < 0.02, "({dx}, {dy})");
+    assert!(kept.estimate_against(&GrayImage::filled(64, 64, 9), None, None).is_err());
+}
+
 /// The adaptive scale copes with a noise level a fixed cut-off of 8 gray levels does not
 /// suit: σ = 8 per frame.
 #[test]

@@ -24,7 +24,9 @@ use crate::motion::diagnostics::{
 use crate::motion::extrapolation::Extrapolation;
 use crate::motion::fused_pass::{dispatch_pass, PassInput, PassSums, RowScratch};
 pub(crate) use crate::motion::isa::Isa;
-use crate::motion::levels::{coarse_search, level_tolerance, mean_difference, stages, to_finer_level, Frame};
+use crate::motion::levels::{
+    coarse_search, level_tolerance, mean_difference, stages, to_finer_level, CoarseSearch, Frame,
+};
 use crate::motion::model::{MotionModel, MotionModelKind};
 use crate::motion::normal_equations::{normal_equations, solve};
 use crate::motion::pyramid::{Pyramid, PyramidSource};
@@ -203,7 +205,9 @@ impl MotionEstimate {
 /// map), so repeated estimates allocate nothing once the sizes are known.
 ///
 /// For a sequence, [`estimate_next`](Self::estimate_next) reuses the previous image 2's
-/// pyramid as the new image 1's.
+/// pyramid as the new image 1's; [`estimate_against`](Self::estimate_against) keeps image 1's
+/// pyramid for a new image 2, and [`estimate_again`](Self::estimate_again) both (another
+/// support or start on the same pair): only the pyramids of new images are built.
 ///
 /// The fused pass and the pyramids run in the widest instruction set the processor has
 /// (AVX-512, AVX2 with FMA, or the compile target's baseline), chosen at run time; the
@@ -218,7 +222,7 @@ pub struct MotionEstimator {
     supports: Vec<LevelSupport>,
     row: RowScratch,
     sample: Vec<f32>,
-    search: Vec<(i32, i32, f32)>,
+    search: CoarseSearch,
     weights: GrayImageF32,
     /// The box `[umin, vmin, umax, vmax]` of `weights` that may hold non-zero weights (the
     /// last level-0 support's); zero everywhere else.
@@ -259,7 +263,7 @@ impl MotionEstimator {
             supports: Vec::new(),
             row: RowScratch::default(),
             sample: Vec::with_capacity(2 * SCALE_SAMPLE),
-            search: Vec::new(),
+            search: CoarseSearch::default(),
             weights: GrayImageF32::new(0, 0),
             weights_span: None,
             isa: Isa::detect(),
@@ -331,24 +335,61 @@ impl MotionEstimator {
         support: Option<&GrayImage>,
         warm_start: Option<&MotionModel>,
     ) -> Result<MotionEstimate> {
+        self.check_next_size(image2)?;
+        std::mem::swap(&mut self.pyramid1, &mut self.pyramid2);
+        self.has_previous = false;
+        self.pyramid2.build(image2, self.config.levels)?;
+        self.has_previous = true;
+        self.run(support, warm_start)
+    }
+
+    /// Estimates the motion again between the last call's two images, over `support` and
+    /// from `warm_start`, on the pyramids already built (none built): for a second estimate
+    /// of the same pair with another support, scale ceiling or start, as a tracker makes
+    /// when it leaves occluded pixels out. Fails if no estimate has built both pyramids yet.
+    pub fn estimate_again(
+        &mut self,
+        support: Option<&GrayImage>,
+        warm_start: Option<&MotionModel>,
+    ) -> Result<MotionEstimate> {
+        if !self.has_previous {
+            return Err(Error::Estimation("estimate_again needs a previous pair of images".into()));
+        }
+        self.run(support, warm_start)
+    }
+
+    /// Estimates the motion from the last call's image 1 to a new `image2`, reusing image 1's
+    /// pyramid (one pyramid built instead of two): for one reference image against several
+    /// others. Fails if there was no previous image or the size changed.
+    pub fn estimate_against<S: PyramidSource>(
+        &mut self,
+        image2: &S,
+        support: Option<&GrayImage>,
+        warm_start: Option<&MotionModel>,
+    ) -> Result<MotionEstimate> {
+        self.check_next_size(image2)?;
+        self.has_previous = false;
+        self.pyramid2.build(image2, self.config.levels)?;
+        self.has_previous = true;
+        self.run(support, warm_start)
+    }
+
+    /// Fails unless a previous call built the pyramids, of `image`'s size.
+    fn check_next_size<S: PyramidSource>(&self, image: &S) -> Result<()> {
         if !self.has_previous {
             return Err(Error::Estimation("estimate_next needs a previous image".into()));
         }
         let previous = self.pyramid2.level_dimensions(0);
-        if previous != Some(image2.dimensions()) {
+        if previous != Some(image.dimensions()) {
             let (w, h) = previous.unwrap_or((0, 0));
-            let (w2, h2) = image2.dimensions();
+            let (w2, h2) = image.dimensions();
             return Err(Error::SizeMismatch {
                 what: "next image",
                 expected: format!("{w}x{h}"),
                 got: format!("{w2}x{h2}"),
             });
         }
-        std::mem::swap(&mut self.pyramid1, &mut self.pyramid2);
-        self.has_previous = false;
-        self.pyramid2.build(image2, self.config.levels)?;
-        self.has_previous = true;
-        self.run(support, warm_start)
+        Ok(())
     }
 
     /// The level-0 frame of the support: its pixels at every level built, checked against

@@ -108,10 +108,25 @@ pub(super) fn to_finer_level(kind: MotionModelKind, frame: &Frame, theta: &[f64;
     MotionModel::new(kind, frame.origin, *theta).at_level(-1).params()
 }
 
+/// Buffers of [`coarse_search`], kept by the estimator so that repeated estimates allocate
+/// nothing.
+#[derive(Debug, Clone, Default)]
+pub(super) struct CoarseSearch {
+    /// Per support pixel whose nearest displaced pixel can fall in image 2 for some shift:
+    /// that pixel's index in `padded` at the zero shift, less the offset of shift `(-R, -R)`,
+    /// and `I1 - ζ` there.
+    entries: Vec<(usize, f32)>,
+    /// Image 2 with a border of `2 R` pixels of NaN (outside the image) on every side.
+    padded: Vec<f32>,
+}
+
 /// The integer shift `(tu, tv)` in `[-R, R]²` added to the start's translation that
 /// minimises the mean truncated absolute difference `min(|I2(p + w(p) + t) + ζ - I1(p)|,
-/// 32)` over the support (`mask`, empty: every pixel) at the level of `a` (image 1) and `b` (image 2) (nearest-pixel samples; shifts that keep less than
-/// half the support inside image 2 are skipped). Cheap: the coarsest level is tiny.
+/// 32)` over the support (`mask`, empty: every pixel) at the level of `a` (image 1) and `b`
+/// (image 2) (nearest-pixel samples; shifts that keep less than half the support inside
+/// image 2 are skipped). Cheap: the coarsest level is tiny; and image 2 is read from a copy
+/// with a border of NaN, so each shift is a branch-free scan (a NaN sample is outside image
+/// 2), summed in the same order as with a bounds test, to the same bits.
 pub(super) fn coarse_search(
     a: &Level,
     b: &Level,
@@ -119,35 +134,46 @@ pub(super) fn coarse_search(
     frame: &Frame,
     theta: &[f64; 8],
     zeta: f64,
-    search: &mut Vec<(i32, i32, f32)>,
+    search: &mut CoarseSearch,
 ) -> (f64, f64) {
     let (w, h) = (a.width as i32, a.height as i32);
+    let r = SEARCH_RADIUS as i32;
+    let (pw, ph) = (w + 4 * r, h + 4 * r);
+    search.padded.clear();
+    search.padded.resize((pw * ph) as usize, f32::NAN);
+    for (v, row) in b.image.chunks_exact(b.width).enumerate() {
+        let start = (v as i32 + 2 * r) * pw + 2 * r;
+        search.padded[start as usize..start as usize + b.width].copy_from_slice(row);
+    }
     let model = MotionModel::new(MotionModelKind::Quadratic, frame.origin, *theta);
     // Nearest displaced pixel of every support pixel, once; then each shift is a scan.
-    search.clear();
+    search.entries.clear();
+    let mut total = 0usize;
     for v in 0..h {
         for u in 0..w {
             let i = (v * w + u) as usize;
             if mask.is_empty() || mask[i] != 0 {
+                total += 1;
                 let (dx, dy) = model.displacement(f64::from(u), f64::from(v));
                 let (qu, qv) = ((f64::from(u) + dx + 0.5).floor(), (f64::from(v) + dy + 0.5).floor());
                 let (qu, qv) = (qu.clamp(-1e6, 1e6) as i32, qv.clamp(-1e6, 1e6) as i32);
-                search.push((qu, qv, a.image[i] - zeta as f32));
+                // Inside image 2 for some shift: within R pixels of it.
+                if (-r..w + r).contains(&qu) && (-r..h + r).contains(&qv) {
+                    search.entries.push((((qv + r) * pw + qu + r) as usize, a.image[i] - zeta as f32));
+                }
             }
         }
     }
-    let total = search.len();
-    let r = SEARCH_RADIUS as i32;
     let mut best = (f32::INFINITY, 0, 0);
     for tv in -r..=r {
         for tu in -r..=r {
+            let shifted = &search.padded[((tv + r) * pw + tu + r) as usize..];
             let (mut sum, mut n) = (0.0f32, 0usize);
-            for &(qu, qv, i1) in search.iter() {
-                let (qu, qv) = (qu + tu, qv + tv);
-                if qu >= 0 && qv >= 0 && qu < w && qv < h {
-                    sum += (b.image[(qv * w + qu) as usize] - i1).abs().min(32.0);
-                    n += 1;
-                }
+            for &(base, i1) in &search.entries {
+                let x = shifted[base];
+                let inside = !x.is_nan();
+                sum += if inside { (x - i1).abs().min(32.0) } else { 0.0 };
+                n += usize::from(inside);
             }
             if 2 * n >= total && n > 0 {
                 // Prefer smaller shifts on ties (flat or periodic texture).

@@ -54,13 +54,52 @@ pub(super) fn finer_level_cutoff(cutoff: f64, ceiling: f64) -> f64 {
     (FINER_LEVEL_WIDENING * cutoff).min(UNBOUNDED_CUTOFF).min(ceiling)
 }
 
-/// Median of the values by selection (not sorting); `None` for an empty sample.
+/// Buckets of the median's first step: the values' top bits past the sign (exponent and
+/// three mantissa bits), so a bucket spans an eighth of an octave.
+const MEDIAN_BUCKETS: usize = 1 << 11;
+/// Bits below the bucket index.
+const MEDIAN_SHIFT: u32 = 20;
+
+/// Median (the element of rank `len / 2`) of absolute values, by radix selection then
+/// selection: a non-negative `f32` orders as its bit pattern, so one counting pass over the
+/// top bits finds the bucket holding the median, one partition pass gathers that bucket's
+/// values (a few percent of the sample) at the front, and selection ranks only those. Exact,
+/// the same element as a selection over the whole sample, at about half its cost on the
+/// estimator's samples of [`SCALE_SAMPLE`] residuals (callgrind, brick 640x480). A sample with a negative value (not
+/// an absolute one) is ranked by plain selection. `None` for an empty sample.
 pub(super) fn median_abs(sample: &mut [f32]) -> Option<f64> {
     if sample.is_empty() {
         return None;
     }
     let mid = sample.len() / 2;
-    let (_, m, _) = sample.select_nth_unstable_by(mid, f32::total_cmp);
+    let mut counts = [0u32; MEDIAN_BUCKETS];
+    let mut signs = 0u32;
+    for &x in sample.iter() {
+        let bits = x.to_bits();
+        signs |= bits;
+        counts[((bits >> MEDIAN_SHIFT) as usize) & (MEDIAN_BUCKETS - 1)] += 1;
+    }
+    if signs & 0x8000_0000 != 0 {
+        let (_, m, _) = sample.select_nth_unstable_by(mid, f32::total_cmp);
+        return Some(f64::from(*m));
+    }
+    // The bucket holding rank `mid`, and the count of values in the buckets below it.
+    let (mut below, mut bucket) = (0usize, 0usize);
+    for (b, &c) in counts.iter().enumerate() {
+        if below + c as usize > mid {
+            bucket = b;
+            break;
+        }
+        below += c as usize;
+    }
+    let mut front = 0;
+    for i in 0..sample.len() {
+        if (sample[i].to_bits() >> MEDIAN_SHIFT) as usize == bucket {
+            sample.swap(front, i);
+            front += 1;
+        }
+    }
+    let (_, m, _) = sample[..front].select_nth_unstable_by(mid - below, f32::total_cmp);
     Some(f64::from(*m))
 }
 
@@ -72,6 +111,30 @@ mod tests {
     fn median_by_selection() {
         assert_eq!(median_abs(&mut []), None);
         assert_eq!(median_abs(&mut [5.0, 1.0, 3.0, 9.0, 2.0]), Some(3.0));
+        assert_eq!(median_abs(&mut [5.0, -1.0, 3.0, 9.0, 2.0]), Some(3.0));
+    }
+
+    /// The radix selection gives the element a full selection ranks `len / 2`, on samples
+    /// spread over many octaves, with ties, zeros and values in one bucket.
+    #[test]
+    fn radix_median_equals_selection() {
+        let mut state = 12345u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 33) as f32 / (1u64 << 31) as f32
+        };
+        for n in [1, 2, 3, 10, 101, 4096, 5000] {
+            for spread in [0.0f32, 1e-3, 1.0, 30.0] {
+                let values: Vec<f32> = (0..n)
+                    .map(|i| if i % 7 == 0 { 0.0 } else { (next() * spread).exp2() * next() * 10.0 })
+                    .map(|x| if n > 100 && x > 5.0 { (x * 4.0).round() / 4.0 } else { x })
+                    .collect();
+                let mut sorted = values.clone();
+                sorted.sort_by(f32::total_cmp);
+                let mut sample = values.clone();
+                assert_eq!(median_abs(&mut sample), Some(f64::from(sorted[n / 2])), "n {n} spread {spread}");
+            }
+        }
     }
 
     #[test]
