@@ -552,7 +552,7 @@ impl Tracker {
         }
         let typical = usual_scale(&track.scales, self.config.motion.scale_floor);
         let scale = estimate.scale();
-        let explained = self.check_scale(track, frame, fit.as_ref(), typical, &mut estimate)?;
+        let explained = self.check_scale(track, fit.as_ref(), typical, &mut estimate)?;
         if track.scales.len() == SCALE_HISTORY {
             track.scales.pop_front();
         }
@@ -609,8 +609,7 @@ impl Tracker {
         if fit.is_some() && matches!(estimate, Err(Error::Motion(_))) {
             // Too little left without them: the whole support, and the loss criteria judge it.
             fit = None;
-            estimate =
-                self.estimator.estimate(previous, image, Some(&track.support_gray), track.warm.as_ref());
+            estimate = self.estimator.estimate_again(Some(&track.support_gray), track.warm.as_ref());
         }
         self.primed = true;
         match estimate {
@@ -649,7 +648,8 @@ impl Tracker {
                 mask.as_mut_slice()[i] = false;
                 gray.as_mut_slice()[i] = 0;
             }
-            match self.estimator.estimate(previous, image, Some(&gray), track.warm.as_ref()) {
+            // The same pair as the first estimate's: its pyramids are kept.
+            match self.estimator.estimate_again(Some(&gray), track.warm.as_ref()) {
                 Ok(e) => {
                     *estimate = e;
                     *fit = Some((mask, gray));
@@ -677,7 +677,6 @@ impl Tracker {
     fn check_scale(
         &mut self,
         track: &Track,
-        frame: &StepFrame,
         fit: Option<&FitSupport>,
         typical: f64,
         estimate: &mut MotionEstimate,
@@ -688,7 +687,7 @@ impl Tracker {
         let (fit_support, fit_gray) = fit.map_or((&track.support, &track.support_gray), |f| (&f.0, &f.1));
         let ceiling = (2.0 * typical).max(self.config.motion.scale_floor);
         self.estimator.set_scale_ceiling(ceiling)?;
-        let again = self.estimator.estimate(frame.previous, frame.image, Some(fit_gray), track.warm.as_ref());
+        let again = self.estimator.estimate_again(Some(fit_gray), track.warm.as_ref());
         self.estimator.set_scale_ceiling(f64::INFINITY)?;
         // Kept only if it goes on with the object's motion: a support left on a still
         // background (the object jumped away) is explained too, by no motion at all.
