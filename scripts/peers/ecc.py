@@ -24,7 +24,8 @@ For each pair, in one process and one run, alternating:
   50 iterations or 1e-6 per level, Gaussian filter 5, affine) when it exists, else a
   pyramid of `findTransformECC` (4 levels, the same criteria); `cv2.setNumThreads(1)`;
   the median of N calls.
-It prints per pair both times, their ratio (ECC / vservo) and the mean end-point error over
+It prints per pair both times (the median, and the fastest of all runs), their ratios
+(ECC / vservo) and the mean end-point error over
 the frame of each estimate against the known motion; `--out FILE.md` writes the table too.
 """
 import argparse
@@ -111,7 +112,8 @@ def run_vservo(binary: str, p1: Path, p2: Path, repeat: int, correction: bool):
         p["c1"] + p["a1"] * (u - o[0]) + p["a2"] * (v - o[1]),
         p["c2"] + p["a3"] * (u - o[0]) + p["a4"] * (v - o[1]),
     )
-    return out["time_ms"]["median"], field, out.get("passes_per_level")
+    times = out["time_ms"]
+    return (times["median"], times["min"]), field, out.get("passes_per_level")
 
 
 def ecc_multiscale(a: np.ndarray, b: np.ndarray):
@@ -147,7 +149,7 @@ def run_ecc(a, b, repeat: int):
         warp[0, 0] * u + warp[0, 1] * v + warp[0, 2] - u,
         warp[1, 0] * u + warp[1, 1] * v + warp[1, 2] - v,
     )
-    return statistics.median(times), field
+    return (statistics.median(times), min(times)), field
 
 
 def main() -> int:
@@ -165,13 +167,14 @@ def main() -> int:
     ecc_name = "findTransformECCMultiScale" if hasattr(cv2, "findTransformECCMultiScale") else "pyramid of findTransformECC"
     header = (
         f"OpenCV {cv2.__version__} ({ecc_name}, affine, 1 thread) vs `{args.vservo} motion` (affine), "
-        f"medians of {args.repeat} runs, best of {args.rounds} alternating rounds; "
+        f"medians of {args.repeat} runs, best of {args.rounds} alternating rounds, and the fastest "
+        "single run (under load the median counts preempted runs, the minimum the fewest); "
         "EPE = mean end-point error over the frame against the known motion, px"
     )
     print(header)
     rows = [
-        "| pair | vservo ms | ECC ms | ECC / vservo | vservo EPE | vservo EPE, no bias correction | ECC EPE | vservo passes per level (0 first) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| pair | vservo ms | ECC ms | ECC / vservo | vservo ms, min | ECC ms, min | ECC / vservo, mins | vservo EPE | vservo EPE, no bias correction | ECC EPE | vservo passes per level (0 first) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     print(rows[0])
     print(rows[1])
@@ -198,9 +201,11 @@ def main() -> int:
                     off = f"{epe(off_field, w, h):.4f}"
                 except subprocess.CalledProcessError:
                     off = "n/a"  # a vservo without --no-bias-correction
-                vt, et = min(tv), min(te)
+                vt, et = min(t[0] for t in tv), min(t[0] for t in te)
+                vm, em = min(t[1] for t in tv), min(t[1] for t in te)
                 row = (
                     f"| {Path(name).stem} {w}x{h} | {vt:.3f} | {et:.3f} | {et / vt:.1f} | "
+                    f"{vm:.3f} | {em:.3f} | {em / vm:.1f} | "
                     f"{epe(field, w, h):.4f} | {off} | {epe(efield, w, h):.4f} | "
                     f"{' '.join(str(p) for p in passes or [])} |"
                 )
