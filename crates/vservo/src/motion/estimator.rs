@@ -79,7 +79,10 @@ pub struct MotionConfig {
     /// (brick 640x480, level 2: 10 to 6), but it turned the tracker's `crossing` preset,
     /// tracked from detection, from 277 frames on target and 17 false (extrapolation
     /// switched off) to 139 on target and 128 false (BENCHMARKS.md, "The hard presets on
-    /// the merged tree", issue 21/22).
+    /// the merged tree", issue 21/22). Kept as an option for whole images: on the photo
+    /// pairs of `scripts/peers/ecc.py` at 640x480 it saves up to 1.1 level-0 pass
+    /// equivalents (a level-l pass counting 4^-l: hubble 3.09 to 1.96, brick 2.65 to 2.15,
+    /// grass 1.77 to 1.84), about a fifth of the time (BENCHMARKS.md, issue 22 round 3).
     pub extrapolation: bool,
 }
 

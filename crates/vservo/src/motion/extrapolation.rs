@@ -14,6 +14,12 @@
 //! times longer); the increment after an extrapolated one is applied plainly, and the next
 //! ratio is taken from plain increments only. Each pass recomputes the residuals at the
 //! extrapolated estimate, so an extrapolation that overshoots is corrected by the next one.
+//!
+//! Off by default (`MotionConfig::extrapolation`): on a tracker's support shared by two
+//! objects the lengthened steps carried the track to the other one (the `crossing` preset
+//! from detection, 277 frames on target to 139). Applied from level 2 up only, `crossing`
+//! kept 277 on target, but the photo pairs gained less (coffee 640x480 then needed two
+//! full-resolution passes); so it stays an all-levels option for whole images.
 
 use nalgebra::SVector;
 
