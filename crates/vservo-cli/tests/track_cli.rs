@@ -474,16 +474,16 @@ fn hard_figures(label: &str, s: &serde_json::Value) -> (u64, u64, u64, f64) {
 /// from the true box; on-target frames at least and false frames at most from detection. Where
 /// the issue's targets are met (`walker`: every frame on target, no false frame) they are
 /// asserted; elsewhere the bounds are the figures measured with this configuration
-/// (2026-12-22, release build) with a few frames' margin, so that a regression fails. `post`
-/// from the box: measured again after the merge with issue 22's estimator (extrapolated
-/// passes), 220 on target (125 before), 17 false (140), but a median error of 2.43 px (0.98);
-/// the cause of the error's rise is not isolated. Not met:
+/// (2026-12-22, release build) with a few frames' margin, so that a regression fails. `post`:
+/// measured again with the estimator's extrapolation off by default (issue 22, round 3): from
+/// the box 130 on target and 132 false, median error 0.58 px (with the extrapolation 220, 17
+/// and 2.43 px), from detection 226 on target and 18 false (with it 129 and 132). Not met:
 /// ≤ 1 % false frames on `crossing` (the second walker takes the track from the box), `post`
 /// (the support stays on the post) and `enter` (out-of-sight frames as it leaves).
 const HARD_BOUNDS: &[(&str, u64, u64, f64, u64, u64)] = &[
     ("walker", 356, 3, 1.5, 354, 3),
     ("crossing", 135, 140, 1.0, 270, 15),
-    ("post", 215, 22, 2.6, 123, 140),
+    ("post", 125, 137, 1.0, 221, 23),
     ("enter", 255, 7, 1.5, 254, 7),
 ];
 
