@@ -522,6 +522,38 @@ fn sequence_with_pyramid_reuse_and_warm_start() {
     assert!(wmin >= 0.0 && wmax <= 1.0);
 }
 
+/// `estimate_again` (both pyramids kept) and `estimate_against` (image 1's kept) give the
+/// estimates, bit for bit, and the weights of fresh estimators on the same images; without
+/// a previous pair, or with another size, they fail.
+#[test]
+fn pyramids_kept_for_another_support_or_another_image_2() {
+    let (w, h) = (160, 128);
+    let t = procedural(83);
+    let frames: Vec<GrayImage> =
+        (0..3).map(|k| t.render(w, h, |u, v| (u - 1.5 * k as f64, v + 0.5 * k as f64)).to_u8()).collect();
+    let left = GrayImage::from_fn(w, h, |u, _| u8::from(u < 100));
+    let mut kept = MotionEstimator::new(MotionConfig::new(Affine)).unwrap();
+    assert!(kept.estimate_again(None, None).is_err());
+    assert!(kept.estimate_against(&frames[1], None, None).is_err());
+    let fresh = |a: &GrayImage, b: &GrayImage, m: Option<&GrayImage>| {
+        let mut e = MotionEstimator::new(MotionConfig::new(Affine)).unwrap();
+        let r = e.estimate(a, b, m, None).unwrap();
+        (r, e.weights().clone())
+    };
+    kept.estimate(&frames[0], &frames[1], None, None).unwrap();
+    let again = kept.estimate_again(Some(&left), None).unwrap();
+    let (expected, weights) = fresh(&frames[0], &frames[1], Some(&left));
+    assert_eq!(again, expected);
+    assert_eq!(kept.weights().as_slice(), weights.as_slice());
+    let against = kept.estimate_against(&frames[2], None, None).unwrap();
+    let (expected, weights) = fresh(&frames[0], &frames[2], None);
+    assert_eq!(against, expected);
+    assert_eq!(kept.weights().as_slice(), weights.as_slice());
+    let (dx, dy) = against.model().displacement(80.0, 64.0);
+    assert!((dx - 3.0).abs() < 0.02 && (dy + 1.0).abs() < 0.02, "({dx}, {dy})");
+    assert!(kept.estimate_against(&GrayImage::filled(64, 64, 9), None, None).is_err());
+}
+
 /// The adaptive scale copes with a noise level a fixed cut-off of 8 gray levels does not
 /// suit: σ = 8 per frame.
 #[test]
@@ -547,8 +579,8 @@ fn adaptive_scale_under_strong_noise() {
 /// on a fixed generated pair (`similarity_pair(256, 256)`, the `motion/affine/256x256`
 /// bench's: deterministic), where wall-clock time is not. Measured (AMD EPYC, AVX2):
 /// [1, 2, 3, 1, 2] passes, level 0 (full resolution) first, 9 in all, with the correction
-/// and without, unchanged by the noise-based stopping rule and the Aitken extrapolation
-/// (issue 22, second round: the pair converges fast, no two increments in a ratio to
+/// and without, unchanged by the noise-based stopping rule and by the Aitken extrapolation,
+/// on or off (issue 22: the pair converges fast, no two increments in a ratio to
 /// extrapolate; the noise resolves less than the tolerances); a change of the estimator
 /// that needs more passes fails here and must say why.
 #[test]
@@ -574,16 +606,19 @@ fn passes_per_level_on_the_bench_pair() {
 /// The same guard on the photo pairs of `vservo bench` and the criterion benches
 /// (`synthetic::photo_pair`: each photo of `../shared/data` under the known affine motion,
 /// 256x256 and 640x480; skipped without the folder): the passes per level, level 0 first,
-/// measured (AMD EPYC, AVX2) with the Aitken extrapolation of `motion/extrapolation.rs`, are
-/// asserted as upper bounds. Before it (main at fe68a5c) the coarser levels took up to 10
-/// passes (brick 640x480: 1 4 10 1 2); the noise-based stopping rule changes none of these
-/// counts (the noise resolves 0.001–0.02 px at the corners, below every level's tolerance).
+/// measured (AMD EPYC, AVX2) with the default options (no Aitken extrapolation: it is off by
+/// default, `MotionConfig::extrapolation`), are asserted as upper bounds. With the
+/// extrapolation on, the coarser levels took fewer (brick 640x480: 1 3 6 1 2 against
+/// 1 4 10 1 2); the noise-based stopping rule changes none of these counts (the noise
+/// resolves 0.001–0.02 px at the corners, below every level's tolerance).
 #[test]
 fn passes_per_level_on_the_photo_pairs() {
     let Some(dir) = data_dir() else {
         println!("note: ../shared/data not found, photo pass counts skipped");
         return;
     };
+    // Every pair is run before the bounds are checked, so a failure lists all the counts.
+    let mut over = Vec::new();
     for (name, size, bound) in PHOTO_PASSES {
         let Ok(img) = image::open(dir.join(name)) else {
             println!("note: {name} not found, skipped");
@@ -602,24 +637,26 @@ fn passes_per_level_on_the_photo_pairs() {
         println!("photo passes {name} {w}x{h}: {per_level:?}, EPE {err:.5} px");
         assert!(r.converged() && err < 0.01, "{name} {w}x{h}: EPE {err}");
         for (level, (&got, &most)) in per_level.iter().zip(&bound).enumerate() {
-            assert!(
-                got <= most,
-                "{name} {w}x{h} level {level}: {got} passes, at most {most} ({per_level:?})"
-            );
+            if got > most {
+                over.push(format!(
+                    "{name} {w}x{h} level {level}: {got} passes, at most {most} ({per_level:?})"
+                ));
+            }
         }
     }
+    assert!(over.is_empty(), "{over:#?}");
 }
 
 /// Passes per level measured on the photo pairs (level 0 first), asserted as bounds.
 const PHOTO_PASSES: [(&str, (usize, usize), [usize; 5]); 10] = [
     ("astronaut.png", (256, 256), [2, 2, 5, 1, 2]),
-    ("astronaut.png", (640, 480), [1, 3, 4, 1, 2]),
-    ("brick.png", (256, 256), [1, 3, 3, 1, 3]),
-    ("brick.png", (640, 480), [1, 3, 6, 1, 2]),
-    ("coffee.png", (256, 256), [2, 5, 5, 1, 2]),
-    ("coffee.png", (640, 480), [1, 2, 7, 1, 2]),
-    ("grass.png", (256, 256), [2, 2, 5, 1, 2]),
-    ("grass.png", (640, 480), [1, 2, 5, 1, 2]),
-    ("hubble_deep_field.jpg", (256, 256), [2, 3, 5, 1, 2]),
-    ("hubble_deep_field.jpg", (640, 480), [1, 3, 7, 1, 2]),
+    ("astronaut.png", (640, 480), [1, 4, 5, 1, 2]),
+    ("brick.png", (256, 256), [1, 5, 4, 1, 3]),
+    ("brick.png", (640, 480), [1, 4, 10, 1, 2]),
+    ("coffee.png", (256, 256), [2, 6, 6, 1, 2]),
+    ("coffee.png", (640, 480), [2, 3, 5, 1, 2]),
+    ("grass.png", (256, 256), [2, 2, 4, 1, 2]),
+    ("grass.png", (640, 480), [1, 2, 4, 1, 2]),
+    ("hubble_deep_field.jpg", (256, 256), [2, 5, 6, 1, 2]),
+    ("hubble_deep_field.jpg", (640, 480), [1, 6, 9, 1, 2]),
 ];
