@@ -43,7 +43,7 @@
 //! little, and its reach in input pixels only grows.
 
 use crate::motion::{MotionConfig, MotionModelKind};
-use crate::tracking::{AppearanceModel, RegionRefinement, SupportGrowth, TrackerConfig};
+use crate::tracking::{AppearanceModel, MotionGate, RegionRefinement, SupportGrowth, TrackerConfig};
 
 /// Smallest detected region on a video's full-size frames (pixels).
 pub const VIDEO_MIN_AREA: usize = 50;
@@ -93,6 +93,11 @@ pub fn video_tracker_config(
     // Lost once the object's dominant part has left the view (the scorer's "in sight" is half
     // the torso seen), not kept on the rim that is left.
     config.loss.min_in_image_share = 0.5;
+    // Lost, too, once the dominant part is hidden (half the support follows another motion:
+    // the background's, a still occluder's, or another object's), and an abrupt change of the
+    // fitted motion to another object's is refused.
+    config.loss.min_visible_share = 0.5;
+    config.motion_gate = Some(MotionGate::default());
     config.detection.min_area = area(VIDEO_MIN_AREA);
     config.detection.closing_radius = length(config.detection.closing_radius);
     let appearance = AppearanceModel::default();
@@ -125,6 +130,8 @@ mod tests {
         };
         before.detection.min_area = 50;
         before.loss.min_in_image_share = 0.5;
+        before.loss.min_visible_share = 0.5;
+        before.motion_gate = Some(MotionGate::default());
         assert_eq!(video_tracker_config(MotionModelKind::Affine, true, 0), before);
     }
 

@@ -74,11 +74,18 @@ pub struct AppearanceModel {
     pub search_growth: f64,
     /// Largest search radius (pixels).
     pub max_search_radius: usize,
+    /// Smallest share of the support following the object's motion (not the background's nor
+    /// another object's, see [`LossCriteria::min_visible_share`](super::LossCriteria::min_visible_share))
+    /// for a frame to be learnt from: a support partly hidden shows what hides it, and the
+    /// template kept for a search after a loss would be of that (it was on the `post` preset,
+    /// and the walker coming back was not found again).
+    pub min_learn_visible_share: f64,
 }
 
 impl Default for AppearanceModel {
     /// Lost under 0.5 for 2 frames, learnt from 0.7 at rate 0.1, contrast 4 gray levels, taken
-    /// back from 0.7 during 250 frames, searched from 8 px widening 3 px a frame up to 64 px.
+    /// back from 0.7 during 250 frames, searched from 8 px widening 3 px a frame up to 64 px,
+    /// learnt while at least 75 % of the support follows the object's motion.
     fn default() -> Self {
         Self {
             min_score: 0.5,
@@ -91,6 +98,7 @@ impl Default for AppearanceModel {
             search_radius: 8,
             search_growth: 3.0,
             max_search_radius: 64,
+            min_learn_visible_share: 0.75,
         }
     }
 }
@@ -204,6 +212,7 @@ impl Template {
     /// counts as not looking like the object, and nothing is learnt from it: learning from it
     /// would make the template that of whatever the support now covers (it did on the `post`
     /// preset: 99 frames on the post).
+    #[allow(clippy::too_many_arguments)]
     pub fn observe(
         &mut self,
         image: &GrayImage,
@@ -212,6 +221,7 @@ impl Template {
         to_first: impl Fn(f64, f64) -> Option<(usize, usize)>,
         centre: PixelPoint,
         model: &AppearanceModel,
+        visible: f64,
     ) -> Option<f64> {
         let w = image.width();
         self.pairs.clear();
@@ -238,7 +248,8 @@ impl Template {
             _ => None,
         };
         let unknown = !known && self.judged_once;
-        if score.map_or(!self.judged_once, |s| s >= model.learn_score) {
+        let seen = visible >= model.min_learn_visible_share;
+        if seen && score.map_or(!self.judged_once, |s| s >= model.learn_score) {
             self.learn(image, model, s0);
             if score.is_some() {
                 self.keep_patch(w, centre, s0);

@@ -64,11 +64,17 @@ pub struct LossCriteria {
     /// ([`LossReason::ObjectLeftImage`](super::LossReason::ObjectLeftImage)) rather than kept
     /// on the rim that is left. 0: only the centre leaving the image counts.
     pub min_in_image_share: f64,
+    /// Smallest share of the support not taken by another motion: its pixels that follow the
+    /// background's ([`OcclusionRejection`]) or another object's ([`MotionGate`]) better than
+    /// the object's leave the fit, and under this share the object's dominant part is hidden
+    /// and the track is lost ([`LossReason::Occluded`](super::LossReason::Occluded)) rather than
+    /// kept on what hides it. 0: off.
+    pub min_visible_share: f64,
 }
 
 impl Default for LossCriteria {
     /// Share 0.25, mean weight 0.25, 20 pixels, scale ratio 4, no in-image share (the paper's
-    /// rail: lost when the centre leaves the image).
+    /// rail: lost when the centre leaves the image), no visible share.
     fn default() -> Self {
         Self {
             min_support_share: 0.25,
@@ -76,6 +82,7 @@ impl Default for LossCriteria {
             min_support_area: 20,
             max_scale_ratio: 4.0,
             min_in_image_share: 0.0,
+            min_visible_share: 0.0,
         }
     }
 }
@@ -183,6 +190,58 @@ impl Default for OcclusionRejection {
     }
 }
 
+/// The predicted motion as a gate on the support's pixels: an abrupt change of the fitted
+/// motion away from a Kalman filter's prediction, while part of the support still follows the
+/// prediction, is another object's (a walker crossing in front, a still occluder) and is
+/// refused; the pixels that motion explains better leave the fit.
+///
+/// ```text
+/// m_k = d_k(s) - d_bg(s)                                 the object's own displacement (pixels/frame)
+/// m̂ = constant-velocity Kalman filter of m (per component: F = [1 1; 0 0], Q = diag(0, σQ²),
+///     H = [1 0], R = σR²; see ColoredNoiseVelocityFilter), d̂ = m̂_{k|k-1} + d_bg(s)
+/// jump:   |d(s) - d̂| > max(min_jump, relative_jump · |d̂|)
+/// e(p) = (Σ3x3 |I_{k-1} - I_k∘(p + d)| - Σ3x3 |I_{k-1} - I_k∘(p + d̂)|) / 9
+/// refused when #{e > threshold} ≥ min_share · support: the pixels with e < -threshold leave
+/// the fit, which is made again from d̂
+/// ```
+///
+/// The filter is the tracker's filter of the object's motion in kind, but slower (its
+/// measurement variance is large against its rate variance): a fit pulled away over a few
+/// frames by an object coming over the support does not take the prediction with it. Only
+/// accepted fits (or the fits made again) are filtered.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionGate {
+    /// Smallest jump of the displacement at the centre that is gated (pixels per frame).
+    pub min_jump: f64,
+    /// Jump relative to the predicted displacement's length that is gated.
+    pub relative_jump: f64,
+    /// Margin (gray levels, 3×3 mean) by which a pixel must fit one motion better.
+    pub threshold: f32,
+    /// Smallest share of the support that must still follow the prediction for the change to
+    /// be refused (below it the whole object changed its motion: a stop, a turn).
+    pub min_share: f64,
+    /// Measurement variance `σR²` of the filter (pixels² per frame²).
+    pub measurement_variance: f64,
+    /// Rate variance `σQ²` of the filter (pixels² per frame²).
+    pub rate_variance: f64,
+}
+
+impl Default for MotionGate {
+    /// 0.5 px, half the predicted displacement, 3 gray levels, 5 % of the support; the
+    /// filter's `σR² = 0.25` (0.5 px), `σQ² = 0.01` (0.1 px per frame per frame): a gain near
+    /// 0.18, a memory of about five frames.
+    fn default() -> Self {
+        Self {
+            min_jump: 0.3,
+            relative_jump: 0.3,
+            threshold: 3.0,
+            min_share: 0.05,
+            measurement_variance: 0.25,
+            rate_variance: 0.01,
+        }
+    }
+}
+
 /// A region given by the caller instead of a detection.
 #[derive(Debug, Clone, PartialEq)]
 pub enum InitialRegion {
@@ -276,6 +335,9 @@ pub struct TrackerConfig {
     /// Leave the support's pixels that follow the background's motion out of the fit
     /// (`None`: every support pixel is fitted, the robust weights alone reject outliers).
     pub occlusion_rejection: Option<OcclusionRejection>,
+    /// Refuse an abrupt change of the fitted motion to another object's (`None`: every fit is
+    /// taken; see [`MotionGate`]).
+    pub motion_gate: Option<MotionGate>,
     /// With the affine model, add to the velocity at `s` the part of the camera rotation's
     /// field the affine fit over the support cannot hold (see [`rotation_curvature_correction`](super::rotation_curvature_correction));
     /// `false`: the affine model's velocity at `s` as it is (the paper's).
@@ -306,7 +368,7 @@ impl Default for TrackerConfig {
     /// levels), the support shifted by the integrated displacement, and the
     /// coloured-noise filter with `ρ = 0.3, σR² = 1e-5, σQ1² = 1e-6, σQ2² = 1e-2`; the
     /// rotation curvature correction off (the paper's affine velocity; the built-in rail
-    /// turns it on); the pixels following the background left out of the fit.
+    /// turns it on); the pixels following the background left out of the fit; no motion gate.
     fn default() -> Self {
         let mut motion = MotionConfig::new(crate::motion::MotionModelKind::Affine);
         motion.levels = 4;
@@ -332,6 +394,7 @@ impl Default for TrackerConfig {
             }),
             rotation_curvature_correction: false,
             occlusion_rejection: Some(OcclusionRejection::default()),
+            motion_gate: None,
             loss: LossCriteria::default(),
             appearance: None,
             redetect_after_loss: true,

@@ -90,10 +90,12 @@ pub(super) struct LossMeasures {
     pub mean_weight: f64,
     /// Share of the moved support inside the image.
     pub in_image_share: f64,
+    /// Share of the support following the object's motion (not another's).
+    pub visible: f64,
 }
 
 /// The first loss criterion the measures fail, in order: the motion unexplained, the centre
-/// out of the `(w, h)` image, the object's dominant part out of it, the support collapsed,
+/// out of the `(w, h)` image, the object's dominant part out of it or hidden, the support collapsed,
 /// rejected, its weights gone.
 pub(super) fn judge_loss(
     loss: &LossCriteria,
@@ -108,6 +110,8 @@ pub(super) fn judge_loss(
         Some(LossReason::LeftImage { centre: c })
     } else if m.in_image_share < loss.min_in_image_share {
         Some(LossReason::ObjectLeftImage { share: m.in_image_share })
+    } else if m.visible < loss.min_visible_share {
+        Some(LossReason::Occluded { share: m.visible })
     } else if m.area < loss.min_support_area {
         Some(LossReason::SupportCollapsed { area: m.area })
     } else if m.share < loss.min_support_share {

@@ -7,7 +7,7 @@
 //!
 //! By concern: the options ([`config`]), what the tracker reports ([`state`]), the state
 //! machine ([`tracker`]), the object's appearance ([`appearance`]), the support's transport and growth (`support`), the pixels left out
-//! of the fit (`occlusion`), the measures a loss is judged on (`loss`), the rotation's
+//! of the fit (`occlusion`), the predicted motion as a gate on them (`gate`), the measures a loss is judged on (`loss`), the rotation's
 //! curvature correction (`curvature`).
 
 pub mod appearance;
@@ -16,6 +16,7 @@ pub mod source;
 pub use source::{Frame, FrameSource, FramesInMemory, RenderedFrames};
 pub mod config;
 mod curvature;
+mod gate;
 mod loss;
 mod occlusion;
 pub mod state;
@@ -24,7 +25,7 @@ pub mod tracker;
 
 pub use appearance::AppearanceModel;
 pub use config::{
-    InitialRegion, KalmanParameters, LossCriteria, ObjectMotionFilter, OcclusionRejection, RegionRefinement,
+    InitialRegion, KalmanParameters, LossCriteria, MotionGate, ObjectMotionFilter, OcclusionRejection, RegionRefinement,
     SupportGrowth, SupportTransport, TrackerConfig,
 };
 pub use curvature::{rotation_curvature_correction, weighted_rotation_curvature_correction};

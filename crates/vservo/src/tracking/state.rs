@@ -47,6 +47,13 @@ pub enum LossReason {
         /// The last appearance score.
         score: f64,
     },
+    /// Less than [`LossCriteria::min_visible_share`](super::LossCriteria::min_visible_share) of
+    /// the support follows the object's motion, the rest following the background's or another
+    /// object's: the object's dominant part is hidden.
+    Occluded {
+        /// The share of the support still following the object's motion.
+        share: f64,
+    },
     /// Less than [`LossCriteria::min_in_image_share`](super::LossCriteria::min_in_image_share)
     /// of the support is inside the image: the object's dominant part has left the view.
     ObjectLeftImage {
@@ -79,6 +86,9 @@ impl std::fmt::Display for LossReason {
             LossReason::AppearanceLost { score } => {
                 write!(f, "the support no longer looks like the object (appearance score {score:.2})")
             }
+            LossReason::Occluded { share } => {
+                write!(f, "the object is hidden (only {:.0} % of its support follows its motion)", share * 100.0)
+            }
             LossReason::ObjectLeftImage { share } => {
                 write!(f, "the object left the image (only {:.0} % of its support inside)", share * 100.0)
             }
@@ -100,6 +110,7 @@ impl LossReason {
             LossReason::TextureGone => "texture_gone",
             LossReason::EstimationFailed(_) => "estimation_failed",
             LossReason::AppearanceLost { .. } => "appearance_lost",
+            LossReason::Occluded { .. } => "occluded",
             LossReason::ObjectLeftImage { .. } => "object_left_image",
             LossReason::LeftImage { .. } => "left_image",
         }
@@ -194,6 +205,17 @@ pub(super) struct Track {
     pub(super) centre_offset: (f64, f64),
     /// The support's pixels that followed the background at the last frame.
     pub(super) left_out: Option<LeftOut>,
+    /// The support's pixels that followed another object's motion at the last frame, and that
+    /// motion (see [`super::MotionGate`]), while it is over the support.
+    pub(super) gated: Option<(LeftOut, MotionModel)>,
+    /// The support's pixels that followed another motion than the object's at this frame
+    /// (the background's or another object's).
+    pub(super) hidden: usize,
+    /// The support's pixels that followed the object's motion better than another one at
+    /// this frame.
+    pub(super) own: usize,
+    /// The motion gate's filter of the object's own displacement.
+    pub(super) gate_filter: Option<super::gate::GatePredictor>,
     /// The object's template (with an appearance model).
     pub(super) template: Option<Template>,
     /// The last frame whose appearance confirmed the object.

@@ -44,6 +44,7 @@ use crate::motion::{MotionEstimate, MotionEstimator, MotionFailure, MotionModel,
 use super::appearance::{LostObject, Template};
 use super::config::*;
 use super::curvature::{rotation_curvature_correction, weighted_rotation_curvature_correction};
+use super::gate::{jumped, predicted_model, split_pixels, GatePredictor, Rivals};
 use super::loss::{explained_share, judge_loss, mean_over, usual_scale, LossMeasures};
 use super::occlusion::{background_pixels, support_without};
 use super::state::*;
@@ -151,6 +152,9 @@ impl Tracker {
         finite("detection threshold", f64::from(config.detection.threshold))?;
         if config.filter != ObjectMotionFilter::None {
             config.filter.filters(1.0)?;
+        }
+        if let Some(g) = &config.motion_gate {
+            GatePredictor::new(g)?;
         }
         if let Some(t) = config.nominal_frame_period {
             crate::error::positive("nominal frame period", t)?;
@@ -486,6 +490,10 @@ impl Tracker {
             evidence: Vec::new(),
             centre_offset: (0.0, 0.0),
             left_out: None,
+            gated: None,
+            hidden: 0,
+            own: 0,
+            gate_filter: self.config.motion_gate.as_ref().map(GatePredictor::new).transpose()?,
             template: self.config.appearance.map(|_| Template::new(mask_w, mask_h)),
             confirmed: None,
             from_detection: false,
@@ -543,6 +551,9 @@ impl Tracker {
         update: &mut TrackUpdate,
     ) -> Result<Option<LossReason>> {
         update.support_area = track.support_area;
+        track.hidden = 0;
+        track.own = 0;
+        let expected = self.expected_displacement(track, frame);
         let (mut estimate, mut fit) = match self.first_estimate(track, frame)? {
             Ok(first) => first,
             Err(reason) => return Ok(Some(reason)),
@@ -550,6 +561,13 @@ impl Tracker {
         if let Some(r) = self.config.occlusion_rejection {
             self.reject_background(track, frame, &r, &mut estimate, &mut fit)?;
         }
+        if let Some(g) = self.config.motion_gate {
+            if let Some(reason) = self.gate_motion(track, frame, &g, expected, &mut estimate, &mut fit)? {
+                return Ok(Some(reason));
+            }
+            self.observe_gate(track, frame, estimate.model())?;
+        }
+        let visible = visible_share(track);
         let typical = usual_scale(&track.scales, self.config.motion.scale_floor);
         let scale = estimate.scale();
         let explained = self.check_scale(track, frame, fit.as_ref(), typical, &mut estimate)?;
@@ -578,6 +596,7 @@ impl Tracker {
             share,
             mean_weight,
             in_image_share: self.in_image_share(track),
+            visible,
         };
         if let Some(reason) = judge_loss(&self.config.loss, &measures, (w, h)) {
             return Ok(Some(reason));
@@ -596,10 +615,10 @@ impl Tracker {
         frame: &StepFrame,
     ) -> Result<std::result::Result<(MotionEstimate, Option<FitSupport>), LossReason>> {
         let StepFrame { previous, image, .. } = *frame;
-        let mut fit: Option<FitSupport> = match (self.config.occlusion_rejection, track.left_out.take()) {
-            (Some(_), Some(l)) if !l.pixels.is_empty() => Some(support_without(track, &l.pixels, l.shift)),
-            _ => None,
-        };
+        let background = self.config.occlusion_rejection.and(track.left_out.take());
+        let other = track.gated.as_ref().map(|g| &g.0);
+        let groups: Vec<&LeftOut> = background.iter().chain(other).filter(|l| !l.pixels.is_empty()).collect();
+        let mut fit: Option<FitSupport> = (!groups.is_empty()).then(|| support_without(track, &groups));
         let gray = fit.as_ref().map_or(&track.support_gray, |f| &f.1);
         let mut estimate = if self.primed {
             self.estimator.estimate_next(image, Some(gray), track.warm.as_ref())
@@ -639,7 +658,8 @@ impl Tracker {
     ) -> Result<()> {
         let StepFrame { previous, image, dt, camera_rotation } = *frame;
         let background = rotation_flow(&self.camera, camera_rotation, dt);
-        let left_out = background_pixels(track, previous, image, estimate.model(), &background, rejection);
+        let (left_out, own) = background_pixels(track, previous, image, estimate.model(), &background, rejection);
+        track.own = own;
         let current = fit.as_ref().map_or(&track.support, |f| &f.0);
         let fresh = left_out.iter().filter(|&&i| current.as_slice()[i]).count();
         if fresh > 0 && fresh as f64 >= rejection.min_share * track.support_area as f64 {
@@ -661,8 +681,113 @@ impl Tracker {
         }
         let c = self.camera.to_pixel(track.position.position());
         let (bu, bv) = background(c.u, c.v);
+        track.hidden += left_out.len();
         track.left_out = Some(LeftOut { pixels: left_out, shift: (bu.round() as i64, bv.round() as i64) });
         Ok(())
+    }
+
+    /// The displacement the gate's filter predicts at the centre for this frame (see
+    /// [`MotionGate`]), and the background's there.
+    fn expected_displacement(&self, track: &Track, frame: &StepFrame) -> Option<(f64, f64)> {
+        let m = track.gate_filter.as_ref()?.predicted()?;
+        let c = self.camera.to_pixel(track.position.position());
+        let (bu, bv) = rotation_flow(&self.camera, frame.camera_rotation, frame.dt)(c.u, c.v);
+        Some((m.0 + bu, m.1 + bv))
+    }
+
+    /// Feeds the gate's filter with the object's own displacement of the fit kept.
+    fn observe_gate(&self, track: &mut Track, frame: &StepFrame, model: &MotionModel) -> Result<()> {
+        let Some(f) = track.gate_filter.as_mut() else { return Ok(()) };
+        let c = self.camera.to_pixel(track.position.position());
+        let (du, dv) = model.displacement(c.u, c.v);
+        let (bu, bv) = rotation_flow(&self.camera, frame.camera_rotation, frame.dt)(c.u, c.v);
+        f.observe((du - bu, dv - bv))
+    }
+
+    /// The predicted motion as a gate (see [`MotionGate`]): a fit that jumped from the
+    /// prediction while enough of the support still follows it is refused, the pixels of the
+    /// other motion leave it and it is made again from the prediction; the other motion's
+    /// pixels are found again at the next frames while it is over the support. `Some` loss
+    /// when the fit made again does not follow the prediction either.
+    fn gate_motion(
+        &mut self,
+        track: &mut Track,
+        frame: &StepFrame,
+        gate: &MotionGate,
+        expected: Option<(f64, f64)>,
+        estimate: &mut MotionEstimate,
+        fit: &mut Option<FitSupport>,
+    ) -> Result<Option<LossReason>> {
+        let c = self.camera.to_pixel(track.position.position());
+        let d = estimate.model().displacement(c.u, c.v);
+        let previous_other = track.gated.take().map(|g| g.1);
+        let refused = expected.filter(|&e| jumped(gate, d, e)).map(|e| {
+            let like = track.warm.unwrap_or(*estimate.model());
+            (e, predicted_model(&like, c, e))
+        });
+        // Over the whole support: the pixels left out of this frame's first fit are found again.
+        let mask = &track.support;
+        let background: &[usize] = track.left_out.as_ref().map_or(&[], |l| &l.pixels);
+        let frames = (frame.previous, frame.image);
+        let (other, others) = if let Some((_, predicted)) = &refused {
+            let rivals = Rivals { own: predicted, other: estimate.model(), threshold: gate.threshold };
+            let (own, others) = split_pixels(mask, track.support_bbox, frames, &rivals, background);
+            if (own.len() as f64) < gate.min_share * track.support_area as f64 {
+                // The whole object changed its motion.
+                return Ok(None);
+            }
+            track.own = own.len();
+            (*estimate.model(), others)
+        } else if let Some(other) = previous_other {
+            let rivals = Rivals { own: estimate.model(), other: &other, threshold: gate.threshold };
+            (other, split_pixels(mask, track.support_bbox, frames, &rivals, background).1)
+        } else {
+            return Ok(None);
+        };
+        if others.is_empty() && refused.is_none() {
+            // The other object has passed.
+            return Ok(None);
+        }
+        track.hidden += others.len();
+        if let Some((e, predicted)) = refused {
+            if !self.refit_without(track, frame, &others, (e, &predicted), gate, estimate, fit)? {
+                return Ok(Some(LossReason::Occluded { share: visible_share(track) }));
+            }
+        }
+        let (su, sv) = other.displacement(c.u, c.v);
+        track.gated = Some((LeftOut { pixels: others, shift: (su.round() as i64, sv.round() as i64) }, other));
+        Ok(None)
+    }
+
+    /// The fit made again without `others`, from the predicted motion: kept (true) if it
+    /// follows the prediction.
+    #[allow(clippy::too_many_arguments)]
+    fn refit_without(
+        &mut self,
+        track: &Track,
+        frame: &StepFrame,
+        others: &[usize],
+        (expected, predicted): ((f64, f64), &MotionModel),
+        gate: &MotionGate,
+        estimate: &mut MotionEstimate,
+        fit: &mut Option<FitSupport>,
+    ) -> Result<bool> {
+        let (mut mask, mut gray) =
+            fit.clone().unwrap_or_else(|| (track.support.clone(), track.support_gray.clone()));
+        for &i in others {
+            mask.as_mut_slice()[i] = false;
+            gray.as_mut_slice()[i] = 0;
+        }
+        let c = self.camera.to_pixel(track.position.position());
+        match self.estimator.estimate(frame.previous, frame.image, Some(&gray), Some(predicted)) {
+            Ok(e) if !jumped(gate, e.model().displacement(c.u, c.v), expected) => {
+                *estimate = e;
+                *fit = Some((mask, gray));
+                Ok(true)
+            }
+            Ok(_) | Err(Error::Motion(_)) => Ok(false),
+            Err(e) => Err(e),
+        }
     }
 
     /// The share of the support the motion explains at the track's usual scale (1 when the
@@ -826,7 +951,7 @@ impl Tracker {
         // (the `turn-scale` preset was lost at its 8th frame), though the motion follows it.
         let to_first = template_map(track, integrated);
         let score =
-            template.observe(frame.image, &track.support, track.support_bbox, to_first, centre, &model);
+            template.observe(frame.image, &track.support, track.support_bbox, to_first, centre, &model, visible_share(track));
         update.appearance_score = score;
         if score.is_some_and(|s| s >= model.learn_score) {
             let m = update.object_motion_filtered.or(update.object_motion).unwrap_or_default();
@@ -859,7 +984,8 @@ impl Tracker {
             return Ok(None);
         }
         let good = |found: Option<(PixelPoint, f64)>| found.filter(|&(_, s)| s >= model.reacquire_score);
-        let mut found = good(lost.search(image, lost.predicted, lost.radius(&model)));
+        let raw = lost.search(image, lost.predicted, lost.radius(&model));
+        let mut found = good(raw);
         if found.is_none() {
             if let Some(region) = self.moving_region(previous, image)? {
                 let radius = (region.area() as f64).sqrt() as usize / 2 + 4;
@@ -875,6 +1001,11 @@ impl Tracker {
         if let Some(t) = &mut self.track {
             t.template = Some(Template::from_patch(w, h, &lost.patch, centre, &model));
             t.confirmed = Some(Confirmed { centre, velocity: lost.velocity, frame: self.frame });
+            // The predicted motion is the start: the gate expects the lost object's.
+            if let Some(g) = &self.config.motion_gate {
+                let (vu, vv) = lost.velocity;
+                t.gate_filter = Some(GatePredictor::starting_at(g, (vu * dt, vv * dt))?);
+            }
         }
         Ok(Some(true))
     }
@@ -911,6 +1042,21 @@ impl Tracker {
         self.state = TrackState::Lost(reason);
     }
 }
+
+/// The share of the support's pixels that tell the motions apart (by the margins of
+/// [`OcclusionRejection`] and [`MotionGate`]) that followed the object's motion at this frame
+/// rather than the background's or another object's; 1 when less than [`MIN_EVIDENCE`] of the
+/// support tells them apart (the object moves as the background does).
+fn visible_share(track: &Track) -> f64 {
+    let told = track.own + track.hidden;
+    if (told as f64) < MIN_EVIDENCE * track.support_area as f64 {
+        return 1.0;
+    }
+    track.own as f64 / told as f64
+}
+
+/// Smallest share of the support telling the motions apart for its visible share to count.
+const MIN_EVIDENCE: f64 = 0.05;
 
 /// The grown support's centre of gravity less the detected centre, measured in the track's
 /// first frame and carried to the current one by the transport's linear part.

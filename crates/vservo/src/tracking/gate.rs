@@ -1,0 +1,129 @@
+//! The predicted motion as a gate on the support (see [`MotionGate`]): a Kalman filter's
+//! prediction of the object's own displacement, with the background's, gives the displacement
+//! expected at the centre,
+//!
+//! ```text
+//! d̂ = m̂_{k|k-1} + d_bg(s)        (pixels per frame)
+//! ```
+//!
+//! A fit whose displacement at the centre jumps from it (`|d(s) - d̂| > max(min_jump,
+//! relative_jump · |d̂|)`) while part of the support still follows `d̂` has been taken by
+//! another motion. Each support pixel `p` then gets the evidence
+//!
+//! ```text
+//! e(p) = (Σ3x3 |I_{k-1} - I_k∘(p + d)| - Σ3x3 |I_{k-1} - I_k∘(p + d̂)|) / 9
+//! ```
+//!
+//! `e > threshold`: the prediction explains it (the object's own); `e < -threshold`: the other
+//! motion does. When the object's own are at least `min_share` of the support the change is
+//! refused: the other motion's pixels leave the fit, which is made again from `d̂`. Otherwise
+//! the whole support changed its motion (the object stopped, turned) and the fit stands. The
+//! other motion is kept while its pixels are over the support (they leave the next frames'
+//! fits, where they were and moved on with it) and forgotten when none is left.
+
+use crate::camera::PixelPoint;
+use crate::detection::SupportMask;
+use crate::error::Result;
+use crate::estimation::{ColoredNoiseVelocityFilter, SignalFilter};
+use crate::image::GrayImage;
+use crate::motion::MotionModel;
+
+use super::config::MotionGate;
+use super::support::EvidenceField;
+
+/// Frames filtered before the prediction gates.
+const WARM_UP: usize = 3;
+
+/// The gate's filter of the object's own displacement (pixels per frame), one per component.
+#[derive(Debug, Clone)]
+pub(super) struct GatePredictor {
+    filters: [ColoredNoiseVelocityFilter; 2],
+    samples: usize,
+}
+
+impl GatePredictor {
+    /// The filters of `gate` (checked).
+    pub(super) fn new(gate: &MotionGate) -> Result<Self> {
+        let f = ColoredNoiseVelocityFilter::new(0.0, gate.measurement_variance, gate.rate_variance)?;
+        Ok(Self { filters: [f.clone(), f], samples: 0 })
+    }
+
+    /// The filters of `gate` started on the displacement `own` (the motion of an object taken
+    /// back after a loss): they predict it from the first frame.
+    pub(super) fn starting_at(gate: &MotionGate, own: (f64, f64)) -> Result<Self> {
+        let mut p = Self::new(gate)?;
+        for _ in 0..WARM_UP {
+            p.observe(own)?;
+        }
+        Ok(p)
+    }
+
+    /// The predicted own displacement, once the filter has seen a few frames.
+    pub(super) fn predicted(&self) -> Option<(f64, f64)> {
+        (self.samples >= WARM_UP).then(|| (self.filters[0].predicted(), self.filters[1].predicted()))
+    }
+
+    /// Filters one frame's own displacement.
+    pub(super) fn observe(&mut self, own: (f64, f64)) -> Result<()> {
+        self.filters[0].filter(own.0)?;
+        self.filters[1].filter(own.1)?;
+        self.samples += 1;
+        Ok(())
+    }
+}
+
+/// Whether the displacement `d` jumped from the predicted `expected` (see [`MotionGate`]).
+pub(super) fn jumped(gate: &MotionGate, d: (f64, f64), expected: (f64, f64)) -> bool {
+    let jump = (d.0 - expected.0).hypot(d.1 - expected.1);
+    jump > gate.min_jump.max(gate.relative_jump * expected.0.hypot(expected.1))
+}
+
+/// The predicted motion as a model: `like` (the last frame's, or the fit's) about `c` with
+/// its displacement there replaced by `expected`.
+pub(super) fn predicted_model(like: &MotionModel, c: PixelPoint, expected: (f64, f64)) -> MotionModel {
+    let m = like.with_origin([c.u, c.v]);
+    let mut p = m.params();
+    p[0] = expected.0;
+    p[1] = expected.1;
+    MotionModel::new(m.kind(), [c.u, c.v], p)
+}
+
+/// The two motions a frame's pixels are compared under, and the margin (gray levels).
+pub(super) struct Rivals<'a> {
+    /// The object's (predicted or fitted) motion.
+    pub own: &'a MotionModel,
+    /// The other object's.
+    pub other: &'a MotionModel,
+    /// The margin one must fit better by.
+    pub threshold: f32,
+}
+
+/// The pixels of `mask` (in `previous`; indices in the image, `excluded` sorted and left
+/// aside) that `own` explains better than `other` by the margin, and those `other` explains
+/// better.
+pub(super) fn split_pixels(
+    mask: &SupportMask,
+    bbox: Option<[usize; 4]>,
+    (previous, image): (&GrayImage, &GrayImage),
+    rivals: &Rivals,
+    excluded: &[usize],
+) -> (Vec<usize>, Vec<usize>) {
+    let (mut own, mut other) = (Vec::new(), Vec::new());
+    let displaced = |u: f64, v: f64| rivals.other.displacement(u, v);
+    let Some(field) = EvidenceField::new(mask, bbox, 0, previous, image, rivals.own, &displaced, false) else {
+        return (own, other);
+    };
+    let w = mask.width();
+    field.for_each(|u, v, e| {
+        let i = v * w + u;
+        if !mask.at(u, v) || excluded.binary_search(&i).is_ok() {
+            return;
+        }
+        if e > rivals.threshold {
+            own.push(i);
+        } else if e < -rivals.threshold {
+            other.push(i);
+        }
+    });
+    (own, other)
+}
