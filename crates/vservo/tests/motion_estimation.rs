@@ -547,8 +547,8 @@ fn adaptive_scale_under_strong_noise() {
 /// on a fixed generated pair (`similarity_pair(256, 256)`, the `motion/affine/256x256`
 /// bench's: deterministic), where wall-clock time is not. Measured (AMD EPYC, AVX2):
 /// [1, 2, 3, 1, 2] passes, level 0 (full resolution) first, 9 in all, with the correction
-/// and without, unchanged by the noise-based stopping rule and the Aitken extrapolation
-/// (issue 22, second round: the pair converges fast, no two increments in a ratio to
+/// and without, unchanged by the noise-based stopping rule and by the Aitken extrapolation,
+/// on or off (issue 22: the pair converges fast, no two increments in a ratio to
 /// extrapolate; the noise resolves less than the tolerances); a change of the estimator
 /// that needs more passes fails here and must say why.
 #[test]
@@ -574,16 +574,19 @@ fn passes_per_level_on_the_bench_pair() {
 /// The same guard on the photo pairs of `vservo bench` and the criterion benches
 /// (`synthetic::photo_pair`: each photo of `../shared/data` under the known affine motion,
 /// 256x256 and 640x480; skipped without the folder): the passes per level, level 0 first,
-/// measured (AMD EPYC, AVX2) with the Aitken extrapolation of `motion/extrapolation.rs`, are
-/// asserted as upper bounds. Before it (main at fe68a5c) the coarser levels took up to 10
-/// passes (brick 640x480: 1 4 10 1 2); the noise-based stopping rule changes none of these
-/// counts (the noise resolves 0.001–0.02 px at the corners, below every level's tolerance).
+/// measured (AMD EPYC, AVX2) with the default options (no Aitken extrapolation: it is off by
+/// default, `MotionConfig::extrapolation`), are asserted as upper bounds. With the
+/// extrapolation on, the coarser levels took fewer (brick 640x480: 1 3 6 1 2 against
+/// 1 4 10 1 2); the noise-based stopping rule changes none of these counts (the noise
+/// resolves 0.001–0.02 px at the corners, below every level's tolerance).
 #[test]
 fn passes_per_level_on_the_photo_pairs() {
     let Some(dir) = data_dir() else {
         println!("note: ../shared/data not found, photo pass counts skipped");
         return;
     };
+    // Every pair is run before the bounds are checked, so a failure lists all the counts.
+    let mut over = Vec::new();
     for (name, size, bound) in PHOTO_PASSES {
         let Ok(img) = image::open(dir.join(name)) else {
             println!("note: {name} not found, skipped");
@@ -602,24 +605,26 @@ fn passes_per_level_on_the_photo_pairs() {
         println!("photo passes {name} {w}x{h}: {per_level:?}, EPE {err:.5} px");
         assert!(r.converged() && err < 0.01, "{name} {w}x{h}: EPE {err}");
         for (level, (&got, &most)) in per_level.iter().zip(&bound).enumerate() {
-            assert!(
-                got <= most,
-                "{name} {w}x{h} level {level}: {got} passes, at most {most} ({per_level:?})"
-            );
+            if got > most {
+                over.push(format!(
+                    "{name} {w}x{h} level {level}: {got} passes, at most {most} ({per_level:?})"
+                ));
+            }
         }
     }
+    assert!(over.is_empty(), "{over:#?}");
 }
 
 /// Passes per level measured on the photo pairs (level 0 first), asserted as bounds.
 const PHOTO_PASSES: [(&str, (usize, usize), [usize; 5]); 10] = [
     ("astronaut.png", (256, 256), [2, 2, 5, 1, 2]),
-    ("astronaut.png", (640, 480), [1, 3, 4, 1, 2]),
-    ("brick.png", (256, 256), [1, 3, 3, 1, 3]),
-    ("brick.png", (640, 480), [1, 3, 6, 1, 2]),
-    ("coffee.png", (256, 256), [2, 5, 5, 1, 2]),
-    ("coffee.png", (640, 480), [1, 2, 7, 1, 2]),
-    ("grass.png", (256, 256), [2, 2, 5, 1, 2]),
-    ("grass.png", (640, 480), [1, 2, 5, 1, 2]),
-    ("hubble_deep_field.jpg", (256, 256), [2, 3, 5, 1, 2]),
-    ("hubble_deep_field.jpg", (640, 480), [1, 3, 7, 1, 2]),
+    ("astronaut.png", (640, 480), [1, 4, 5, 1, 2]),
+    ("brick.png", (256, 256), [1, 5, 4, 1, 3]),
+    ("brick.png", (640, 480), [1, 4, 10, 1, 2]),
+    ("coffee.png", (256, 256), [2, 6, 6, 1, 2]),
+    ("coffee.png", (640, 480), [2, 3, 5, 1, 2]),
+    ("grass.png", (256, 256), [2, 2, 4, 1, 2]),
+    ("grass.png", (640, 480), [1, 2, 4, 1, 2]),
+    ("hubble_deep_field.jpg", (256, 256), [2, 5, 6, 1, 2]),
+    ("hubble_deep_field.jpg", (640, 480), [1, 6, 9, 1, 2]),
 ];

@@ -72,6 +72,13 @@ pub struct MotionConfig {
     /// Remove from the estimate the bias that bilinear interpolation of image 2 puts into
     /// it (up to ±0.01 px a frame, towards half pixels; see `motion/interpolation_bias.rs`).
     pub interpolation_bias_correction: bool,
+    /// Lengthen a level's increments by Aitken extrapolation when they shrink geometrically
+    /// (`motion/extrapolation.rs`). Off by default: it saves a few passes on the photo pairs
+    /// (brick 640x480, level 2: 10 to 6), but it turned the tracker's `crossing` preset,
+    /// tracked from detection, from 277 frames on target and 17 false (extrapolation
+    /// switched off) to 139 on target and 128 false (BENCHMARKS.md, "The hard presets on
+    /// the merged tree", issue 21/22).
+    pub extrapolation: bool,
 }
 
 impl Default for MotionConfig {
@@ -87,6 +94,7 @@ impl Default for MotionConfig {
             tolerance: 0.02,
             min_texture: 0.5,
             interpolation_bias_correction: true,
+            extrapolation: false,
         }
     }
 }
@@ -541,7 +549,7 @@ impl MotionEstimator {
         let parameters = stage.parameter_count();
         let resolvable = sigma.and_then(|sigma| resolvable_displacement(&h, sigma, parameters, frame));
         it.last = Some((h, energy));
-        let delta = delta * extrapolation.factor(&delta);
+        let delta = if self.config.extrapolation { delta * extrapolation.factor(&delta) } else { delta };
         let scale = frame.parameter_scale();
         for k in 0..8 {
             it.theta[k] += delta[k] / scale[k];
