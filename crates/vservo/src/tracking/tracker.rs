@@ -732,8 +732,12 @@ impl Tracker {
         let (other, others) = if let Some((_, predicted)) = &refused {
             let rivals = Rivals { own: predicted, other: estimate.model(), threshold: gate.threshold };
             let (own, others) = split_pixels(mask, track.support_bbox, frames, &rivals, background);
-            if (own.len() as f64) < gate.min_share * track.support_area as f64 {
-                // The whole object changed its motion.
+            let (bu, bv) = rotation_flow(&self.camera, frame.camera_rotation, frame.dt)(c.u, c.v);
+            // A stop: the background's motion, fitting most of the support.
+            let still = (d.0 - bu).hypot(d.1 - bv) <= gate.min_jump && estimate.support_share() >= 0.5;
+            let stopped = still && own.len() < others.len() && 2 * others.len() >= track.support_area;
+            if stopped || (own.len() as f64) < gate.min_share * track.support_area as f64 {
+                // The whole object changed its motion, or its dominant part stopped.
                 return Ok(None);
             }
             track.own = own.len();
