@@ -472,19 +472,23 @@ fn hard_figures(label: &str, s: &serde_json::Value) -> (u64, u64, u64, f64) {
 ///
 /// Per preset: on-target frames at least, false frames at most and median error at most (px)
 /// from the true box; on-target frames at least and false frames at most from detection. Where
-/// the issue's targets are met (`walker`: every frame on target, no false frame) they are
-/// asserted; elsewhere the bounds are the figures measured with this configuration
-/// (2026-12-22, release build) with a few frames' margin, so that a regression fails. `post`
-/// from the box: measured again after the merge with issue 22's estimator (extrapolated
-/// passes), 220 on target (125 before), 17 false (140), but a median error of 2.43 px (0.98);
-/// the cause of the error's rise is not isolated. Not met:
-/// ≤ 1 % false frames on `crossing` (the second walker takes the track from the box), `post`
-/// (the support stays on the post) and `enter` (out-of-sight frames as it leaves).
+/// the issue's target of at most 1 % false frames is met (`walker` and `crossing` from the box
+/// and from detection: 0 and 1 false frames) it is asserted (3 frames: 1 % of 300 and of 360,
+/// rounded down); elsewhere the bounds are the figures measured with this configuration
+/// (2026-12-22, round 3: the motion gate, the occluded loss, the template learnt from visible
+/// frames only; release build) with a few frames' margin, so that a regression fails. Measured
+/// at this size: walker 360 / 0 / 1.22 px and 358 / 0, crossing 277 / 1 / 1.15 px and 275 / 1,
+/// post 134 / 10 / 0.53 px and 232 / 12, enter 258 / 4 / 1.67 px and 258 / 4 (on target / false /
+/// median error from the box, on target / false from detection). Not met: ≤ 1 % false frames
+/// on `post` and `enter` (tracked for a few frames while the torso is already less than half
+/// seen, behind the post or at the image edge), and, at this size only, `post` from the box
+/// does not take the walker back when it returns from the right edge (100 frames missed; at
+/// full size it does, see BENCHMARKS.md "Tracker, round 3").
 const HARD_BOUNDS: &[(&str, u64, u64, f64, u64, u64)] = &[
-    ("walker", 356, 3, 1.5, 354, 3),
-    ("crossing", 135, 140, 1.0, 270, 15),
-    ("post", 215, 22, 2.6, 123, 140),
-    ("enter", 255, 7, 1.5, 254, 7),
+    ("walker", 358, 3, 1.5, 356, 3),
+    ("crossing", 272, 3, 1.5, 270, 3),
+    ("post", 130, 14, 1.0, 226, 15),
+    ("enter", 254, 6, 2.0, 254, 6),
 ];
 
 #[test]

@@ -205,6 +205,9 @@ impl Default for OcclusionRejection {
 /// the fit, which is made again from d̂
 /// ```
 ///
+/// unless the dominant part stopped (the fit at the background's motion, see
+/// `tracking/gate.rs`).
+///
 /// The filter is the tracker's filter of the object's motion in kind, but slower (its
 /// measurement variance is large against its rate variance): a fit pulled away over a few
 /// frames by an object coming over the support does not take the prediction with it. Only
@@ -227,9 +230,10 @@ pub struct MotionGate {
 }
 
 impl Default for MotionGate {
-    /// 0.5 px, half the predicted displacement, 3 gray levels, 5 % of the support; the
-    /// filter's `σR² = 0.25` (0.5 px), `σQ² = 0.01` (0.1 px per frame per frame): a gain near
-    /// 0.18, a memory of about five frames.
+    /// 0.3 px, 30 % of the predicted displacement, 3 gray levels, 5 % of the support; the
+    /// filter's `σR² = 0.25` (0.5 px), `σQ² = 0.01` (0.1 px per frame per frame): after three
+    /// frames of a steady 1.5 px, two frames of a fit pulled to zero move its prediction to
+    /// 0.81 px, less than half the way.
     fn default() -> Self {
         Self {
             min_jump: 0.3,

@@ -16,8 +16,12 @@
 //!
 //! `e > threshold`: the prediction explains it (the object's own); `e < -threshold`: the other
 //! motion does. When the object's own are at least `min_share` of the support the change is
-//! refused: the other motion's pixels leave the fit, which is made again from `d̂`. Otherwise
-//! the whole support changed its motion (the object stopped, turned) and the fit stands. The
+//! refused: the other motion's pixels leave the fit, which is made again from `d̂` (a fit made
+//! again that jumps too is a loss: the object is hidden). Otherwise the whole support changed
+//! its motion (the object stopped, turned) and the fit stands; so does it when the dominant
+//! part stopped: the fit at the background's motion (within `min_jump`), explaining half the
+//! support (robust weights over 0.2), its pixels more than the prediction's and at least half
+//! the support (the walker's torso stands, its legs still swing). The
 //! other motion is kept while its pixels are over the support (they leave the next frames'
 //! fits, where they were and moved on with it) and forgotten when none is left.
 
@@ -110,7 +114,8 @@ pub(super) fn split_pixels(
 ) -> (Vec<usize>, Vec<usize>) {
     let (mut own, mut other) = (Vec::new(), Vec::new());
     let displaced = |u: f64, v: f64| rivals.other.displacement(u, v);
-    let Some(field) = EvidenceField::new(mask, bbox, 0, previous, image, rivals.own, &displaced, false) else {
+    let Some(field) = EvidenceField::new(mask, bbox, 0, previous, image, rivals.own, &displaced, false)
+    else {
         return (own, other);
     };
     let w = mask.width();
@@ -126,4 +131,52 @@ pub(super) fn split_pixels(
         }
     });
     (own, other)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::motion::MotionModelKind;
+
+    #[test]
+    fn a_jump_is_gated_relative_to_the_prediction_and_never_under_the_smallest() {
+        let gate = MotionGate::default();
+        // 0.3 px or 30 % of the predicted displacement, whichever is larger.
+        assert!(!jumped(&gate, (1.25, 0.0), (1.5, 0.0)));
+        assert!(jumped(&gate, (1.0, 0.0), (1.5, 0.0)));
+        assert!(!jumped(&gate, (0.25, 0.0), (0.0, 0.0)));
+        assert!(jumped(&gate, (-2.6, 0.0), (1.5, 0.0)));
+    }
+
+    #[test]
+    fn the_filter_predicts_a_steady_motion_after_its_warm_up_and_follows_a_change_slowly() {
+        let gate = MotionGate::default();
+        let mut p = GatePredictor::new(&gate).unwrap();
+        for _ in 0..WARM_UP - 1 {
+            p.observe((1.5, -0.2)).unwrap();
+            assert!(p.predicted().is_none());
+        }
+        p.observe((1.5, -0.2)).unwrap();
+        let (u, v) = p.predicted().unwrap();
+        assert!((u - 1.5).abs() < 1e-9 && (v + 0.2).abs() < 1e-9, "{u} {v}");
+        // A fit pulled to zero for two frames moves the prediction less than half the way
+        // (1.5 to 0.81 px).
+        p.observe((0.0, -0.2)).unwrap();
+        p.observe((0.0, -0.2)).unwrap();
+        let (u, _) = p.predicted().unwrap();
+        assert!(u > 0.75 && u < 1.0, "{u}");
+        let started = GatePredictor::starting_at(&gate, (-2.0, 0.5)).unwrap();
+        assert_eq!(started.predicted(), Some((-2.0, 0.5)));
+    }
+
+    #[test]
+    fn the_predicted_model_keeps_the_linear_part_and_moves_the_centre_as_predicted() {
+        let like =
+            MotionModel::new(MotionModelKind::Affine, [0.0, 0.0], [1.0, 2.0, 0.01, 0.0, 0.0, 0.01, 0.0, 0.0]);
+        let m = predicted_model(&like, PixelPoint::new(50.0, 40.0), (-1.0, 0.25));
+        let (du, dv) = m.displacement(50.0, 40.0);
+        assert!((du + 1.0).abs() < 1e-12 && (dv - 0.25).abs() < 1e-12);
+        let (du, _) = m.displacement(60.0, 40.0);
+        assert!((du - (-1.0 + 0.1)).abs() < 1e-12, "{du}");
+    }
 }

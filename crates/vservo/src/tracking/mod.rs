@@ -25,8 +25,8 @@ pub mod tracker;
 
 pub use appearance::AppearanceModel;
 pub use config::{
-    InitialRegion, KalmanParameters, LossCriteria, MotionGate, ObjectMotionFilter, OcclusionRejection, RegionRefinement,
-    SupportGrowth, SupportTransport, TrackerConfig,
+    InitialRegion, KalmanParameters, LossCriteria, MotionGate, ObjectMotionFilter, OcclusionRejection,
+    RegionRefinement, SupportGrowth, SupportTransport, TrackerConfig,
 };
 pub use curvature::{rotation_curvature_correction, weighted_rotation_curvature_correction};
 pub use state::{LossReason, TrackState, TrackUpdate};

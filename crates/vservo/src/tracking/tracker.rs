@@ -658,7 +658,8 @@ impl Tracker {
     ) -> Result<()> {
         let StepFrame { previous, image, dt, camera_rotation } = *frame;
         let background = rotation_flow(&self.camera, camera_rotation, dt);
-        let (left_out, own) = background_pixels(track, previous, image, estimate.model(), &background, rejection);
+        let (left_out, own) =
+            background_pixels(track, previous, image, estimate.model(), &background, rejection);
         track.own = own;
         let current = fit.as_ref().map_or(&track.support, |f| &f.0);
         let fresh = left_out.iter().filter(|&&i| current.as_slice()[i]).count();
@@ -759,7 +760,8 @@ impl Tracker {
             }
         }
         let (su, sv) = other.displacement(c.u, c.v);
-        track.gated = Some((LeftOut { pixels: others, shift: (su.round() as i64, sv.round() as i64) }, other));
+        track.gated =
+            Some((LeftOut { pixels: others, shift: (su.round() as i64, sv.round() as i64) }, other));
         Ok(None)
     }
 
@@ -954,8 +956,15 @@ impl Tracker {
         // transport: a translated template decorrelates from an object that turns or scales
         // (the `turn-scale` preset was lost at its 8th frame), though the motion follows it.
         let to_first = template_map(track, integrated);
-        let score =
-            template.observe(frame.image, &track.support, track.support_bbox, to_first, centre, &model, visible_share(track));
+        let score = template.observe(
+            frame.image,
+            &track.support,
+            track.support_bbox,
+            to_first,
+            centre,
+            &model,
+            visible_share(track),
+        );
         update.appearance_score = score;
         if score.is_some_and(|s| s >= model.learn_score) {
             let m = update.object_motion_filtered.or(update.object_motion).unwrap_or_default();
