@@ -78,7 +78,9 @@ pub struct AppearanceModel {
     /// another object's, see [`LossCriteria::min_visible_share`](super::LossCriteria::min_visible_share))
     /// for a frame to be learnt from: a support partly hidden shows what hides it, and the
     /// template kept for a search after a loss would be of that (it was on the `post` preset,
-    /// and the walker coming back was not found again).
+    /// and the walker coming back was not found again). 0 (learnt whatever the share) in the
+    /// video configuration: on `vtest.avi` the share is under 0.75 on people who are not
+    /// hidden, and the template was not learnt (BENCHMARKS.md, "Tracker, round 3").
     pub min_learn_visible_share: f64,
 }
 

@@ -68,7 +68,8 @@ pub struct LossCriteria {
     /// background's ([`OcclusionRejection`]) or another object's ([`MotionGate`]) better than
     /// the object's leave the fit, and under this share the object's dominant part is hidden
     /// and the track is lost ([`LossReason::Occluded`](super::LossReason::Occluded)) rather than
-    /// kept on what hides it. 0: off.
+    /// kept on what hides it. 0: off. Off in the video configuration: on the pedestrians clip
+    /// `vtest.avi` it fired on people who are not hidden (BENCHMARKS.md, "Tracker, round 3").
     pub min_visible_share: f64,
 }
 
@@ -207,6 +208,11 @@ impl Default for OcclusionRejection {
 ///
 /// unless the dominant part stopped (the fit at the background's motion, see
 /// `tracking/gate.rs`).
+///
+/// Off in the video configuration: on the pedestrians clip `vtest.avi` (slow, non-rigid,
+/// low-contrast objects) the fits jump from the prediction while a few percent of the
+/// support still follows it, the refusals are not occlusions, and the track was lost 72
+/// times in 795 frames (BENCHMARKS.md, "Tracker, round 3").
 ///
 /// The filter is the tracker's filter of the object's motion in kind, but slower (its
 /// measurement variance is large against its rate variance): a fit pulled away over a few
