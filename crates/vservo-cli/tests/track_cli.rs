@@ -472,23 +472,24 @@ fn hard_figures(label: &str, s: &serde_json::Value) -> (u64, u64, u64, f64) {
 ///
 /// Per preset: on-target frames at least, false frames at most and median error at most (px)
 /// from the true box; on-target frames at least and false frames at most from detection. Where
-/// the target of at most 1 % false frames is met (`walker` and `crossing` from the box
-/// and from detection: 0 and 1 false frames) it is asserted (3 frames: 1 % of 300 and of 360,
-/// rounded down); elsewhere the bounds are the figures measured with this configuration
-/// (2026-12-22, round 3: the motion gate, the occluded loss, the template learnt from visible
-/// frames only; release build) with a few frames' margin, so that a regression fails. Measured
-/// at this size: walker 360 / 0 / 1.22 px and 358 / 0, crossing 277 / 1 / 1.15 px and 275 / 1,
-/// post 134 / 10 / 0.53 px and 232 / 12, enter 258 / 4 / 1.67 px and 258 / 4 (on target / false /
-/// median error from the box, on target / false from detection). Not met: ≤ 1 % false frames
-/// on `post` and `enter` (tracked for a few frames while the torso is already less than half
-/// seen, behind the post or at the image edge), and, at this size only, `post` from the box
-/// does not take the walker back when it returns from the right edge (100 frames missed; at
-/// full size it does, see BENCHMARKS.md "Tracker, round 3").
+/// the target of at most 1 % false frames is met (`walker` from the box and from
+/// detection: 0 false frames) it is asserted (3 frames: 1 % of 360, rounded down); elsewhere
+/// the bounds are the figures measured with this configuration (2026-12-22, round 3b: the
+/// motion gate judged over the fit's innovation noise, no occluded loss, the template learnt
+/// from every frame, the motion's extrapolation on; release build) with a few frames' margin,
+/// so that a regression fails. Measured at this size: walker 360 / 0 / 1.10 px and 358 / 0,
+/// crossing 174 / 105 / 0.60 px and 276 / 10, post 220 / 15 / 2.43 px and 129 / 131, enter
+/// 260 / 5 / 1.34 px and 259 / 4 (on target / false / median error from the box, on target /
+/// false from detection). The occluded loss of round 3 (crossing 277 / 1 from the box, post
+/// 232 / 12 from detection) is off in the video configuration: on the real clip `vtest.avi` it
+/// lost people who were not hidden (BENCHMARKS.md "Tracker, round 3"). Not met: ≤ 1 % false
+/// frames on `crossing` (the second walker takes the track from the box), `post` (the
+/// support stays on the post) and `enter` (out-of-sight frames as it leaves).
 const HARD_BOUNDS: &[(&str, u64, u64, f64, u64, u64)] = &[
     ("walker", 358, 3, 1.5, 356, 3),
-    ("crossing", 272, 3, 1.5, 270, 3),
-    ("post", 130, 14, 1.0, 226, 15),
-    ("enter", 254, 6, 2.0, 254, 6),
+    ("crossing", 170, 110, 1.0, 272, 13),
+    ("post", 215, 19, 2.6, 125, 135),
+    ("enter", 256, 7, 1.5, 255, 6),
 ];
 
 #[test]

@@ -43,7 +43,7 @@
 //! little, and its reach in input pixels only grows.
 
 use crate::motion::{MotionConfig, MotionModelKind};
-use crate::tracking::{AppearanceModel, RegionRefinement, SupportGrowth, TrackerConfig};
+use crate::tracking::{AppearanceModel, MotionGate, RegionRefinement, SupportGrowth, TrackerConfig};
 
 /// Smallest detected region on a video's full-size frames (pixels).
 pub const VIDEO_MIN_AREA: usize = 50;
@@ -93,17 +93,18 @@ pub fn video_tracker_config(
     // Lost once the object's dominant part has left the view (the scorer's "in sight" is half
     // the torso seen), not kept on the rim that is left.
     config.loss.min_in_image_share = 0.5;
-    // Off on a video, though they gain on the synthetic hard presets: the loss once the
-    // dominant part is hidden (`LossCriteria::min_visible_share`), the motion gate
-    // (`MotionGate`) and learning the template only from frames whose support is mostly
-    // visible (`AppearanceModel::min_learn_visible_share`). On the real pedestrians clip
-    // `vtest.avi` they fire on people who are not hidden (BENCHMARKS.md, "Tracker, round 3":
-    // 40 lost episodes and 121 of 795 frames tracked with the three, 6 and 780 without; the
-    // gate's refusals alone, without the occluded loss, 72 and 316). The motion's Aitken
-    // extrapolation stays on here, as on main: without it `vtest.avi` had 28 episodes and
-    // 634 frames tracked.
+    // An abrupt change of the fitted motion to another object's is refused (`MotionGate`,
+    // judged over the fit's own innovation noise). Off on a video, though they gain on the
+    // synthetic hard presets: the loss once the dominant part is hidden
+    // (`LossCriteria::min_visible_share`) and learning the template only from frames whose
+    // support is mostly visible (`AppearanceModel::min_learn_visible_share`): on the real
+    // pedestrians clip `vtest.avi` they fire on people who are not hidden (BENCHMARKS.md,
+    // "Tracker, round 3": with them and the gate without its noise condition, 40 lost
+    // episodes and 121 of 795 frames tracked; without them, with the gate, 6 and 780). The
+    // motion's Aitken extrapolation stays on here, as on main: without it `vtest.avi` had 28
+    // episodes and 634 frames tracked (gate, occluded loss and learning share off).
     config.loss.min_visible_share = 0.0;
-    config.motion_gate = None;
+    config.motion_gate = Some(MotionGate::default());
     config.motion.extrapolation = true;
     config.detection.min_area = area(VIDEO_MIN_AREA);
     config.detection.closing_radius = length(config.detection.closing_radius);
@@ -139,6 +140,7 @@ mod tests {
         before.detection.min_area = 50;
         before.loss.min_in_image_share = 0.5;
         before.motion.extrapolation = true;
+        before.motion_gate = Some(MotionGate::default());
         before.appearance =
             Some(AppearanceModel { min_learn_visible_share: 0.0, ..AppearanceModel::default() });
         assert_eq!(video_tracker_config(MotionModelKind::Affine, true, 0), before);

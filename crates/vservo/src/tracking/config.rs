@@ -200,7 +200,7 @@ impl Default for OcclusionRejection {
 /// m_k = d_k(s) - d_bg(s)                                 the object's own displacement (pixels/frame)
 /// m̂ = constant-velocity Kalman filter of m (per component: F = [1 1; 0 0], Q = diag(0, σQ²),
 ///     H = [1 0], R = σR²; see ColoredNoiseVelocityFilter), d̂ = m̂_{k|k-1} + d_bg(s)
-/// jump:   |d(s) - d̂| > max(min_jump, relative_jump · |d̂|)
+/// jump:   |d(s) - d̂| > max(min_jump, relative_jump · |d̂|, innovation_sigmas · rms(m - m̂))
 /// e(p) = (Σ3x3 |I_{k-1} - I_k∘(p + d)| - Σ3x3 |I_{k-1} - I_k∘(p + d̂)|) / 9
 /// refused when #{e > threshold} ≥ min_share · support: the pixels with e < -threshold leave
 /// the fit, which is made again from d̂
@@ -209,10 +209,11 @@ impl Default for OcclusionRejection {
 /// unless the dominant part stopped (the fit at the background's motion, see
 /// `tracking/gate.rs`).
 ///
-/// Off in the video configuration: on the pedestrians clip `vtest.avi` (slow, non-rigid,
-/// low-contrast objects) the fits jump from the prediction while a few percent of the
-/// support still follows it, the refusals are not occlusions, and the track was lost 72
-/// times in 795 frames (BENCHMARKS.md, "Tracker, round 3").
+/// On the pedestrians clip `vtest.avi` (slow, non-rigid, low-contrast objects) the fits
+/// jump by a few pixels from the prediction every few frames while a few percent of the
+/// support still follows it: without [`innovation_sigmas`](Self::innovation_sigmas) those
+/// refusals, which are not occlusions, lost the track 72 times in 795 frames (BENCHMARKS.md,
+/// "Tracker, round 3").
 ///
 /// The filter is the tracker's filter of the object's motion in kind, but slower (its
 /// measurement variance is large against its rate variance): a fit pulled away over a few
@@ -233,6 +234,13 @@ pub struct MotionGate {
     pub measurement_variance: f64,
     /// Rate variance `σQ²` of the filter (pixels² per frame²).
     pub rate_variance: f64,
+    /// A jump is gated only over this many times the root mean square of the filter's
+    /// innovations `|m_k - m̂_{k|k-1}|` over the fits kept so far, and not before three of
+    /// them: the two motions are told apart only beyond the fit's own frame-to-frame noise.
+    /// On the pedestrians clip `vtest.avi` (slow, non-rigid, low-contrast people) that noise
+    /// is about 3 px per frame about a 5 px prediction; without this condition the gate
+    /// refused fits that were the people's own (BENCHMARKS.md, "Tracker, round 3").
+    pub innovation_sigmas: f64,
 }
 
 impl Default for MotionGate {
@@ -248,6 +256,7 @@ impl Default for MotionGate {
             min_share: 0.05,
             measurement_variance: 0.25,
             rate_variance: 0.01,
+            innovation_sigmas: 3.0,
         }
     }
 }

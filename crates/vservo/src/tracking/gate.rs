@@ -43,13 +43,16 @@ const WARM_UP: usize = 3;
 pub(super) struct GatePredictor {
     filters: [ColoredNoiseVelocityFilter; 2],
     samples: usize,
+    /// Sum of the squared innovations `|m - m̂|²` of the frames filtered once predicting, and
+    /// their count.
+    innovations: (f64, usize),
 }
 
 impl GatePredictor {
     /// The filters of `gate` (checked).
     pub(super) fn new(gate: &MotionGate) -> Result<Self> {
         let f = ColoredNoiseVelocityFilter::new(0.0, gate.measurement_variance, gate.rate_variance)?;
-        Ok(Self { filters: [f.clone(), f], samples: 0 })
+        Ok(Self { filters: [f.clone(), f], samples: 0, innovations: (0.0, 0) })
     }
 
     /// The filters of `gate` started on the displacement `own` (the motion of an object taken
@@ -69,11 +72,33 @@ impl GatePredictor {
 
     /// Filters one frame's own displacement.
     pub(super) fn observe(&mut self, own: (f64, f64)) -> Result<()> {
+        if let Some((u, v)) = self.predicted() {
+            self.innovations.0 += (own.0 - u).powi(2) + (own.1 - v).powi(2);
+            self.innovations.1 += 1;
+        }
         self.filters[0].filter(own.0)?;
         self.filters[1].filter(own.1)?;
         self.samples += 1;
         Ok(())
     }
+
+    /// The root mean square of the innovations of the fits kept (pixels per frame; infinite
+    /// before [`WARM_UP`] of them: the noise is not known yet, nothing is judged).
+    pub(super) fn innovation_rms(&self) -> f64 {
+        let (sum, n) = self.innovations;
+        if n < WARM_UP {
+            f64::INFINITY
+        } else {
+            (sum / n as f64).sqrt()
+        }
+    }
+}
+
+/// The gate judging jumps over [`MotionGate::innovation_sigmas`] times the fit's innovation
+/// noise `rms` too: a jump within the fit's own frame-to-frame noise about the prediction
+/// does not tell two motions apart (infinite `rms`, the noise not yet known: no jump).
+pub(super) fn over_noise(gate: &MotionGate, rms: f64) -> MotionGate {
+    MotionGate { min_jump: gate.min_jump.max(gate.innovation_sigmas * rms), ..*gate }
 }
 
 /// Whether the displacement `d` jumped from the predicted `expected` (see [`MotionGate`]).

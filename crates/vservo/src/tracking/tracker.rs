@@ -44,7 +44,7 @@ use crate::motion::{MotionEstimate, MotionEstimator, MotionFailure, MotionModel,
 use super::appearance::{LostObject, Template};
 use super::config::*;
 use super::curvature::{rotation_curvature_correction, weighted_rotation_curvature_correction};
-use super::gate::{jumped, predicted_model, split_pixels, GatePredictor, Rivals};
+use super::gate::{jumped, over_noise, predicted_model, split_pixels, GatePredictor, Rivals};
 use super::loss::{explained_share, judge_loss, mean_over, usual_scale, LossMeasures};
 use super::occlusion::{background_pixels, support_without};
 use super::state::*;
@@ -722,7 +722,10 @@ impl Tracker {
         let c = self.camera.to_pixel(track.position.position());
         let d = estimate.model().displacement(c.u, c.v);
         let previous_other = track.gated.take().map(|g| g.1);
-        let refused = expected.filter(|&e| jumped(gate, d, e)).map(|e| {
+        let rms = track.gate_filter.as_ref().map_or(0.0, GatePredictor::innovation_rms);
+        // Jumps are judged over the fit's own noise about the prediction too.
+        let judged = over_noise(gate, rms);
+        let refused = expected.filter(|&e| jumped(&judged, d, e)).map(|e| {
             let like = track.warm.unwrap_or(*estimate.model());
             (e, predicted_model(&like, c, e))
         });
@@ -755,7 +758,7 @@ impl Tracker {
         }
         track.hidden += others.len();
         if let Some((e, predicted)) = refused {
-            if !self.refit_without(track, frame, &others, (e, &predicted), gate, estimate, fit)? {
+            if !self.refit_without(track, frame, &others, (e, &predicted), &judged, estimate, fit)? {
                 return Ok(Some(LossReason::Occluded { share: visible_share(track) }));
             }
         }
