@@ -195,6 +195,30 @@ mod tests {
     }
 
     #[test]
+    fn a_jump_within_the_fits_own_noise_is_not_gated_and_none_before_the_noise_is_known() {
+        let gate = MotionGate::default();
+        let mut p = GatePredictor::new(&gate).unwrap();
+        for _ in 0..WARM_UP {
+            p.observe((5.0, 0.0)).unwrap();
+        }
+        // Predicting, but no innovation seen yet: nothing is judged.
+        assert_eq!(p.innovation_rms(), f64::INFINITY);
+        assert!(!jumped(&over_noise(&gate, p.innovation_rms()), (-20.0, 0.0), (5.0, 0.0)));
+        // Fits alternating 2 px about the prediction: innovations of about 2 px.
+        for k in 0..20 {
+            p.observe((if k % 2 == 0 { 7.0 } else { 3.0 }, 0.0)).unwrap();
+        }
+        let rms = p.innovation_rms();
+        assert!(rms > 1.5 && rms < 2.5, "{rms}");
+        let (u, v) = p.predicted().unwrap();
+        let judged = over_noise(&gate, rms);
+        // A 3 px jump (gated on its own, 30 % of 5 px is 1.5 px) is within 3 rms; 10 px is not.
+        assert!(jumped(&gate, (u - 3.0, v), (u, v)));
+        assert!(!jumped(&judged, (u - 3.0, v), (u, v)));
+        assert!(jumped(&judged, (u - 10.0, v), (u, v)));
+    }
+
+    #[test]
     fn the_predicted_model_keeps_the_linear_part_and_moves_the_centre_as_predicted() {
         let like =
             MotionModel::new(MotionModelKind::Affine, [0.0, 0.0], [1.0, 2.0, 0.01, 0.0, 0.0, 0.01, 0.0, 0.0]);
