@@ -83,6 +83,8 @@ pub struct MotionConfig {
     /// pairs of `scripts/peers/ecc.py` at 640x480 it saves up to 1.1 level-0 pass
     /// equivalents (a level-l pass counting 4^-l: hubble 3.09 to 1.96, brick 2.65 to 2.15,
     /// grass 1.77 to 1.84), about a fifth of the time (BENCHMARKS.md, issue 22 round 3).
+    /// The video tracker's configuration (`video_tracking.rs`) turns it on: on the
+    /// pedestrians clip `vtest.avi` its track keeps 780 of 795 frames against 634 without.
     pub extrapolation: bool,
 }
 
