@@ -116,6 +116,29 @@ impl GrayImage {
             data: self.data.iter().map(|&p| f32::from(p)).collect(),
         }
     }
+
+    /// The intensity centroid `(Σ I(u, v) u / Σ I, Σ I(u, v) v / Σ I)` in pixels, with the
+    /// intensity sum `Σ I` (a bright spot's position; its sum says whether it is seen at all).
+    /// `None` for an image that is black everywhere.
+    ///
+    /// ```
+    /// use vservo::image::GrayImage;
+    /// let spot = GrayImage::from_fn(8, 6, |u, v| if (u, v) == (5, 2) || (u, v) == (6, 2) { 100 } else { 0 });
+    /// assert_eq!(spot.intensity_centroid(), Some(((5.5, 2.0), 200.0)));
+    /// assert_eq!(GrayImage::new(4, 4).intensity_centroid(), None);
+    /// ```
+    pub fn intensity_centroid(&self) -> Option<((f64, f64), f64)> {
+        let (mut sum, mut su, mut sv) = (0.0, 0.0, 0.0);
+        for (v, row) in self.data.chunks_exact(self.width.max(1)).enumerate() {
+            for (u, &g) in row.iter().enumerate() {
+                let g = f64::from(g);
+                sum += g;
+                su += g * u as f64;
+                sv += g * v as f64;
+            }
+        }
+        (sum > 0.0).then(|| ((su / sum, sv / sum), sum))
+    }
 }
 
 impl GrayImageF32 {

@@ -1104,16 +1104,7 @@ mod tests {
         let mut out = GrayImage::new(160, 120);
         v.resample(&input, &mut out).unwrap();
         let expected = v.input_to_view(spot).unwrap();
-        let (mut sum, mut su, mut sv) = (0.0, 0.0, 0.0);
-        for r in 0..120 {
-            for c in 0..160 {
-                let w = f64::from(out.at(c, r));
-                sum += w;
-                su += w * c as f64;
-                sv += w * r as f64;
-            }
-        }
-        let (cu, cv) = (su / sum, sv / sum);
+        let ((cu, cv), _) = out.intensity_centroid().expect("the spot is in the view");
         assert!(
             (cu - expected.u).abs() < 0.3 && (cv - expected.v).abs() < 0.3,
             "({cu}, {cv}) vs {expected:?}"

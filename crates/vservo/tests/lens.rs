@@ -235,16 +235,7 @@ fn the_fisheye_view_maps_and_resamples_where_the_lens_says() {
     });
     let mut out = vservo::image::GrayImage::new(160, 120);
     view.resample(&input, &mut out).unwrap();
-    let (mut sum, mut su, mut sv) = (0.0, 0.0, 0.0);
-    for r in 0..120 {
-        for c in 0..160 {
-            let w = f64::from(out.at(c, r));
-            sum += w;
-            su += w * c as f64;
-            sv += w * r as f64;
-        }
-    }
-    let (cu, cv) = (su / sum, sv / sum);
+    let ((cu, cv), _) = out.intensity_centroid().expect("the dot is in the view");
     assert!(
         (cu - 99.5).abs() < 0.5 && (cv - 59.5).abs() < 0.5,
         "dot at ({cu:.2}, {cv:.2}), expected (99.5, 59.5)"

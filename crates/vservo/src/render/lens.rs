@@ -313,16 +313,7 @@ mod tests {
             renderer.render(&scene, &Isometry3::identity(), 0.0).unwrap();
             let expected = camera.to_pixel(NormalizedPoint::new(centre.0, centre.1)).unwrap();
             let image = renderer.image();
-            let (mut sum, mut su, mut sv) = (0.0, 0.0, 0.0);
-            for v in 0..240 {
-                for u in 0..320 {
-                    let g = f64::from(image.at(u, v));
-                    sum += g;
-                    su += g * u as f64;
-                    sv += g * v as f64;
-                }
-            }
-            let (cu, cv) = (su / sum, sv / sum);
+            let ((cu, cv), sum) = image.intensity_centroid().expect("a lit image");
             assert!(sum > 1000.0, "{lens:?}: the dot is seen");
             assert!(
                 (cu - expected.u).abs() < 0.3 && (cv - expected.v).abs() < 0.3,
