@@ -6,9 +6,16 @@
 //! d̂ = m̂_{k|k-1} + d_bg(s)        (pixels per frame)
 //! ```
 //!
-//! A fit whose displacement at the centre jumps from it (`|d(s) - d̂| > max(min_jump,
-//! relative_jump · |d̂|)`) while part of the support still follows `d̂` has been taken by
-//! another motion. Each support pixel `p` then gets the evidence
+//! A fit whose displacement at the centre jumps from it while part of the support still
+//! follows `d̂` has been taken by another motion:
+//!
+//! ```text
+//! |d(s) - d̂| > max(min_jump, innovation_sigmas · rms(d - d̂), relative_jump · |d̂|)
+//! ```
+//!
+//! the rms over the fits kept so far (a fit's own frame-to-frame noise: on slow, low-contrast
+//! people it is a few pixels, and a fixed threshold took it for another motion). Each support
+//! pixel `p` then gets the evidence
 //!
 //! ```text
 //! e(p) = (Σ3x3 |I_{k-1} - I_k∘(p + d)| - Σ3x3 |I_{k-1} - I_k∘(p + d̂)|) / 9
