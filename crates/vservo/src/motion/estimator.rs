@@ -342,10 +342,7 @@ impl MotionEstimator {
     ) -> Result<MotionEstimate> {
         self.check_next_size(image2)?;
         std::mem::swap(&mut self.pyramid1, &mut self.pyramid2);
-        self.has_previous = false;
-        self.pyramid2.build(image2, self.config.levels)?;
-        self.has_previous = true;
-        self.run(support, warm_start)
+        self.run_on_new_image2(image2, support, warm_start)
     }
 
     /// Estimates the motion again between the last call's two images, over `support` and
@@ -373,6 +370,18 @@ impl MotionEstimator {
         warm_start: Option<&MotionModel>,
     ) -> Result<MotionEstimate> {
         self.check_next_size(image2)?;
+        self.run_on_new_image2(image2, support, warm_start)
+    }
+
+    /// Builds image 2's pyramid from `image2` and estimates on it with the image 1 pyramid
+    /// in place. `has_previous` is false while the build may fail half-way, so that a failed
+    /// build is not taken for a pair by `estimate_again` or `estimate_next`.
+    fn run_on_new_image2<S: PyramidSource>(
+        &mut self,
+        image2: &S,
+        support: Option<&GrayImage>,
+        warm_start: Option<&MotionModel>,
+    ) -> Result<MotionEstimate> {
         self.has_previous = false;
         self.pyramid2.build(image2, self.config.levels)?;
         self.has_previous = true;
