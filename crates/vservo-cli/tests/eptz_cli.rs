@@ -1,7 +1,7 @@
 //! `vservo eptz` and the electronic pan-tilt loop on generated videos whose truth is known:
 //! after settling, the object stays near the view's centre.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use nalgebra::{Matrix3, Vector3};
@@ -11,6 +11,17 @@ use vservo_video::synthetic::SyntheticVideo;
 
 fn vservo() -> Command {
     Command::new(env!("CARGO_BIN_EXE_vservo"))
+}
+
+/// A fresh `DIR = $TMP/vservo-NAME-PID` holding `vservo synth-video ARGS --out DIR/video`;
+/// returns `(DIR, DIR/video)`.
+fn synth_video(name: &str, args: &[&str]) -> (PathBuf, PathBuf) {
+    let dir = std::env::temp_dir().join(format!("vservo-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let video_dir = dir.join("video");
+    let status = vservo().arg("synth-video").args(args).arg("--out").arg(&video_dir).output().unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    (dir, video_dir)
 }
 
 /// The object's first-frame bounding box from the truth's corners, shrunk by 10 px so it
@@ -84,15 +95,8 @@ fn read_csv(path: &Path) -> (String, Vec<Vec<String>>) {
 
 #[test]
 fn eptz_writes_the_view_its_homographies_and_a_summary() {
-    let dir = std::env::temp_dir().join(format!("vservo-eptz-cli-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let video_dir = dir.join("video");
-    let status = vservo()
-        .args(["synth-video", "translate", "--size", "1280x720", "--frames", "75", "--seed", "5", "--out"])
-        .arg(&video_dir)
-        .output()
-        .unwrap();
-    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let (dir, video_dir) =
+        synth_video("eptz-cli", &["translate", "--size", "1280x720", "--frames", "75", "--seed", "5"]);
     // frame,time,cx,cy,x1,y1,..,y4,...
     let fields: Vec<Vec<f64>> = std::fs::read_to_string(video_dir.join("truth.csv"))
         .unwrap()
@@ -244,15 +248,8 @@ fn bad_input_exits_with_code_2() {
 /// row says `tracking` with the object's true centre outside the view.
 #[test]
 fn the_csv_says_at_limit_while_the_object_is_beyond_the_views_reach() {
-    let dir = std::env::temp_dir().join(format!("vservo-eptz-limit-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let video_dir = dir.join("video");
-    let status = vservo()
-        .args(["synth-video", "translate", "--size", "640x360", "--frames", "100", "--seed", "2", "--out"])
-        .arg(&video_dir)
-        .output()
-        .unwrap();
-    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let (dir, video_dir) =
+        synth_video("eptz-limit", &["translate", "--size", "640x360", "--frames", "100", "--seed", "2"]);
     let fields: Vec<Vec<f64>> = std::fs::read_to_string(video_dir.join("truth.csv"))
         .unwrap()
         .lines()
@@ -327,15 +324,7 @@ fn the_csv_says_at_limit_while_the_object_is_beyond_the_views_reach() {
 /// limit, the walker centred whenever the track is on it).
 #[test]
 fn eptz_on_post_never_says_tracking_with_the_object_outside_the_view() {
-    let dir = std::env::temp_dir().join(format!("vservo-eptz-post-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let video_dir = dir.join("video");
-    let status = vservo()
-        .args(["synth-video", "post", "--size", "320x240", "--out"])
-        .arg(&video_dir)
-        .output()
-        .unwrap();
-    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let (dir, video_dir) = synth_video("eptz-post", &["post", "--size", "320x240"]);
     let truth = video_dir.join("truth.csv");
     let fields: Vec<Vec<f64>> = std::fs::read_to_string(&truth)
         .unwrap()
