@@ -336,6 +336,19 @@ impl<'a> Table<'a> {
             })
         }
     }
+
+    /// A point whose two fields (columns `names`) are both empty (none) or both finite.
+    fn optional_point(
+        &self,
+        line: usize,
+        fields: (&str, &str),
+        names: (&str, &str),
+    ) -> Result<Option<(f64, f64)>, ScoreError> {
+        Ok(match fields {
+            ("", "") => None,
+            (a, b) => Some((self.finite(line, a, names.0)?, self.finite(line, b, names.1)?)),
+        })
+    }
 }
 
 /// Reads a `truth.csv` of `vservo synth-video`: columns `frame`, `cx`, `cy`, `x1 … y4` (the
@@ -402,10 +415,7 @@ pub fn read_track_csv(text: &str) -> Result<Vec<TrackSample>, ScoreError> {
         .iter()
         .map(|(line, f)| {
             let line = *line;
-            let centre = match (f[x], f[y]) {
-                ("", "") => None,
-                (a, b) => Some((table.finite(line, a, "x")?, table.finite(line, b, "y")?)),
-            };
+            let centre = table.optional_point(line, (f[x], f[y]), ("x", "y"))?;
             Ok(TrackSample {
                 frame: table.number(line, f[frame], "frame")?,
                 state: f[state].to_string(),
@@ -592,10 +602,7 @@ pub fn read_view_csv(text: &str) -> Result<Vec<ViewSample>, ScoreError> {
         .iter()
         .map(|(line, f)| {
             let line = *line;
-            let view_centre = match (f[x], f[y]) {
-                ("", "") => None,
-                (a, b) => Some((table.finite(line, a, "view_x")?, table.finite(line, b, "view_y")?)),
-            };
+            let view_centre = table.optional_point(line, (f[x], f[y]), ("view_x", "view_y"))?;
             let values: Vec<f64> =
                 h.iter().zip(names).map(|(&c, n)| table.finite(line, f[c], n)).collect::<Result<_, _>>()?;
             Ok(ViewSample {
