@@ -7,15 +7,23 @@
 //! nothing is allocated. At most `depth` frames wait for the thread; a caller faster than the
 //! writer waits for it, as it would without the thread. Dropped without
 //! [`BackgroundWriter::finish`], the thread is left to write what it holds and end the video.
+//!
+//! [`VideoFileWriter`] is the annotated video of `vservo track` and `eptz`: MP4 or Y4M, chosen
+//! and opened on the thread, so that the encoder's start (two `ffmpeg` processes, a fifth of
+//! a second at 640×480) is not waited for: the first frames queue meanwhile.
 
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc::{self, Receiver, SyncSender};
+use std::sync::{Arc, OnceLock};
 use std::thread::JoinHandle;
 
 use vservo::image::GrayImage;
 
-use crate::error::VideoError;
+use crate::error::{check_fps, VideoError};
 use crate::ffmpeg::FfmpegWriter;
-use crate::y4m::{Mark, Y4mWriter};
+use crate::y4m::{Mark, Y4mColour, Y4mWriter};
 
 /// Where a [`BackgroundWriter`] writes: a sink of gray frames with coloured marks.
 pub trait MarkedFrameSink: Send + 'static {
@@ -78,12 +86,23 @@ impl BackgroundWriter {
     /// Starts the thread writing into `sink`, with at most `depth` (at least 1) frames
     /// waiting for it.
     pub fn spawn<S: MarkedFrameSink>(sink: S, depth: usize) -> crate::Result<Self> {
+        Self::spawn_with(move || Ok(sink), depth)
+    }
+
+    /// Starts the thread, which first opens its sink with `open` (the caller's frames queue
+    /// meanwhile), then writes into it, with at most `depth` (at least 1) frames waiting for
+    /// it. An error of `open` is returned at a later write, or by [`BackgroundWriter::finish`].
+    pub fn spawn_with<S, F>(open: F, depth: usize) -> crate::Result<Self>
+    where
+        S: MarkedFrameSink,
+        F: FnOnce() -> crate::Result<S> + Send + 'static,
+    {
         let (jobs, queue) = mpsc::sync_channel::<Job>(depth.max(1));
         // Room for every buffer in flight: the thread never waits to give one back.
         let (give_back, spare) = mpsc::sync_channel::<Job>(depth.max(1) + 2);
         let thread = std::thread::Builder::new()
             .name("video-writer".into())
-            .spawn(move || write_all(sink, &queue, &give_back))
+            .spawn(move || write_all(open()?, &queue, &give_back))
             .map_err(|e| VideoError::io("starting the video writer thread", e))?;
         Ok(Self { jobs: Some(jobs), spare, thread: Some(thread) })
     }
@@ -145,6 +164,105 @@ fn write_all<S: MarkedFrameSink>(
     sink.close()
 }
 
+/// Bytes of frames that may wait for a [`VideoFileWriter`]'s thread: the frames tracked while
+/// the encoder starts (about a fifth of a second), 109 frames at 640×480.
+pub const VIDEO_QUEUE_BYTES: usize = 32 << 20;
+
+/// The queue of a [`VideoFileWriter`] of `width × height` frames: [`VIDEO_QUEUE_BYTES`] of
+/// them, at least 3 and at most 256.
+pub fn video_queue_depth(width: usize, height: usize) -> usize {
+    (VIDEO_QUEUE_BYTES / (width * height).max(1)).clamp(3, 256)
+}
+
+/// An annotated video file, written on a thread of its own (see the module): `STEM.mp4`
+/// through `ffmpeg` when it has an encoder and both sides are even, else `STEM.y4m`
+/// (4:2:0).
+///
+/// ```
+/// use vservo::image::GrayImage;
+/// use vservo_video::background::VideoFileWriter;
+/// let dir = std::env::temp_dir().join(format!("vservo-video-file-doc-{}", std::process::id()));
+/// std::fs::create_dir_all(&dir)?;
+/// // An odd width: Y4M whether or not ffmpeg is installed.
+/// let mut writer = VideoFileWriter::create(&dir.join("annotated"), 5, 2, 25.0)?;
+/// writer.write(&GrayImage::filled(5, 2, 9), &[(0, 0, [0, 255, 0])])?;
+/// let path = writer.finish()?;
+/// assert_eq!(path, dir.join("annotated.y4m"));
+/// # std::fs::remove_dir_all(&dir)?;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug)]
+pub struct VideoFileWriter {
+    writer: BackgroundWriter,
+    path: Arc<OnceLock<PathBuf>>,
+}
+
+impl VideoFileWriter {
+    /// Starts the thread that opens and writes the video of `width × height` frames at `fps`
+    /// (checked here), with [`video_queue_depth`] frames of queue.
+    pub fn create(stem: &Path, width: usize, height: usize, fps: f64) -> crate::Result<Self> {
+        check_fps(fps)?;
+        let path = Arc::new(OnceLock::new());
+        let (stem, chosen) = (stem.to_path_buf(), Arc::clone(&path));
+        let open = move || {
+            let (file, path) = VideoFile::create(&stem, width, height, fps)?;
+            let _ = chosen.set(path);
+            Ok(file)
+        };
+        let writer = BackgroundWriter::spawn_with(open, video_queue_depth(width, height))?;
+        Ok(Self { writer, path })
+    }
+
+    /// Hands the frame to the thread (see [`BackgroundWriter::write`]).
+    pub fn write(&mut self, image: &GrayImage, marks: &[Mark]) -> crate::Result<()> {
+        self.writer.write(image, marks)
+    }
+
+    /// Ends the video (see [`BackgroundWriter::finish`]); the file written.
+    pub fn finish(self) -> crate::Result<PathBuf> {
+        self.writer.finish()?;
+        self.path.get().cloned().ok_or_else(|| stopped("the video file was not opened"))
+    }
+}
+
+/// The sink of a [`VideoFileWriter`].
+enum VideoFile {
+    Mp4(FfmpegWriter),
+    Y4m(Y4mWriter<BufWriter<File>>),
+}
+
+impl VideoFile {
+    /// `STEM.mp4` when `ffmpeg` can encode it, else `STEM.y4m`; and its path.
+    fn create(stem: &Path, width: usize, height: usize, fps: f64) -> crate::Result<(Self, PathBuf)> {
+        // ffmpeg's encoders want even sizes.
+        if width.is_multiple_of(2) && height.is_multiple_of(2) && crate::ffmpeg::mp4_encoder().is_ok() {
+            let path = stem.with_extension("mp4");
+            if let Ok(writer) = FfmpegWriter::create(&path, width, height, fps) {
+                return Ok((VideoFile::Mp4(writer), path));
+            }
+        }
+        let path = stem.with_extension("y4m");
+        let file = File::create(&path).map_err(|e| VideoError::io(path.display().to_string(), e))?;
+        let writer = Y4mWriter::new(BufWriter::new(file), width, height, fps, Y4mColour::Yuv420)?;
+        Ok((VideoFile::Y4m(writer), path))
+    }
+}
+
+impl MarkedFrameSink for VideoFile {
+    fn write_marked(&mut self, image: &GrayImage, marks: &[Mark]) -> crate::Result<()> {
+        match self {
+            VideoFile::Mp4(w) => w.write_marked(image, marks),
+            VideoFile::Y4m(w) => w.write_marked(image, marks),
+        }
+    }
+    fn close(self) -> crate::Result<()> {
+        match self {
+            VideoFile::Mp4(w) => w.close(),
+            VideoFile::Y4m(w) => w.close(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -198,5 +316,30 @@ mod tests {
         let error = error.expect("a write after the failure fails");
         assert!(error.to_string().contains("disk full"), "{error}");
         assert_eq!(frames.lock().unwrap().len(), 3);
+    }
+
+    #[test]
+    fn a_sink_that_cannot_be_opened_fails_the_writer() {
+        let open = || -> crate::Result<Recording> {
+            Err(VideoError::io("test sink", std::io::Error::other("no such folder")))
+        };
+        let mut writer = BackgroundWriter::spawn_with(open, 2).unwrap();
+        let mut error = None;
+        for k in 0..50u8 {
+            if let Err(e) = writer.write(&GrayImage::filled(3, 2, k), &[]) {
+                error = Some(e);
+                break;
+            }
+        }
+        let error = error.expect("a write after the failed open fails");
+        assert!(error.to_string().contains("no such folder"), "{error}");
+    }
+
+    #[test]
+    fn the_queue_holds_a_fixed_budget_of_frames() {
+        assert_eq!(video_queue_depth(640, 480), 109);
+        assert_eq!(video_queue_depth(3840, 2160), 4);
+        assert_eq!(video_queue_depth(16384, 16384), 3);
+        assert_eq!(video_queue_depth(8, 8), 256);
     }
 }

@@ -11,8 +11,8 @@ use vservo::image::GrayImage;
 use vservo::tracking::{FrameSource, InitialRegion, TrackState, TrackerConfig};
 use vservo::video_tracking::video_tracker_config;
 use vservo::virtual_camera::{ElectronicPanTilt, ElectronicPanTiltConfig, ViewState, VirtualPanTiltConfig};
-use vservo_video::background::BackgroundWriter;
-use vservo_video::{FfmpegWriter, Y4mColour, Y4mWriter};
+use vservo_video::background::VideoFileWriter;
+use vservo_video::{Y4mColour, Y4mWriter};
 
 use crate::args::{
     calibrated_camera, open_input_timed, parse_size, InputArgs, TrackerArgs, DEFAULT_FRAME_TIMEOUT,
@@ -71,30 +71,13 @@ pub struct EptzArgs {
     pub mcap: Option<PathBuf>,
 }
 
-/// Where the view video goes: through ffmpeg as MP4 when it is installed, else Y4M, written
-/// on a thread of its own (the loop goes on with the next frame meanwhile).
-fn create_view_writer(
-    dir: &Path,
-    (w, h): (usize, usize),
-    fps: f64,
-) -> CliResult<(BackgroundWriter, PathBuf)> {
-    if vservo_video::ffmpeg::mp4_encoder().is_ok() {
-        let path = dir.join("eptz.mp4");
-        let writer = FfmpegWriter::create(&path, w, h, fps)
-            .and_then(|sink| BackgroundWriter::spawn(sink, VIDEO_QUEUE))
-            .map_err(|e| CliError::input(&path, e))?;
-        return Ok((writer, path));
-    }
-    let path = dir.join("eptz.y4m");
-    let file = std::fs::File::create(&path).map_err(|e| CliError::io(&path, e))?;
-    let writer = Y4mWriter::new(BufWriter::new(file), w, h, fps, Y4mColour::Yuv420)
-        .and_then(|sink| BackgroundWriter::spawn(sink, VIDEO_QUEUE))
-        .map_err(|e| CliError::input(&path, e))?;
-    Ok((writer, path))
+/// Where the view video goes: `eptz.mp4` through ffmpeg when it is installed, else
+/// `eptz.y4m`, opened and written on a thread of its own (the loop goes on with the next frame
+/// meanwhile).
+fn create_view_writer(dir: &Path, (w, h): (usize, usize), fps: f64) -> CliResult<VideoFileWriter> {
+    let stem = dir.join("eptz");
+    VideoFileWriter::create(&stem, w, h, fps).map_err(|e| CliError::input(&stem, e))
 }
-
-/// Frames that may wait for the video's thread.
-const VIDEO_QUEUE: usize = 3;
 
 /// The CSV header of `eptz.csv`.
 pub const CSV_HEADER: &str = "frame,pan_deg,tilt_deg,view_x,view_y,state,h11,h12,h13,h21,h22,h23,h31,h32,h33";
@@ -274,12 +257,7 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
     .map_err(|e| CliError::Input(format!("{}: {e}", args.input)))?;
     let lens = eptz.view().input_lens().is_some();
     std::fs::create_dir_all(&args.out).map_err(|e| CliError::io(&args.out, e))?;
-    let (mut writer, video_path) = if args.no_video {
-        (None, None)
-    } else {
-        let (w, p) = create_view_writer(&args.out, args.view, fps)?;
-        (Some(w), Some(p))
-    };
+    let mut writer = if args.no_video { None } else { Some(create_view_writer(&args.out, args.view, fps)?) };
     let csv_path = args.out.join("eptz.csv");
     let mut csv = BufWriter::new(std::fs::File::create(&csv_path).map_err(|e| CliError::io(&csv_path, e))?);
     writeln!(csv, "{CSV_HEADER}").map_err(|e| CliError::io(&csv_path, e))?;
@@ -354,9 +332,10 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
     }
     bar.finish_and_clear();
     crate::foxglove::finish(recorder)?;
-    if let Some(w) = writer {
-        w.finish().map_err(|e| CliError::Run(format!("writing the view: {e}")))?;
-    }
+    let video_path = match writer {
+        Some(w) => Some(w.finish().map_err(|e| CliError::Run(format!("writing the view: {e}")))?),
+        None => None,
+    };
     csv.flush().map_err(|e| CliError::io(&csv_path, e))?;
     let elapsed = started.elapsed().as_secs_f64();
     let summary = EptzSummary {

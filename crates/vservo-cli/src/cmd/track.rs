@@ -14,9 +14,9 @@ use vservo::image::GrayImage;
 use vservo::motion::MotionModelKind;
 use vservo::tracking::{FrameSource, TrackState, TrackUpdate, Tracker};
 use vservo::video_tracking::video_tracker_config;
-use vservo_video::background::{BackgroundWriter, MarkedFrameSink};
+use vservo_video::background::VideoFileWriter;
 use vservo_video::y4m::Mark;
-use vservo_video::{FfmpegWriter, VideoError, Y4mColour, Y4mWriter};
+use vservo_video::{VideoError, Y4mColour, Y4mWriter};
 
 use crate::args::{
     calibrated_camera, open_input_timed, recording_summary, InputArgs, TrackerArgs, DEFAULT_FRAME_TIMEOUT,
@@ -329,39 +329,19 @@ pub fn track_row_as(frame: usize, u: &TrackUpdate, state: &str) -> String {
     )
 }
 
-/// The annotated output: through ffmpeg as MP4 when it is installed, else Y4M, written on a
-/// thread of its own (the tracker goes on with the next frame meanwhile).
+/// The annotated output: through ffmpeg as MP4 when it is installed, else Y4M, opened and
+/// written on a thread of its own (the tracker goes on with the next frame meanwhile).
 struct AnnotatedVideo {
-    writer: BackgroundWriter,
-    path: PathBuf,
+    writer: VideoFileWriter,
     /// The marks of the frame, kept from frame to frame.
     marks: Vec<Mark>,
 }
 
-/// Frames that may wait for the video's thread.
-const VIDEO_QUEUE: usize = 3;
-
 impl AnnotatedVideo {
     fn create(dir: &Path, width: usize, height: usize, fps: f64) -> CliResult<Self> {
-        // ffmpeg's encoders want even sizes; otherwise Y4M.
-        if width.is_multiple_of(2) && height.is_multiple_of(2) && vservo_video::ffmpeg::mp4_encoder().is_ok()
-        {
-            let path = dir.join("track.mp4");
-            if let Ok(w) = FfmpegWriter::create(&path, width, height, fps) {
-                return Self::spawn(w, path);
-            }
-        }
-        let path = dir.join("track.y4m");
-        let file = std::fs::File::create(&path).map_err(|e| CliError::io(&path, e))?;
-        let writer = Y4mWriter::new(BufWriter::new(file), width, height, fps, Y4mColour::Yuv420)
-            .map_err(|e| CliError::Run(format!("{}: {e}", path.display())))?;
-        Self::spawn(writer, path)
-    }
-
-    fn spawn(sink: impl MarkedFrameSink, path: PathBuf) -> CliResult<Self> {
-        let writer = BackgroundWriter::spawn(sink, VIDEO_QUEUE)
-            .map_err(|e| CliError::Run(format!("{}: {e}", path.display())))?;
-        Ok(Self { writer, path, marks: Vec::new() })
+        let writer = VideoFileWriter::create(&dir.join("track"), width, height, fps)
+            .map_err(|e| CliError::Run(format!("{}: annotated video: {e}", dir.display())))?;
+        Ok(Self { writer, marks: Vec::new() })
     }
 
     /// Writes the frame as [`annotate`](crate::overlay::annotate) draws it (without making the
@@ -372,9 +352,9 @@ impl AnnotatedVideo {
         self.writer.write(image, &self.marks).map_err(|e| CliError::Run(format!("annotated video: {e}")))
     }
 
+    /// Ends the video; its file name.
     fn finish(self) -> CliResult<String> {
-        let path = self.path;
-        self.writer.finish().map_err(|e| CliError::Run(format!("{}: {e}", path.display())))?;
+        let path = self.writer.finish().map_err(|e| CliError::Run(format!("annotated video: {e}")))?;
         Ok(path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())
     }
 }
