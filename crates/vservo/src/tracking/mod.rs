@@ -16,6 +16,7 @@ pub mod source;
 pub use source::{Frame, FrameSource, FramesInMemory, RenderedFrames};
 pub mod config;
 mod curvature;
+mod evidence;
 mod gate;
 mod loss;
 mod occlusion;

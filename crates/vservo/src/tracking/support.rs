@@ -12,6 +12,7 @@ use crate::image::{GrayImage, Image};
 use crate::motion::MotionModel;
 
 use super::config::{InitialRegion, SupportGrowth, SupportTransport};
+use super::evidence::{evidence_row, EvidenceInput};
 use super::state::Track;
 
 /// The image motion (pixels over `dt`) of a camera rotation `(ωx, ωy)`, whatever the depth:
@@ -65,29 +66,11 @@ impl EvidenceField {
         let crop = Image::from_fn(bw, v1 - v0 + 1, |u, v| support.at(u0 + u, v0 + v));
         let near = crate::detection::dilate_mask(&crop, reach);
         let sign = if forward { -1.0 } else { 1.0 };
+        let input = EvidenceInput { this, other, model, sign };
         let mut diff = vec![0f32; bw * (v1 - v0 + 1)];
-        for v in v0..=v1 {
-            for u in u0..=u1 {
-                // Outside the neighbourhood no evidence is read (its rim's sums take 0 there).
-                if !near.at(u - u0, v - v0) {
-                    continue;
-                }
-                let c = f32::from(this.at(u, v));
-                // Through i64: one instruction each (see `Image::bilinear`).
-                let (x, y) = (u as i64 as f64, v as i64 as f64);
-                let (ou, ov) = model.displacement(x, y);
-                let (bu, bv) = background(x, y);
-                let object = other.bilinear(x + sign * ou, y + sign * ov);
-                // A still background (a still camera): the pixel itself, no interpolation.
-                let still = if bu == 0.0 && bv == 0.0 {
-                    Some(f32::from(other.at(u, v)))
-                } else {
-                    other.bilinear(x + sign * bu, y + sign * bv)
-                };
-                if let (Some(a), Some(b)) = (object, still) {
-                    diff[(v - v0) * bw + (u - u0)] = (c - b).abs() - (c - a).abs();
-                }
-            }
+        // Outside the neighbourhood no evidence is read (its rim's sums take 0 there).
+        for (b, row) in diff.chunks_exact_mut(bw).enumerate() {
+            evidence_row(&input, background, (u0, v0 + b), near.row(b), row);
         }
         Some(Self { near, bbox: [u0, v0, u1, v1], diff })
     }
