@@ -79,19 +79,34 @@ impl EvidenceField {
     pub(super) fn for_each(&self, mut f: impl FnMut(usize, usize, f32)) {
         let [u0, v0, u1, v1] = self.bbox;
         let bw = u1 - u0 + 1;
+        let mut sums = vec![0f32; bw.saturating_sub(2)];
         for v in (v0 + 1)..v1 {
-            for u in (u0 + 1)..u1 {
-                if !self.near.at(u - u0, v - v0) {
-                    continue;
-                }
-                let mut sum = 0.0;
-                for b in v - 1..=v + 1 {
-                    let row = &self.diff[(b - v0) * bw..][..bw];
-                    sum += row[u - 1 - u0] + row[u - u0] + row[u + 1 - u0];
-                }
-                f(u, v, sum / 9.0);
+            let b = v - v0;
+            box_means(&self.diff[(b - 1) * bw..(b + 2) * bw], bw, &mut sums);
+            let near = &self.near.row(b)[1..];
+            for (k, (&mean, _)) in sums.iter().zip(near).enumerate().filter(|(_, (_, &n))| n) {
+                f(u0 + 1 + k, v, mean);
             }
         }
+    }
+}
+
+/// The 3×3 means of the middle row of `rows` (three rows of `width`), away from its ends:
+/// each sum taken row by row, left to right (the same bits whatever the vector width).
+fn box_means(rows: &[f32], width: usize, out: &mut [f32]) {
+    let n = out.len();
+    let (top, rest) = rows.split_at(width);
+    let (middle, bottom) = rest.split_at(width);
+    fn three(r: &[f32], n: usize) -> (&[f32], &[f32], &[f32]) {
+        (&r[..n], &r[1..n + 1], &r[2..n + 2])
+    }
+    let ((a0, a1, a2), (b0, b1, b2), (c0, c1, c2)) = (three(top, n), three(middle, n), three(bottom, n));
+    for k in 0..n {
+        let mut sum = 0.0;
+        sum += a0[k] + a1[k] + a2[k];
+        sum += b0[k] + b1[k] + b2[k];
+        sum += c0[k] + c1[k] + c2[k];
+        out[k] = sum / 9.0;
     }
 }
 
