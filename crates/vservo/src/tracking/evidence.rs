@@ -41,8 +41,8 @@ fn vectorised_prefix(
     out: &mut [f32],
 ) -> usize {
     #[cfg(target_arch = "x86_64")]
-    if avx2() && input.this.dimensions() == input.other.dimensions() && input.other.as_slice().len() >= 4 {
-        // SAFETY: AVX2 was detected; the kernel checks its own bounds (see there).
+    if avx2() && input.this.dimensions() == input.other.dimensions() {
+        // SAFETY: AVX2 was detected; the kernel reads pixels through checked slice indices.
         return unsafe { avx2::evidence_row(input, background, (u0, v), near, out) };
     }
     let _ = (input, background, u0, v, near, out);
@@ -110,8 +110,7 @@ mod avx2 {
     use super::EvidenceInput;
 
     /// The row's evidence four pixels at a time, as [`super::evidence_at`] computes it; the
-    /// number of columns done (a multiple of 4). Needs `this` and `other` of one size, of at
-    /// least 4 pixels.
+    /// number of columns done (a multiple of 4). Needs `this` and `other` of one size.
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn evidence_row(
         input: &EvidenceInput,
