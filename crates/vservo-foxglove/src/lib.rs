@@ -244,7 +244,8 @@ pub struct FrameNumbers {
     pub time: f64,
     /// `detecting`, `tracking` or `lost`.
     pub state: String,
-    /// The state as a number to plot: 0 detecting, 1 tracking, -1 lost.
+    /// The state as a number to plot: 0 detecting, 1 tracking, -1 lost, 2 confirming (a detected
+    /// track not yet confirmed by its motion).
     pub state_code: i32,
     /// Why the track was lost, at the frame it was.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -326,6 +327,7 @@ impl FrameNumbers {
         let (state_code, reason) = match &update.state {
             TrackState::Detecting => (0, None),
             TrackState::Tracking => (1, None),
+            TrackState::Confirming => (2, None),
             TrackState::Lost(r) => (-1, Some(r.name().to_string())),
         };
         FrameNumbers {
@@ -357,7 +359,7 @@ pub const FRAME_NUMBERS_JSON_SCHEMA: &str = r#"{
     "frame": {"type": "integer", "description": "the frame's index in the input"},
     "time": {"type": "number", "description": "the frame's time (s)"},
     "state": {"type": "string", "enum": ["detecting", "tracking", "lost"]},
-    "state_code": {"type": "integer", "description": "0 detecting, 1 tracking, -1 lost"},
+    "state_code": {"type": "integer", "description": "0 detecting, 1 tracking, -1 lost, 2 confirming"},
     "reason": {"type": "string", "description": "why the track was lost"},
     "centre": {"type": "object", "description": "the object's centre (pixels, centres at integers)",
       "properties": {"x": {"type": "number"}, "y": {"type": "number"}}, "required": ["x", "y"]},

@@ -43,7 +43,9 @@
 //! little, and its reach in input pixels only grows.
 
 use crate::motion::{MotionConfig, MotionModelKind};
-use crate::tracking::{AppearanceModel, MotionGate, RegionRefinement, SupportGrowth, TrackerConfig};
+use crate::tracking::{
+    AppearanceModel, MotionConfirmation, MotionGate, RegionRefinement, SupportGrowth, TrackerConfig,
+};
 
 /// Smallest detected region on a video's full-size frames (pixels).
 pub const VIDEO_MIN_AREA: usize = 50;
@@ -106,6 +108,12 @@ pub fn video_tracker_config(
     config.loss.min_visible_share = 0.0;
     config.motion_gate = Some(MotionGate::default());
     config.motion.extrapolation = true;
+    // A detected track is confirmed by its own motion before it is reported `tracking`: on
+    // `vtest.avi` a track started on the background a person uncovered sat still at the lamp
+    // post's foot, `tracking`, for 697 frames (BENCHMARKS.md, "Tracker, round 4").
+    let confirmation = MotionConfirmation::default();
+    config.motion_confirmation =
+        Some(MotionConfirmation { min_path: confirmation.min_path / s as f64, ..confirmation });
     config.detection.min_area = area(VIDEO_MIN_AREA);
     config.detection.closing_radius = length(config.detection.closing_radius);
     let appearance = AppearanceModel::default();
@@ -141,6 +149,7 @@ mod tests {
         before.loss.min_in_image_share = 0.5;
         before.motion.extrapolation = true;
         before.motion_gate = Some(MotionGate::default());
+        before.motion_confirmation = Some(MotionConfirmation::default());
         before.appearance =
             Some(AppearanceModel { min_learn_visible_share: 0.0, ..AppearanceModel::default() });
         assert_eq!(video_tracker_config(MotionModelKind::Affine, true, 0), before);

@@ -717,3 +717,44 @@ fn the_grown_support_does_not_cost_precision_on_a_textured_square() {
     assert!(grown <= plain, "growth costs precision: median {grown} px against {plain} px");
     assert!(grown_max < 0.4, "max error with growth {grown_max} px");
 }
+
+#[test]
+fn a_detected_blob_that_does_not_move_is_dropped_as_never_moved() {
+    // The target (30 px) moves 3 px a frame for the two frames detection needs, then stands:
+    // the track started on it never moves, like one started on the background a person
+    // uncovered.
+    let moving =
+        Mover { seed: 11, size: 0.1, depth: 1.0, start: (-0.1, 0.0), velocity: (0.25, 0.0), from: 0 };
+    let (mut images, _) = scene_sequence(3, &[moving]);
+    let stop = (moving.start.0 + moving.velocity.0 * 2.0 / RATE, moving.start.1);
+    let (still, _) = scene_sequence(21, &[Mover { start: stop, velocity: (0.0, 0.0), ..moving }]);
+    images.extend(still.into_iter().skip(3));
+    let run = run_tracker(TrackerConfig::for_video(), &images);
+    let states: Vec<&str> = run.iter().map(|(s, _)| s.name()).collect();
+    let started = states.iter().position(|&s| s == "confirming").expect("detected");
+    let dropped = run.iter().position(|(s, _)| matches!(s, TrackState::Lost(_))).expect("dropped");
+    assert!(
+        matches!(&run[dropped].0, TrackState::Lost(LossReason::NeverMoved { path, frames: 10 }) if *path < 2.0),
+        "{:?}",
+        run[dropped].0
+    );
+    assert_eq!(dropped, started + 10, "{states:?}");
+    assert!(!states.contains(&"tracking"), "reported tracking on a still blob: {states:?}");
+}
+
+#[test]
+fn a_detected_blob_that_moves_is_tracking_once_confirmed_and_a_start_box_at_once() {
+    // The target moves 3 px a frame: its track is confirming for the frame it was detected
+    // at, tracking from the next (3 px > 2 px), on the target to the end.
+    let target =
+        Mover { seed: 11, size: 0.1, depth: 1.0, start: (-0.1, 0.0), velocity: (0.25, 0.0), from: 0 };
+    let (images, truth) = scene_sequence(16, &[target]);
+    let run = run_tracker(TrackerConfig::for_video(), &images);
+    let states: Vec<&str> = run.iter().map(|(s, _)| s.name()).collect();
+    let started = states.iter().position(|&s| s == "confirming").expect("detected");
+    assert_eq!(states[started + 1..], vec!["tracking"; 15 - started][..], "{states:?}");
+    assert!(false_frames(&run, &truth).is_empty(), "{states:?}");
+    // From a start box: the caller's object, tracking from the first frame.
+    let boxed = run_tracker(video_config_from(&truth[0]), &images);
+    assert!(boxed.iter().all(|(s, _)| *s == TrackState::Tracking), "{boxed:?}");
+}

@@ -312,7 +312,7 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
                 }
             }
             (TrackState::Lost(_), _) => lost_episodes += 1,
-            (TrackState::Detecting, _) => {}
+            (TrackState::Detecting | TrackState::Confirming, _) => {}
         }
         max_pan = max_pan.max(update.pan.to_degrees().abs());
         max_tilt = max_tilt.max(update.tilt.to_degrees().abs());

@@ -261,6 +261,50 @@ impl Default for MotionGate {
     }
 }
 
+/// A track started from a detection must show its own motion before it is reported
+/// [`TrackState::Tracking`](super::TrackState::Tracking): until then it is
+/// [`TrackState::Confirming`](super::TrackState::Confirming), and one that does not move is
+/// dropped as [`LossReason::NeverMoved`](super::LossReason::NeverMoved).
+///
+/// ```text
+/// n frames after the start, with s_n the integrated centre and s_0 the detected one:
+/// σ_k = (c_k / 4.685) / √(W_k · E_k)      the fit's translation uncertainty at frame k: Tukey's
+///                                          cut-off c_k over its 4.685 (the residuals' σ), W_k the
+///                                          support's summed robust weights, E_k the mean squared
+///                                          gradient along the weakest direction (pixels)
+/// confirmed  when |s_n - s_0| ≥ max(min_path, sigmas · √(Σ_{k≤n} σ_k²))
+/// never moved when n = frames and it is not confirmed
+/// ```
+///
+/// Differencing finds the union of the object's footprints in two frames, and the part it
+/// uncovered is still background: a support left on it (a "ghost") follows no motion at all,
+/// and its appearance template, learnt from it, agrees with it. On the pedestrians clip
+/// `vtest.avi` such a track sat at the lamp post's foot, `tracking`, for 697 frames, moving
+/// 0.3 px in its first 10 frames (BENCHMARKS.md, "Tracker, round 4"). The noise term alone
+/// resolves a few hundredths of a pixel a frame there, less than a still support's bias, so
+/// the path must also reach `min_path`. After a drop, detections whose centre of gravity
+/// falls in the dropped support's box are ignored for `suppression_frames`: the ghost's
+/// region is not taken again at once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionConfirmation {
+    /// Frames (after the start) within which the track must show its motion.
+    pub frames: usize,
+    /// Smallest displacement of the integrated centre from the detected one (pixels).
+    pub min_path: f64,
+    /// The displacement must also exceed this many standard deviations of its uncertainty.
+    pub sigmas: f64,
+    /// Frames after a drop during which detections inside the dropped support's box are
+    /// ignored.
+    pub suppression_frames: usize,
+}
+
+impl Default for MotionConfirmation {
+    /// 10 frames, 2 px, 3 σ, 10 frames of suppression.
+    fn default() -> Self {
+        Self { frames: 10, min_path: 2.0, sigmas: 3.0, suppression_frames: 10 }
+    }
+}
+
 /// A region given by the caller instead of a detection.
 #[derive(Debug, Clone, PartialEq)]
 pub enum InitialRegion {
@@ -357,6 +401,9 @@ pub struct TrackerConfig {
     /// Refuse an abrupt change of the fitted motion to another object's (`None`: every fit is
     /// taken; see [`MotionGate`]).
     pub motion_gate: Option<MotionGate>,
+    /// A track started from a detection is [`TrackState::Confirming`](super::TrackState::Confirming)
+    /// until its support has moved (`None`: tracking at once; see [`MotionConfirmation`]).
+    pub motion_confirmation: Option<MotionConfirmation>,
     /// With the affine model, add to the velocity at `s` the part of the camera rotation's
     /// field the affine fit over the support cannot hold (see [`rotation_curvature_correction`](super::rotation_curvature_correction));
     /// `false`: the affine model's velocity at `s` as it is (the paper's).
@@ -387,7 +434,8 @@ impl Default for TrackerConfig {
     /// levels), the support shifted by the integrated displacement, and the
     /// coloured-noise filter with `ρ = 0.3, σR² = 1e-5, σQ1² = 1e-6, σQ2² = 1e-2`; the
     /// rotation curvature correction off (the paper's affine velocity; the built-in rail
-    /// turns it on); the pixels following the background left out of the fit; no motion gate.
+    /// turns it on); the pixels following the background left out of the fit; no motion gate, no
+    /// motion confirmation.
     fn default() -> Self {
         let mut motion = MotionConfig::new(crate::motion::MotionModelKind::Affine);
         motion.levels = 4;
@@ -414,6 +462,7 @@ impl Default for TrackerConfig {
             rotation_curvature_correction: false,
             occlusion_rejection: Some(OcclusionRejection::default()),
             motion_gate: None,
+            motion_confirmation: None,
             loss: LossCriteria::default(),
             appearance: None,
             redetect_after_loss: true,

@@ -7,7 +7,7 @@
 //!
 //! By concern: the options ([`config`]), what the tracker reports ([`state`]), the state
 //! machine ([`tracker`]), the object's appearance ([`appearance`]), the support's transport and growth (`support`), the pixels left out
-//! of the fit (`occlusion`), the predicted motion as a gate on them (`gate`), the measures a loss is judged on (`loss`), the rotation's
+//! of the fit (`occlusion`), the predicted motion as a gate on them (`gate`), a detected track's confirmation by its own motion (`confirmation`), the measures a loss is judged on (`loss`), the rotation's
 //! curvature correction (`curvature`).
 
 pub mod appearance;
@@ -15,6 +15,7 @@ pub mod source;
 
 pub use source::{Frame, FrameSource, FramesInMemory, RenderedFrames};
 pub mod config;
+mod confirmation;
 mod curvature;
 mod gate;
 mod loss;
@@ -25,8 +26,8 @@ pub mod tracker;
 
 pub use appearance::AppearanceModel;
 pub use config::{
-    InitialRegion, KalmanParameters, LossCriteria, MotionGate, ObjectMotionFilter, OcclusionRejection,
-    RegionRefinement, SupportGrowth, SupportTransport, TrackerConfig,
+    InitialRegion, KalmanParameters, LossCriteria, MotionConfirmation, MotionGate, ObjectMotionFilter,
+    OcclusionRejection, RegionRefinement, SupportGrowth, SupportTransport, TrackerConfig,
 };
 pub use curvature::{rotation_curvature_correction, weighted_rotation_curvature_correction};
 pub use state::{LossReason, TrackState, TrackUpdate};

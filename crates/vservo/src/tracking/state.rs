@@ -60,6 +60,15 @@ pub enum LossReason {
         /// The share of the support inside the image.
         share: f64,
     },
+    /// A track started from a detection did not move in its first frames (see
+    /// [`MotionConfirmation`](super::MotionConfirmation)): its support was still background,
+    /// the part of the changed region that the object uncovered (a differencing "ghost").
+    NeverMoved {
+        /// The integrated centre's displacement from the detected one (pixels).
+        path: f64,
+        /// Frames it was followed for.
+        frames: usize,
+    },
     /// The centre left the image.
     LeftImage {
         /// The centre (pixels) when it left.
@@ -92,6 +101,9 @@ impl std::fmt::Display for LossReason {
             LossReason::ObjectLeftImage { share } => {
                 write!(f, "the object left the image (only {:.0} % of its support inside)", share * 100.0)
             }
+            LossReason::NeverMoved { path, frames } => {
+                write!(f, "never moved (the detected support moved {path:.2} px in {frames} frames)")
+            }
             LossReason::LeftImage { centre } => {
                 write!(f, "centre left the image at ({:.1}, {:.1})", centre.u, centre.v)
             }
@@ -112,6 +124,7 @@ impl LossReason {
             LossReason::AppearanceLost { .. } => "appearance_lost",
             LossReason::Occluded { .. } => "occluded",
             LossReason::ObjectLeftImage { .. } => "object_left_image",
+            LossReason::NeverMoved { .. } => "never_moved",
             LossReason::LeftImage { .. } => "left_image",
         }
     }
@@ -122,17 +135,23 @@ impl LossReason {
 pub enum TrackState {
     /// Waiting for motion: detection by differencing.
     Detecting,
-    /// Following the object (including the frame of its detection).
+    /// A track started from a detection, not yet confirmed by its own motion (see
+    /// [`MotionConfirmation`](super::MotionConfirmation)): followed, its centre reported, but
+    /// not claimed as the object (a view does not move on it).
+    Confirming,
+    /// Following the object (including the frame of its detection, when its motion is not
+    /// to be confirmed).
     Tracking,
     /// The track was lost at this frame, for this reason.
     Lost(LossReason),
 }
 
 impl TrackState {
-    /// `detecting`, `tracking` or `lost`.
+    /// `detecting`, `confirming`, `tracking` or `lost`.
     pub fn name(&self) -> &'static str {
         match self {
             TrackState::Detecting => "detecting",
+            TrackState::Confirming => "confirming",
             TrackState::Tracking => "tracking",
             TrackState::Lost(_) => "lost",
         }
@@ -140,7 +159,7 @@ impl TrackState {
 }
 
 /// What one [`Tracker::update`](super::Tracker::update) found. Position and motion fields are `None` unless the
-/// state is [`TrackState::Tracking`]; the support of this frame is [`Tracker::support`](super::Tracker::support).
+/// state is [`TrackState::Tracking`] or [`TrackState::Confirming`]; the support of this frame is [`Tracker::support`](super::Tracker::support).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackUpdate {
     /// The state after this frame.
@@ -220,6 +239,8 @@ pub(super) struct Track {
     pub(super) template: Option<Template>,
     /// The last frame whose appearance confirmed the object.
     pub(super) confirmed: Option<Confirmed>,
+    /// While a detected track is to show its own motion (see [`super::MotionConfirmation`]).
+    pub(super) confirmation: Option<super::confirmation::Confirmation>,
     /// Whether the track started from a detection (not a caller's region or a
     /// re-acquisition): only such a track is recentred ([`super::SupportGrowth::recentre`]).
     pub(super) from_detection: bool,

@@ -43,6 +43,7 @@ use crate::motion::{MotionEstimate, MotionEstimator, MotionFailure, MotionModel,
 
 use super::appearance::{LostObject, Template};
 use super::config::*;
+use super::confirmation::{translation_variance, Confirmation, Verdict};
 use super::curvature::{rotation_curvature_correction, weighted_rotation_curvature_correction};
 use super::gate::{jumped, over_noise, predicted_model, split_pixels, GatePredictor, Rivals};
 use super::loss::{explained_share, judge_loss, mean_over, usual_scale, LossMeasures};
@@ -142,6 +143,9 @@ pub struct Tracker {
     pending_region: Option<InitialRegion>,
     /// The object of the last track, searched for after its loss (with an appearance model).
     lost_object: Option<LostObject>,
+    /// The box of a track dropped as never moved, and the frame until which detections
+    /// there are ignored (see [`MotionConfirmation::suppression_frames`]).
+    suppressed: Option<([usize; 4], usize)>,
 }
 
 impl Tracker {
@@ -155,6 +159,9 @@ impl Tracker {
         }
         if let Some(g) = &config.motion_gate {
             GatePredictor::new(g)?;
+        }
+        if let Some(c) = &config.motion_confirmation {
+            check_confirmation(c)?;
         }
         if let Some(t) = config.nominal_frame_period {
             crate::error::positive("nominal frame period", t)?;
@@ -189,6 +196,7 @@ impl Tracker {
             frame: 0,
             pending_region,
             lost_object: None,
+            suppressed: None,
             config,
         })
     }
@@ -231,6 +239,7 @@ impl Tracker {
         self.primed = false;
         self.pending_region = None;
         self.lost_object = None;
+        self.suppressed = None;
         self.state = TrackState::Detecting;
     }
 
@@ -302,7 +311,7 @@ impl Tracker {
                 TrackState::Detecting => {
                     update.started = self.detect(&previous, image, dt, camera_rotation)?;
                 }
-                TrackState::Tracking => {
+                TrackState::Tracking | TrackState::Confirming => {
                     self.track_step(&previous, image, dt, camera_rotation, &mut update)?
                 }
                 TrackState::Lost(_) => {}
@@ -315,7 +324,7 @@ impl Tracker {
         }
         self.previous_time = Some(time);
         self.frame += 1;
-        if let (TrackState::Tracking, Some(track)) = (&self.state, &self.track) {
+        if let (TrackState::Tracking | TrackState::Confirming, Some(track)) = (&self.state, &self.track) {
             let c = reported_centre(&self.camera, track);
             update.centre = Some(c);
             update.centre_normalized = Some(if track.centre_offset == (0.0, 0.0) {
@@ -353,7 +362,7 @@ impl Tracker {
                 return Ok(started);
             }
         }
-        let found = self.moving_region(previous, image)?;
+        let found = self.moving_region(previous, image)?.filter(|o| !self.is_suppressed(o));
         let confirmed = self.confirms(found.as_ref());
         self.candidate = found.clone();
         let (true, Some(found)) = (confirmed, found) else { return Ok(false) };
@@ -364,7 +373,25 @@ impl Tracker {
             t.warm = warm;
             t.from_detection = true;
         }
+        self.await_confirmation();
         Ok(true)
+    }
+
+    /// A track the tracker started itself (detected or taken back) is to be confirmed by
+    /// its own motion, when asked (see [`MotionConfirmation`]).
+    fn await_confirmation(&mut self) {
+        if let (Some(_), Some(t)) = (self.config.motion_confirmation, &mut self.track) {
+            t.confirmation = Some(Confirmation::default());
+            self.state = TrackState::Confirming;
+        }
+    }
+
+    /// Whether `found` lies where a track was just dropped as never moved: its centre of
+    /// gravity inside that support's box, within the suppression's frames.
+    fn is_suppressed(&self, found: &MovingObject) -> bool {
+        let Some(([u0, v0, u1, v1], until)) = self.suppressed else { return false };
+        let g = found.centre_of_gravity();
+        self.frame < until && (u0 as f64..=u1 as f64).contains(&g.u) && (v0 as f64..=v1 as f64).contains(&g.v)
     }
 
     /// The largest region that changed from `previous` to `image` (inside the detection
@@ -496,6 +523,7 @@ impl Tracker {
             gate_filter: self.config.motion_gate.as_ref().map(GatePredictor::new).transpose()?,
             template: self.config.appearance.map(|_| Template::new(mask_w, mask_h)),
             confirmed: None,
+            confirmation: None,
             from_detection: false,
         });
         if let (Some(g), Some(t)) = (self.config.support_growth, &mut self.track) {
@@ -524,7 +552,7 @@ impl Tracker {
     ) -> Result<()> {
         let mut track = self.track.take().expect("tracking has a track");
         let frame = StepFrame { previous, image, dt, camera_rotation };
-        match self.step(&mut track, &frame, update) {
+        match self.step(&mut track, &frame, update).map(|r| r.or_else(|| self.settle(&mut track))) {
             Ok(None) => {
                 self.track = Some(track);
                 Ok(())
@@ -580,6 +608,10 @@ impl Tracker {
         let fit_support = fit.as_ref().map_or(&track.support, |f| &f.0);
         let share = estimate.support_share();
         let mean_weight = mean_over(self.estimator.weights(), fit_support, track.support_bbox);
+        if let Some(c) = &mut track.confirmation {
+            let weights = track.support_area as f64 * mean_weight;
+            c.observe(translation_variance(estimate.scale(), weights, estimate.gradient_energy()));
+        }
         update.motion = Some(model);
         update.support_share = Some(share);
         update.mean_weight = Some(mean_weight);
@@ -1022,6 +1054,7 @@ impl Tracker {
                 t.gate_filter = Some(GatePredictor::starting_at(g, (vu * dt, vv * dt))?);
             }
         }
+        self.await_confirmation();
         Ok(Some(true))
     }
 
@@ -1047,9 +1080,34 @@ impl Tracker {
             Some(LostObject { patch: template.patch, predicted, velocity: c.velocity, frames });
     }
 
-    /// Ends the track with `reason`.
+    /// A track to be confirmed, after a frame followed: tracking once its centre has moved
+    /// far enough from where it was detected, `Some` loss at the window's end if it has not
+    /// (see [`MotionConfirmation`]).
+    fn settle(&mut self, track: &mut Track) -> Option<LossReason> {
+        let (Some(rule), Some(c)) = (self.config.motion_confirmation, track.confirmation) else {
+            return None;
+        };
+        let s = self.camera.to_pixel(track.position.position());
+        match c.judge(&rule, (s.u - track.s0_px.u).hypot(s.v - track.s0_px.v)) {
+            Verdict::Confirmed => {
+                track.confirmation = None;
+                self.state = TrackState::Tracking;
+                None
+            }
+            Verdict::Pending => None,
+            Verdict::Dropped(reason) => {
+                if let Some(b) = track.support_bbox {
+                    self.suppressed = Some((b, self.frame + 1 + rule.suppression_frames));
+                }
+                Some(reason)
+            }
+        }
+    }
+
+    /// Ends the track with `reason`. A track never confirmed by its motion is not
+    /// remembered: its appearance may be the background's.
     fn lose(&mut self, reason: LossReason) {
-        if let Some(track) = self.track.take() {
+        if let Some(track) = self.track.take().filter(|t| t.confirmation.is_none()) {
             self.remember(track);
         }
         self.candidate = None;
@@ -1101,4 +1159,23 @@ fn reported_centre(camera: &CameraIntrinsics, track: &Track) -> PixelPoint {
         return c;
     }
     PixelPoint::new(c.u + track.centre_offset.0, c.v + track.centre_offset.1)
+}
+
+/// The confirmation's options checked: a window of at least one frame, a finite path and
+/// number of deviations, neither negative.
+fn check_confirmation(c: &MotionConfirmation) -> Result<()> {
+    if c.frames == 0 {
+        return Err(Error::InvalidParameter {
+            name: "motion_confirmation.frames",
+            value: 0.0,
+            allowed: "at least 1",
+        });
+    }
+    for (name, v) in [("motion_confirmation.min_path", c.min_path), ("motion_confirmation.sigmas", c.sigmas)]
+    {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(Error::InvalidParameter { name, value: v, allowed: "a finite number >= 0" });
+        }
+    }
+    Ok(())
 }
