@@ -34,7 +34,8 @@ INPUT is a YUV4MPEG2 file (`-` for stdin), a directory or a pattern (`frames/img
 numbered PNG / JPEG / PGM images, an MCAP file or ROS 2 bag directory (image topic: --topic), \
 or any video the `ffmpeg` program reads. With --camera (or a recording's camera_info), x,y are \
 the centre undistorted, in the pixels of the pinhole camera of the same K. Writes DIR/track.csv \
-(frame,x,y,state,... : the object's centre in input pixels, empty while not tracking), \
+(frame,x,y,state,... : the object's centre in input pixels, empty while neither tracking nor \
+confirming a detected track's motion), \
 DIR/summary.json and the annotated video DIR/track.mp4 (through ffmpeg when installed) or \
 DIR/track.y4m.")]
 pub struct TrackArgs {

@@ -146,6 +146,9 @@ pub struct Tracker {
     /// The box of a track dropped as never moved, and the frame until which detections
     /// there are ignored (see [`MotionConfirmation::suppression_frames`]).
     suppressed: Option<([usize; 4], usize)>,
+    /// The lost object a track in confirmation was taken back as: searched for again if
+    /// that track is lost before its motion confirms it.
+    retaken: Option<LostObject>,
 }
 
 impl Tracker {
@@ -197,6 +200,7 @@ impl Tracker {
             pending_region,
             lost_object: None,
             suppressed: None,
+            retaken: None,
             config,
         })
     }
@@ -240,6 +244,7 @@ impl Tracker {
         self.pending_region = None;
         self.lost_object = None;
         self.suppressed = None;
+        self.retaken = None;
         self.state = TrackState::Detecting;
     }
 
@@ -362,13 +367,15 @@ impl Tracker {
                 return Ok(started);
             }
         }
-        let found = self.moving_region(previous, image)?.filter(|o| !self.is_suppressed(o));
+        let found =
+            self.moving_region(previous, image)?.filter(|o| !self.is_suppressed(o.centre_of_gravity()));
         let confirmed = self.confirms(found.as_ref());
         self.candidate = found.clone();
         let (true, Some(found)) = (confirmed, found) else { return Ok(false) };
         let (g, region, warm) = self.refine_detection(previous, image, found)?;
         let mask = self.eroded_support(&region);
         self.start_track(mask, Some(g), Some(dt))?;
+        self.retaken = None;
         if let Some(t) = &mut self.track {
             t.warm = warm;
             t.from_detection = true;
@@ -386,11 +393,10 @@ impl Tracker {
         }
     }
 
-    /// Whether `found` lies where a track was just dropped as never moved: its centre of
-    /// gravity inside that support's box, within the suppression's frames.
-    fn is_suppressed(&self, found: &MovingObject) -> bool {
+    /// Whether a found centre `g` lies where a track was just dropped as never moved: inside
+    /// that support's box, within the suppression's frames.
+    fn is_suppressed(&self, g: PixelPoint) -> bool {
         let Some(([u0, v0, u1, v1], until)) = self.suppressed else { return false };
-        let g = found.centre_of_gravity();
         self.frame < until && (u0 as f64..=u1 as f64).contains(&g.u) && (v0 as f64..=v1 as f64).contains(&g.v)
     }
 
@@ -1030,7 +1036,9 @@ impl Tracker {
         if lost.frames > model.memory_frames {
             return Ok(None);
         }
-        let good = |found: Option<(PixelPoint, f64)>| found.filter(|&(_, s)| s >= model.reacquire_score);
+        let good = |found: Option<(PixelPoint, f64)>| {
+            found.filter(|&(c, s)| s >= model.reacquire_score && !self.is_suppressed(c))
+        };
         let raw = lost.search(image, lost.predicted, lost.radius(&model));
         let mut found = good(raw);
         if found.is_none() {
@@ -1045,6 +1053,9 @@ impl Tracker {
         };
         let (w, h) = image.dimensions();
         self.start_track(lost.mask_at(centre, (w, h)), Some(centre), Some(dt))?;
+        if self.config.motion_confirmation.is_some() {
+            self.retaken = Some(lost.clone());
+        }
         if let Some(t) = &mut self.track {
             t.template = Some(Template::from_patch(w, h, &lost.patch, centre, &model));
             t.confirmed = Some(Confirmed { centre, velocity: lost.velocity, frame: self.frame });
@@ -1091,24 +1102,30 @@ impl Tracker {
         match c.judge(&rule, (s.u - track.s0_px.u).hypot(s.v - track.s0_px.v)) {
             Verdict::Confirmed => {
                 track.confirmation = None;
+                self.retaken = None;
                 self.state = TrackState::Tracking;
                 None
             }
             Verdict::Pending => None,
             Verdict::Dropped(reason) => {
-                if let Some(b) = track.support_bbox {
-                    self.suppressed = Some((b, self.frame + 1 + rule.suppression_frames));
-                }
+                let c = reported_centre(&self.camera, track);
+                let b = track.support_bbox.map(|b| enclosing(b, c));
+                self.suppressed = b.map(|b| (b, self.frame + 1 + rule.suppression_frames));
+                // A look-alike that stands still: the object it was taken back as is forgotten.
+                self.retaken = None;
                 Some(reason)
             }
         }
     }
 
     /// Ends the track with `reason`. A track never confirmed by its motion is not
-    /// remembered: its appearance may be the background's.
+    /// remembered (its appearance may be the background's): the object it was taken back
+    /// as, if any, is searched for again.
     fn lose(&mut self, reason: LossReason) {
-        if let Some(track) = self.track.take().filter(|t| t.confirmation.is_none()) {
-            self.remember(track);
+        match self.track.take() {
+            Some(track) if track.confirmation.is_none() => self.remember(track),
+            Some(_) => self.lost_object = self.retaken.take().or(self.lost_object.take()),
+            None => {}
         }
         self.candidate = None;
         self.primed = false;
@@ -1178,4 +1195,11 @@ fn check_confirmation(c: &MotionConfirmation) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The box `[u0, v0, u1, v1]` grown to hold the point `c` too (a track's reported centre
+/// may lie off its support).
+fn enclosing([u0, v0, u1, v1]: [usize; 4], c: PixelPoint) -> [usize; 4] {
+    let (u, v) = (c.u.round().max(0.0) as usize, c.v.round().max(0.0) as usize);
+    [u0.min(u), v0.min(v), u1.max(u), v1.max(v)]
 }
