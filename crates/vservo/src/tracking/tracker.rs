@@ -15,6 +15,11 @@
 //!             ∂ŝ/∂t = Kalman filter (constant acceleration, coloured noise) of ∂s/∂t
 //!             support_k = support_0 moved by s_k - s_0 (rounded) or by the composed models,
 //!             optionally grown to the whole object by motion evidence (SupportGrowth)
+//! confirming: (MotionConfirmation) a track the tracker started itself, detected or taken
+//!             back, is followed as above but reported `confirming` until
+//!             |s_n - s_0| ≥ max(min_path, sigmas · √Σ σ_k²), σ_k the fits' translation
+//!             uncertainty; lost as never moved if not within `frames` (a support left on
+//!             the background a person uncovered), detections in its box then ignored
 //! lost:       support collapsed or rejected, robust weights gone, the motion no longer
 //!             explaining the support (a jump of the robust scale that a re-estimate at the
 //!             usual scale does not survive), no texture, estimation failed, the centre
