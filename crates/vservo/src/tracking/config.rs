@@ -261,30 +261,34 @@ impl Default for MotionGate {
     }
 }
 
-/// A track started from a detection must show its own motion before it is reported
+/// A track the tracker starts itself (from a detection, or taken back after a loss by its
+/// appearance) must show its own motion before it is reported
 /// [`TrackState::Tracking`](super::TrackState::Tracking): until then it is
 /// [`TrackState::Confirming`](super::TrackState::Confirming), and one that does not move is
-/// dropped as [`LossReason::NeverMoved`](super::LossReason::NeverMoved).
+/// dropped as [`LossReason::NeverMoved`](super::LossReason::NeverMoved). A caller's region
+/// ([`TrackerConfig::initial_region`], [`Tracker::start_at`](super::Tracker::start_at)) needs
+/// no confirmation.
 ///
 /// ```text
-/// n frames after the start, with s_n the integrated centre and s_0 the detected one:
-/// σ_k = (c_k / 4.685) / √(W_k · E_k)      the fit's translation uncertainty at frame k: Tukey's
+/// n frames after the start, with s_n the integrated centre and s_0 the start's:
+/// σ_k² = (c_k / 4.685)² / (W_k · E_k)     the fit's translation variance at frame k: Tukey's
 ///                                          cut-off c_k over its 4.685 (the residuals' σ), W_k the
 ///                                          support's summed robust weights, E_k the mean squared
-///                                          gradient along the weakest direction (pixels)
-/// confirmed  when |s_n - s_0| ≥ max(min_path, sigmas · √(Σ_{k≤n} σ_k²))
+///                                          gradient along the weakest direction (pixels²)
+/// confirmed   when |s_n - s_0| ≥ max(min_path, sigmas · √(Σ_{k≤n} σ_k²))
 /// never moved when n = frames and it is not confirmed
 /// ```
 ///
 /// Differencing finds the union of the object's footprints in two frames, and the part it
-/// uncovered is still background: a support left on it (a "ghost") follows no motion at all,
-/// and its appearance template, learnt from it, agrees with it. On the pedestrians clip
-/// `vtest.avi` such a track sat at the lamp post's foot, `tracking`, for 697 frames, moving
-/// 0.3 px in its first 10 frames (BENCHMARKS.md, "Tracker, round 4"). The noise term alone
-/// resolves a few hundredths of a pixel a frame there, less than a still support's bias, so
-/// the path must also reach `min_path`. After a drop, detections whose centre of gravity
-/// falls in the dropped support's box are ignored for `suppression_frames`: the ghost's
-/// region is not taken again at once.
+/// uncovered is still background; an appearance search may find a look-alike in the
+/// background. A support left on either follows no motion, and its appearance template,
+/// learnt from it, agrees with it. On the pedestrians clip `vtest.avi` such a track (taken
+/// back after a loss) sat at the lamp post's foot, `tracking`, for 697 frames, having moved
+/// 0.17 px in its first 10 frames (BENCHMARKS.md, "Tracker, round 4"). The noise term keeps
+/// a fit of little texture from confirming on its noise; `min_path` keeps a still support's
+/// slow drift, a bias the noise term does not hold, from confirming. After a drop, detections
+/// and re-acquisitions whose centre falls in a box holding the dropped support and its centre
+/// are ignored for `suppression_frames`: the spot is not taken again at once.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MotionConfirmation {
     /// Frames (after the start) within which the track must show its motion.
