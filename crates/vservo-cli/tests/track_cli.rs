@@ -480,22 +480,26 @@ fn hard_figures(label: &str, s: &serde_json::Value) -> (u64, u64, u64, f64) {
 /// detection: 0 false frames) it is asserted (3 frames: 1 % of 360, rounded down); elsewhere
 /// the bounds are the figures measured with this configuration (2026-12-22, round 4: as round
 /// 3b — the motion gate judged over the fit's innovation noise, no occluded loss, the template
-/// learnt from every frame, the motion's extrapolation on — and a track the tracker starts
-/// itself confirmed by its own motion; release build) with a few frames' margin, so that a
-/// regression fails. Measured at this size: walker 360 / 0 / 1.10 px and 355 / 0, crossing
-/// 163 / 97 / 0.60 px and 264 / 10, post 218 / 9 / 2.47 px and 124 / 125, enter 259 / 0 /
-/// 1.34 px and 256 / 0 (on target / false / median error from the box, on target / false from
-/// detection). Against round 3b (walker 358 / 0, crossing 174 / 105 and 276 / 10, post 220 / 15
-/// and 129 / 131, enter 260 / 5 and 259 / 4) the false frames fell and the on-target frames
-/// fell by 1–11: the first frames of a detected or taken-back track are `confirming`, not
-/// claimed, so the on-target bounds are looser by as much. The occluded loss of round 3
-/// (crossing 277 / 1 from the box, post 232 / 12 from detection) is off in the video
+/// learnt from every frame, the motion's extrapolation on — with a track the tracker starts
+/// itself confirmed by its own motion, and a track taken back starting from the lost track's
+/// robust scales; the test's own build) with a few frames' margin, so that a regression fails.
+/// Measured at this size: walker 360 / 0 / 1.10 px and 355 / 0, crossing 153 / 118 / 0.59 px
+/// and 264 / 10, post 218 / 9 / 2.47 px and 124 / 125, enter 259 / 0 / 1.34 px and 256 / 0 (on
+/// target / false / median error from the box, on target / false from detection). Against
+/// round 3b (walker 358 / 0, crossing 174 / 105 and 276 / 10, post 220 / 15 and 129 / 131,
+/// enter 260 / 5 and 259 / 4) the on-target frames fell by 1–21: the first frames of a
+/// detected or taken-back track are `confirming`, not claimed, so the on-target bounds are
+/// looser by as much. The false frames fell, but for `crossing` from the box (105 → 118; 97
+/// with the confirmation alone): a track taken back with the lost track's usual scale is not
+/// lost at once by a jump of its scale, which on `vtest.avi` took the lost episodes from 35 to
+/// 20 (BENCHMARKS.md, "Tracker, round 4"); its bound is looser by as much. The occluded loss
+/// of round 3 (crossing 277 / 1 from the box, post 232 / 12 from detection) is off in the video
 /// configuration: on the real clip `vtest.avi` it lost people who were not hidden
 /// (BENCHMARKS.md "Tracker, round 3"). Not met: ≤ 1 % false frames on `crossing` (the second
 /// walker takes the track from the box) and `post` (the support stays on the post).
 const HARD_BOUNDS: &[(&str, u64, u64, f64, u64, u64)] = &[
     ("walker", 358, 3, 1.5, 353, 3),
-    ("crossing", 160, 100, 1.0, 261, 13),
+    ("crossing", 150, 121, 1.0, 261, 13),
     ("post", 215, 12, 2.6, 121, 128),
     ("enter", 256, 3, 1.5, 253, 3),
 ];

@@ -308,6 +308,9 @@ pub(super) struct LostObject {
     pub velocity: (f64, f64),
     /// Frames since then.
     pub frames: usize,
+    /// The robust scales of its track's last frames (the usual scale a track taken back on
+    /// it starts from: its residuals are the same object's).
+    pub scales: std::collections::VecDeque<f64>,
 }
 
 impl LostObject {
@@ -420,8 +423,13 @@ mod tests {
                 weight: 1.0,
             })
             .collect();
-        let lost =
-            LostObject { patch, predicted: PixelPoint::new(58.0, 50.0), velocity: (0.0, 0.0), frames: 0 };
+        let lost = LostObject {
+            patch,
+            predicted: PixelPoint::new(58.0, 50.0),
+            velocity: (0.0, 0.0),
+            frames: 0,
+            scales: Default::default(),
+        };
         let (c, s) = lost.search(&image, lost.predicted, 12).unwrap();
         assert_eq!((c.u, c.v), (65.0, 55.0));
         assert!(s > 0.99, "{s}");

@@ -1063,6 +1063,7 @@ impl Tracker {
         }
         if let Some(t) = &mut self.track {
             t.template = Some(Template::from_patch(w, h, &lost.patch, centre, &model));
+            t.scales = lost.scales.clone();
             t.confirmed = Some(Confirmed { centre, velocity: lost.velocity, frame: self.frame });
             // The predicted motion is the start: the gate expects the lost object's.
             if let Some(g) = &self.config.motion_gate {
@@ -1092,8 +1093,13 @@ impl Tracker {
             (c.centre.u + c.velocity.0 * t).clamp(0.0, w - 1.0),
             (c.centre.v + c.velocity.1 * t).clamp(0.0, h - 1.0),
         );
-        self.lost_object =
-            Some(LostObject { patch: template.patch, predicted, velocity: c.velocity, frames });
+        self.lost_object = Some(LostObject {
+            patch: template.patch,
+            predicted,
+            velocity: c.velocity,
+            frames,
+            scales: track.scales,
+        });
     }
 
     /// A track to be confirmed, after a frame followed: tracking once its centre has moved
