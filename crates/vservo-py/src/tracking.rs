@@ -40,7 +40,8 @@ fn pair<'py>(py: Python<'py>, v: Option<Vector2<f64>>) -> Option<Bound<'py, PyAr
 
 #[pymethods]
 impl PyTrackUpdate {
-    /// `"detecting"`, `"tracking"` or `"lost"`.
+    /// `"detecting"`, `"confirming"` (a detected track not yet confirmed by its motion),
+    /// `"tracking"` or `"lost"`.
     #[getter]
     fn state(&self) -> &'static str {
         self.inner.state.name()
@@ -227,7 +228,8 @@ impl PyTracker {
         Ok(out)
     }
 
-    /// `"detecting"`, `"tracking"` or `"lost"`.
+    /// `"detecting"`, `"confirming"` (a detected track not yet confirmed by its motion),
+    /// `"tracking"` or `"lost"`.
     #[getter]
     fn state(&self) -> &'static str {
         self.inner.state().name()

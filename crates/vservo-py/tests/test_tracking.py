@@ -21,8 +21,11 @@ def test_detects_and_tracks_a_moving_block():
     tracker = vservo.Tracker(200.0, 160, 120, min_area=50)
     updates = [tracker.update(f, k / 25.0) for k, f in enumerate(block_frames())]
     assert updates[0].state == "detecting"
+    # A detected track is confirming until it has moved 2 px (at 1 px a frame, 2 frames).
+    started = [u for u in updates if u.started]
+    assert started and started[0].state == "confirming"
     tracking = [u for u in updates if u.state == "tracking"]
-    assert tracking and tracking[0].started
+    assert tracking and started[0].frame < tracking[0].frame <= started[0].frame + 3
     # The block's centre is at u = 50 + 11 + 19.5, v = 59.5 in the last frame.
     assert updates[-1].centre == pytest.approx((80.5, 59.5), abs=1.0)
     assert tracker.centre == updates[-1].centre

@@ -268,7 +268,7 @@ class TrackUpdate:
 
     @property
     def state(self) -> str:
-        """``"detecting"``, ``"tracking"`` or ``"lost"``."""
+        """``"detecting"``, ``"confirming"`` (a detected track not yet confirmed by its motion), ``"tracking"`` or ``"lost"``."""
     @property
     def loss_reason(self) -> Optional[str]: ...
     @property
