@@ -263,7 +263,8 @@ fn track_with_a_calibration_records_the_lens() {
     let (cx, cy, state) = (column(&header, "x"), column(&header, "y"), column(&header, "state"));
     let mut tracked = 0;
     for ((n, row), (_, data)) in numbers.iter().zip(&rows).zip(&channels[ANNOTATIONS_TOPIC].messages) {
-        if row[state] != "tracking" {
+        // The centre is drawn while a detected track confirms its motion, too.
+        if row[state] != "tracking" && row[state] != "confirming" {
             continue;
         }
         tracked += 1;
@@ -288,7 +289,7 @@ fn track_with_a_calibration_records_the_lens() {
             "the lens moves the centre off the axis: {p:?} against ({x}, {y})"
         );
     }
-    assert!(tracked >= 2, "{tracked} of 8 frames tracked");
+    assert!(tracked >= 2, "{tracked} of 8 frames with a centre");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
