@@ -15,6 +15,11 @@
 //!             ∂ŝ/∂t = Kalman filter (constant acceleration, coloured noise) of ∂s/∂t
 //!             support_k = support_0 moved by s_k - s_0 (rounded) or by the composed models,
 //!             optionally grown to the whole object by motion evidence (SupportGrowth)
+//! confirming: (MotionConfirmation) a track the tracker started itself, detected or taken
+//!             back, is followed as above but reported `confirming` until
+//!             |s_n - s_0| ≥ max(min_path, sigmas · √Σ σ_k²), σ_k the fits' translation
+//!             uncertainty; lost as never moved if not within `frames` (a support left on
+//!             the background a person uncovered), detections in its box then ignored
 //! lost:       support collapsed or rejected, robust weights gone, the motion no longer
 //!             explaining the support (a jump of the robust scale that a re-estimate at the
 //!             usual scale does not survive), no texture, estimation failed, the centre
@@ -43,6 +48,7 @@ use crate::motion::{MotionEstimate, MotionEstimator, MotionFailure, MotionModel,
 
 use super::appearance::{LostObject, Template};
 use super::config::*;
+use super::confirmation::{translation_variance, Confirmation, Verdict};
 use super::curvature::{rotation_curvature_correction, weighted_rotation_curvature_correction};
 use super::gate::{jumped, over_noise, predicted_model, split_pixels, GatePredictor, Rivals};
 use super::loss::{explained_share, judge_loss, mean_over, usual_scale, LossMeasures};
@@ -142,6 +148,12 @@ pub struct Tracker {
     pending_region: Option<InitialRegion>,
     /// The object of the last track, searched for after its loss (with an appearance model).
     lost_object: Option<LostObject>,
+    /// The box of a track dropped as never moved, and the frame until which detections
+    /// there are ignored (see [`MotionConfirmation::suppression_frames`]).
+    suppressed: Option<([usize; 4], usize)>,
+    /// The lost object a track in confirmation was taken back as: searched for again if
+    /// that track is lost before its motion confirms it.
+    retaken: Option<LostObject>,
 }
 
 impl Tracker {
@@ -155,6 +167,9 @@ impl Tracker {
         }
         if let Some(g) = &config.motion_gate {
             GatePredictor::new(g)?;
+        }
+        if let Some(c) = &config.motion_confirmation {
+            check_confirmation(c)?;
         }
         if let Some(t) = config.nominal_frame_period {
             crate::error::positive("nominal frame period", t)?;
@@ -189,6 +204,8 @@ impl Tracker {
             frame: 0,
             pending_region,
             lost_object: None,
+            suppressed: None,
+            retaken: None,
             config,
         })
     }
@@ -231,6 +248,8 @@ impl Tracker {
         self.primed = false;
         self.pending_region = None;
         self.lost_object = None;
+        self.suppressed = None;
+        self.retaken = None;
         self.state = TrackState::Detecting;
     }
 
@@ -302,7 +321,7 @@ impl Tracker {
                 TrackState::Detecting => {
                     update.started = self.detect(&previous, image, dt, camera_rotation)?;
                 }
-                TrackState::Tracking => {
+                TrackState::Tracking | TrackState::Confirming => {
                     self.track_step(&previous, image, dt, camera_rotation, &mut update)?
                 }
                 TrackState::Lost(_) => {}
@@ -315,7 +334,7 @@ impl Tracker {
         }
         self.previous_time = Some(time);
         self.frame += 1;
-        if let (TrackState::Tracking, Some(track)) = (&self.state, &self.track) {
+        if let (TrackState::Tracking | TrackState::Confirming, Some(track)) = (&self.state, &self.track) {
             let c = reported_centre(&self.camera, track);
             update.centre = Some(c);
             update.centre_normalized = Some(if track.centre_offset == (0.0, 0.0) {
@@ -353,18 +372,37 @@ impl Tracker {
                 return Ok(started);
             }
         }
-        let found = self.moving_region(previous, image)?;
+        let found =
+            self.moving_region(previous, image)?.filter(|o| !self.is_suppressed(o.centre_of_gravity()));
         let confirmed = self.confirms(found.as_ref());
         self.candidate = found.clone();
         let (true, Some(found)) = (confirmed, found) else { return Ok(false) };
         let (g, region, warm) = self.refine_detection(previous, image, found)?;
         let mask = self.eroded_support(&region);
         self.start_track(mask, Some(g), Some(dt))?;
+        self.retaken = None;
         if let Some(t) = &mut self.track {
             t.warm = warm;
             t.from_detection = true;
         }
+        self.await_confirmation();
         Ok(true)
+    }
+
+    /// A track the tracker started itself (detected or taken back) is to be confirmed by
+    /// its own motion, when asked (see [`MotionConfirmation`]).
+    fn await_confirmation(&mut self) {
+        if let (Some(_), Some(t)) = (self.config.motion_confirmation, &mut self.track) {
+            t.confirmation = Some(Confirmation::default());
+            self.state = TrackState::Confirming;
+        }
+    }
+
+    /// Whether a found centre `g` lies where a track was just dropped as never moved: inside
+    /// that support's box, within the suppression's frames.
+    fn is_suppressed(&self, g: PixelPoint) -> bool {
+        let Some(([u0, v0, u1, v1], until)) = self.suppressed else { return false };
+        self.frame < until && (u0 as f64..=u1 as f64).contains(&g.u) && (v0 as f64..=v1 as f64).contains(&g.v)
     }
 
     /// The largest region that changed from `previous` to `image` (inside the detection
@@ -496,6 +534,7 @@ impl Tracker {
             gate_filter: self.config.motion_gate.as_ref().map(GatePredictor::new).transpose()?,
             template: self.config.appearance.map(|_| Template::new(mask_w, mask_h)),
             confirmed: None,
+            confirmation: None,
             from_detection: false,
         });
         if let (Some(g), Some(t)) = (self.config.support_growth, &mut self.track) {
@@ -524,7 +563,7 @@ impl Tracker {
     ) -> Result<()> {
         let mut track = self.track.take().expect("tracking has a track");
         let frame = StepFrame { previous, image, dt, camera_rotation };
-        match self.step(&mut track, &frame, update) {
+        match self.step(&mut track, &frame, update).map(|r| r.or_else(|| self.settle(&mut track))) {
             Ok(None) => {
                 self.track = Some(track);
                 Ok(())
@@ -580,6 +619,10 @@ impl Tracker {
         let fit_support = fit.as_ref().map_or(&track.support, |f| &f.0);
         let share = estimate.support_share();
         let mean_weight = mean_over(self.estimator.weights(), fit_support, track.support_bbox);
+        if let Some(c) = &mut track.confirmation {
+            let weights = track.support_area as f64 * mean_weight;
+            c.observe(translation_variance(estimate.scale(), weights, estimate.gradient_energy()));
+        }
         update.motion = Some(model);
         update.support_share = Some(share);
         update.mean_weight = Some(mean_weight);
@@ -998,7 +1041,9 @@ impl Tracker {
         if lost.frames > model.memory_frames {
             return Ok(None);
         }
-        let good = |found: Option<(PixelPoint, f64)>| found.filter(|&(_, s)| s >= model.reacquire_score);
+        let good = |found: Option<(PixelPoint, f64)>| {
+            found.filter(|&(c, s)| s >= model.reacquire_score && !self.is_suppressed(c))
+        };
         let raw = lost.search(image, lost.predicted, lost.radius(&model));
         let mut found = good(raw);
         if found.is_none() {
@@ -1013,8 +1058,12 @@ impl Tracker {
         };
         let (w, h) = image.dimensions();
         self.start_track(lost.mask_at(centre, (w, h)), Some(centre), Some(dt))?;
+        if self.config.motion_confirmation.is_some() {
+            self.retaken = Some(lost.clone());
+        }
         if let Some(t) = &mut self.track {
             t.template = Some(Template::from_patch(w, h, &lost.patch, centre, &model));
+            t.scales = lost.scales.clone();
             t.confirmed = Some(Confirmed { centre, velocity: lost.velocity, frame: self.frame });
             // The predicted motion is the start: the gate expects the lost object's.
             if let Some(g) = &self.config.motion_gate {
@@ -1022,6 +1071,7 @@ impl Tracker {
                 t.gate_filter = Some(GatePredictor::starting_at(g, (vu * dt, vv * dt))?);
             }
         }
+        self.await_confirmation();
         Ok(Some(true))
     }
 
@@ -1043,14 +1093,50 @@ impl Tracker {
             (c.centre.u + c.velocity.0 * t).clamp(0.0, w - 1.0),
             (c.centre.v + c.velocity.1 * t).clamp(0.0, h - 1.0),
         );
-        self.lost_object =
-            Some(LostObject { patch: template.patch, predicted, velocity: c.velocity, frames });
+        self.lost_object = Some(LostObject {
+            patch: template.patch,
+            predicted,
+            velocity: c.velocity,
+            frames,
+            scales: track.scales,
+        });
     }
 
-    /// Ends the track with `reason`.
+    /// A track to be confirmed, after a frame followed: tracking once its centre has moved
+    /// far enough from where it was detected, `Some` loss at the window's end if it has not
+    /// (see [`MotionConfirmation`]).
+    fn settle(&mut self, track: &mut Track) -> Option<LossReason> {
+        let (Some(rule), Some(c)) = (self.config.motion_confirmation, track.confirmation) else {
+            return None;
+        };
+        let s = self.camera.to_pixel(track.position.position());
+        match c.judge(&rule, (s.u - track.s0_px.u).hypot(s.v - track.s0_px.v)) {
+            Verdict::Confirmed => {
+                track.confirmation = None;
+                self.retaken = None;
+                self.state = TrackState::Tracking;
+                None
+            }
+            Verdict::Pending => None,
+            Verdict::Dropped(reason) => {
+                let c = reported_centre(&self.camera, track);
+                let b = track.support_bbox.map(|b| enclosing(b, c));
+                self.suppressed = b.map(|b| (b, self.frame + 1 + rule.suppression_frames));
+                // A look-alike that stands still: the object it was taken back as is forgotten.
+                self.retaken = None;
+                Some(reason)
+            }
+        }
+    }
+
+    /// Ends the track with `reason`. A track never confirmed by its motion is not
+    /// remembered (its appearance may be the background's): the object it was taken back
+    /// as, if any, is searched for again.
     fn lose(&mut self, reason: LossReason) {
-        if let Some(track) = self.track.take() {
-            self.remember(track);
+        match self.track.take() {
+            Some(track) if track.confirmation.is_none() => self.remember(track),
+            Some(_) => self.lost_object = self.retaken.take().or(self.lost_object.take()),
+            None => {}
         }
         self.candidate = None;
         self.primed = false;
@@ -1101,4 +1187,30 @@ fn reported_centre(camera: &CameraIntrinsics, track: &Track) -> PixelPoint {
         return c;
     }
     PixelPoint::new(c.u + track.centre_offset.0, c.v + track.centre_offset.1)
+}
+
+/// The confirmation's options checked: a window of at least one frame, a finite path and
+/// number of deviations, neither negative.
+fn check_confirmation(c: &MotionConfirmation) -> Result<()> {
+    if c.frames == 0 {
+        return Err(Error::InvalidParameter {
+            name: "motion_confirmation.frames",
+            value: 0.0,
+            allowed: "at least 1",
+        });
+    }
+    for (name, v) in [("motion_confirmation.min_path", c.min_path), ("motion_confirmation.sigmas", c.sigmas)]
+    {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(Error::InvalidParameter { name, value: v, allowed: "a finite number >= 0" });
+        }
+    }
+    Ok(())
+}
+
+/// The box `[u0, v0, u1, v1]` grown to hold the point `c` too (a track's reported centre
+/// may lie off its support).
+fn enclosing([u0, v0, u1, v1]: [usize; 4], c: PixelPoint) -> [usize; 4] {
+    let (u, v) = (c.u.round().max(0.0) as usize, c.v.round().max(0.0) as usize);
+    [u0.min(u), v0.min(v), u1.max(u), v1.max(v)]
 }
