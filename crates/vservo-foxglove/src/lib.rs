@@ -242,7 +242,7 @@ pub struct FrameNumbers {
     pub frame: u64,
     /// The frame's time (s).
     pub time: f64,
-    /// `detecting`, `tracking` or `lost`.
+    /// `detecting`, `confirming`, `tracking` or `lost`.
     pub state: String,
     /// The state as a number to plot: 0 detecting, 1 tracking, -1 lost, 2 confirming (a detected
     /// track not yet confirmed by its motion).
@@ -358,7 +358,7 @@ pub const FRAME_NUMBERS_JSON_SCHEMA: &str = r#"{
   "properties": {
     "frame": {"type": "integer", "description": "the frame's index in the input"},
     "time": {"type": "number", "description": "the frame's time (s)"},
-    "state": {"type": "string", "enum": ["detecting", "tracking", "lost"]},
+    "state": {"type": "string", "enum": ["detecting", "confirming", "tracking", "lost"]},
     "state_code": {"type": "integer", "description": "0 detecting, 1 tracking, -1 lost, 2 confirming"},
     "reason": {"type": "string", "description": "why the track was lost"},
     "centre": {"type": "object", "description": "the object's centre (pixels, centres at integers)",

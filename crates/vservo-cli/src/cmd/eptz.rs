@@ -29,7 +29,7 @@ blue square and the state at the top left), DIR/eptz.csv \
 (frame, pan and tilt in degrees, the object's centre in the view, the state, and \
 H row-major: input pixels to view pixels) and DIR/summary.json. Pan turns the view right, \
 tilt up; both are limited to keep the view inside the input. The state is the tracker's \
-(detecting, tracking, lost), or at_limit while the view waits at a limit with the object's \
+(detecting, confirming, tracking, lost), or at_limit while the view waits at a limit with the object's \
 centre beyond it (out of the view's reach). With --camera (or a recording's camera_info), \
 the view is resampled through the lens (a fisheye input becomes a dewarped pan-tilt view, \
 whose reach grows with the lens's field of view), the law works in undistorted coordinates, \
