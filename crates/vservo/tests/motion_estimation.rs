@@ -290,7 +290,7 @@ fn quadratic_terms_of_a_homography() {
 /// own by (3, -2) px: the dominant motion must stay within 0.03 px and the patch get low
 /// weights. The patch shows the same scene turned by 180° (same texture statistics,
 /// independent content).
-fn check_independent_patch(scene: &Scene, w: usize, h: usize) {
+fn check_independent_patch(scene: &Scene, w: usize, h: usize, cutoff_widening: bool) {
     let truth = similarity(w, h);
     let (pu0, pv0, pw, ph) = (w as f64 * 0.4, h as f64 * 0.3, w as f64 * 0.5, h as f64 * 0.5);
     let inside = move |u: f64, v: f64| u >= pu0 && u < pu0 + pw && v >= pv0 && v < pv0 + ph;
@@ -322,7 +322,8 @@ fn check_independent_patch(scene: &Scene, w: usize, h: usize) {
     let revealing = |u: usize, v: usize| (seen.at(u, v) - fg1.at(u, v)).abs() > 10.0;
     add_noise(&mut a, 2.0, 7);
     add_noise(&mut b, 2.0, 8);
-    let mut est = MotionEstimator::new(MotionConfig::new(Affine)).unwrap();
+    let config = MotionConfig { cutoff_widening, ..MotionConfig::new(Affine) };
+    let mut est = MotionEstimator::new(config).unwrap();
     let r = est.estimate(&a.to_u8(), &b.to_u8(), None, None).unwrap();
     let err = epe(r.model(), |u, v| truth.displacement(u, v), w, h);
     let weights = est.weights();
@@ -350,7 +351,7 @@ fn check_independent_patch(scene: &Scene, w: usize, h: usize) {
     }
     let (win, wout) = (win / nin as f64, wout / nout as f64);
     println!(
-        "patch {:<22} {w}x{h}: EPE {err:.5} px (bound 0.03), mean weight on the patch's revealing pixels {win:.3}, outside {wout:.3}, support share {:.3}, cut-off {:.1}, {} passes, converged {}",
+        "patch {:<22} {w}x{h} widening {cutoff_widening}: EPE {err:.5} px (bound 0.03), mean weight on the patch's revealing pixels {win:.3}, outside {wout:.3}, support share {:.3}, cut-off {:.1}, {} passes, converged {}",
         scene.name(),
         r.support_share(),
         r.scale(),
@@ -363,10 +364,14 @@ fn check_independent_patch(scene: &Scene, w: usize, h: usize) {
 
 #[test]
 fn independent_patch_is_rejected() {
-    check_independent_patch(&procedural(31), 256, 256);
-    check_independent_patch(&procedural(33), 640, 480);
-    for scene in photos() {
-        check_independent_patch(&scene, 256, 256);
+    // With the cut-offs widened too (`MotionConfig::cutoff_widening`): without its end at two
+    // growing increments in a row, coffee's estimate was drawn 0.19 px away by the patch.
+    for widening in [false, true] {
+        check_independent_patch(&procedural(31), 256, 256, widening);
+        check_independent_patch(&procedural(33), 640, 480, widening);
+        for scene in photos() {
+            check_independent_patch(&scene, 256, 256, widening);
+        }
     }
 }
 
@@ -579,19 +584,24 @@ fn adaptive_scale_under_strong_noise() {
 /// on a fixed generated pair (`similarity_pair(256, 256)`, the `motion/affine/256x256`
 /// bench's: deterministic), where wall-clock time is not. Measured (AMD EPYC, AVX2):
 /// [1, 2, 3, 1, 2] passes, level 0 (full resolution) first, 9 in all, with the correction
-/// and without, unchanged by the noise-based stopping rule and by the Aitken extrapolation,
+/// and without, with the cut-offs widened (`MotionConfig::cutoff_widening`, as the bench
+/// runs) and without, unchanged by the noise-based stopping rule and by the Aitken extrapolation,
 /// on or off (issue 22: the pair converges fast, no two increments in a ratio to
 /// extrapolate; the noise resolves less than the tolerances); a change of the estimator
 /// that needs more passes fails here and must say why.
 #[test]
 fn passes_per_level_on_the_bench_pair() {
     let (i1, i2) = vservo::motion::synthetic::similarity_pair(256, 256, true);
-    for correction in [true, false] {
+    for (correction, widening) in [(true, false), (false, false), (true, true), (false, true)] {
         let mut config = MotionConfig::new(Affine);
         config.interpolation_bias_correction = correction;
+        config.cutoff_widening = widening;
         let r = MotionEstimator::new(config).unwrap().estimate(&i1, &i2, None, None).unwrap();
         let per_level: Vec<usize> = (0..r.levels()).map(|l| r.passes_at_level(l)).collect();
-        println!("correction {correction}: passes per level {per_level:?}, total {}", r.passes());
+        println!(
+            "correction {correction}, widening {widening}: passes per level {per_level:?}, total {}",
+            r.passes()
+        );
         assert_eq!(per_level.iter().sum::<usize>(), r.passes());
         assert_eq!(r.levels(), 5);
         assert!(r.converged());
@@ -607,7 +617,8 @@ fn passes_per_level_on_the_bench_pair() {
 /// (`synthetic::photo_pair`: each photo of `../shared/data` under the known affine motion,
 /// 256x256 and 640x480; skipped without the folder): the passes per level, level 0 first,
 /// measured (AMD EPYC, AVX2) with the default options (no Aitken extrapolation: it is off by
-/// default, `MotionConfig::extrapolation`), are asserted as upper bounds. With the
+/// default, `MotionConfig::extrapolation`) and with the cut-offs widened, are asserted as
+/// upper bounds. With the
 /// extrapolation on, the coarser levels took fewer (brick 640x480: 1 3 6 1 2 against
 /// 1 4 10 1 2); the noise-based stopping rule changes none of these counts (the noise
 /// resolves 0.001–0.02 px at the corners, below every level's tolerance).
@@ -619,7 +630,7 @@ fn passes_per_level_on_the_photo_pairs() {
     };
     // Every pair is run before the bounds are checked, so a failure lists all the counts.
     let mut over = Vec::new();
-    for (name, size, bound) in PHOTO_PASSES {
+    for (name, size, bound, bound_widening) in PHOTO_PASSES {
         let Ok(img) = image::open(dir.join(name)) else {
             println!("note: {name} not found, skipped");
             continue;
@@ -629,34 +640,39 @@ fn passes_per_level_on_the_photo_pairs() {
             GrayImage::from_vec(luma.width() as usize, luma.height() as usize, luma.into_raw()).unwrap();
         let (w, h) = size;
         let (i1, i2) = vservo::motion::synthetic::photo_pair(&photo, w, h);
-        let r =
-            MotionEstimator::new(MotionConfig::new(Affine)).unwrap().estimate(&i1, &i2, None, None).unwrap();
-        let per_level: Vec<usize> = (0..r.levels()).map(|l| r.passes_at_level(l)).collect();
-        let truth = vservo::motion::synthetic::photo_motion(w, h);
-        let err = epe(r.model(), |u, v| truth.displacement(u, v), w, h);
-        println!("photo passes {name} {w}x{h}: {per_level:?}, EPE {err:.5} px");
-        assert!(r.converged() && err < 0.01, "{name} {w}x{h}: EPE {err}");
-        for (level, (&got, &most)) in per_level.iter().zip(&bound).enumerate() {
-            if got > most {
-                over.push(format!(
-                    "{name} {w}x{h} level {level}: {got} passes, at most {most} ({per_level:?})"
-                ));
+        for (widening, bound) in [(false, bound), (true, bound_widening)] {
+            let config = MotionConfig { cutoff_widening: widening, ..MotionConfig::new(Affine) };
+            let r = MotionEstimator::new(config).unwrap().estimate(&i1, &i2, None, None).unwrap();
+            let per_level: Vec<usize> = (0..r.levels()).map(|l| r.passes_at_level(l)).collect();
+            let truth = vservo::motion::synthetic::photo_motion(w, h);
+            let err = epe(r.model(), |u, v| truth.displacement(u, v), w, h);
+            println!("photo passes {name} {w}x{h} widening {widening}: {per_level:?}, EPE {err:.5} px");
+            assert!(r.converged() && err < 0.01, "{name} {w}x{h} widening {widening}: EPE {err}");
+            for (level, (&got, &most)) in per_level.iter().zip(&bound).enumerate() {
+                if got > most {
+                    over.push(format!(
+                        "{name} {w}x{h} widening {widening} level {level}: {got} passes, at most {most} ({per_level:?})"
+                    ));
+                }
             }
         }
     }
     assert!(over.is_empty(), "{over:#?}");
 }
 
-/// Passes per level measured on the photo pairs (level 0 first), asserted as bounds.
-const PHOTO_PASSES: [(&str, (usize, usize), [usize; 5]); 10] = [
-    ("astronaut.png", (256, 256), [2, 2, 5, 1, 2]),
-    ("astronaut.png", (640, 480), [1, 4, 5, 1, 2]),
-    ("brick.png", (256, 256), [1, 5, 4, 1, 3]),
-    ("brick.png", (640, 480), [1, 4, 10, 1, 2]),
-    ("coffee.png", (256, 256), [2, 6, 6, 1, 2]),
-    ("coffee.png", (640, 480), [2, 3, 5, 1, 2]),
-    ("grass.png", (256, 256), [2, 2, 4, 1, 2]),
-    ("grass.png", (640, 480), [1, 2, 4, 1, 2]),
-    ("hubble_deep_field.jpg", (256, 256), [2, 5, 6, 1, 2]),
-    ("hubble_deep_field.jpg", (640, 480), [1, 6, 9, 1, 2]),
+/// Passes per level measured on the photo pairs (level 0 first), asserted as bounds: with
+/// the default options, and with the cut-offs widened (`MotionConfig::cutoff_widening`, as
+/// `vservo motion` and the bench run; issue 22 round 4: level 2 from up to 10 passes to at
+/// most 5, level 1 from up to 6 to at most 3).
+const PHOTO_PASSES: [(&str, (usize, usize), [usize; 5], [usize; 5]); 10] = [
+    ("astronaut.png", (256, 256), [2, 2, 5, 1, 2], [2, 2, 4, 1, 2]),
+    ("astronaut.png", (640, 480), [1, 4, 5, 1, 2], [1, 2, 4, 1, 2]),
+    ("brick.png", (256, 256), [1, 5, 4, 1, 3], [1, 2, 3, 1, 3]),
+    ("brick.png", (640, 480), [1, 4, 10, 1, 2], [1, 2, 4, 1, 2]),
+    ("coffee.png", (256, 256), [2, 6, 6, 1, 2], [2, 3, 4, 1, 2]),
+    ("coffee.png", (640, 480), [2, 3, 5, 1, 2], [2, 2, 4, 1, 2]),
+    ("grass.png", (256, 256), [2, 2, 4, 1, 2], [2, 2, 4, 1, 2]),
+    ("grass.png", (640, 480), [1, 2, 4, 1, 2], [1, 2, 4, 1, 2]),
+    ("hubble_deep_field.jpg", (256, 256), [2, 5, 6, 1, 2], [1, 3, 4, 1, 2]),
+    ("hubble_deep_field.jpg", (640, 480), [1, 6, 9, 1, 2], [1, 2, 5, 1, 2]),
 ];

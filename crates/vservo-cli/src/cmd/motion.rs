@@ -71,6 +71,11 @@ pub struct MotionArgs {
     /// interpolation, `MotionConfig::interpolation_bias_correction`), for comparisons.
     #[arg(long)]
     pub no_bias_correction: bool,
+    /// Keep Tukey's cut-off the same for every pixel while the motion is still unknown (no
+    /// widening by the gradient times the last increment,
+    /// `MotionConfig::cutoff_widening`, on here, off in the library's defaults).
+    #[arg(long)]
+    pub no_cutoff_widening: bool,
 }
 
 fn parse_origin(s: &str) -> Result<[f64; 2], String> {
@@ -129,6 +134,7 @@ pub fn run(args: &MotionArgs) -> CliResult<()> {
         levels: args.levels as usize,
         origin: args.origin,
         interpolation_bias_correction: !args.no_bias_correction,
+        cutoff_widening: !args.no_cutoff_widening,
         ..MotionConfig::default()
     };
     let mut estimator = MotionEstimator::new(config).map_err(|e| CliError::Input(e.to_string()))?;
@@ -169,6 +175,7 @@ pub fn run(args: &MotionArgs) -> CliResult<()> {
             "converged": r.converged(),
             "conditioning": r.conditioning(),
             "bias_correction": !args.no_bias_correction,
+            "cutoff_widening": !args.no_cutoff_widening,
             "passes": r.passes(),
             "passes_per_level": (0..r.levels()).map(|l| r.passes_at_level(l)).collect::<Vec<_>>(),
             "time_ms": { "median": median, "min": times[0] },
@@ -227,7 +234,8 @@ pub use vservo::motion::synthetic::photo_pair;
 /// generated pair, `motion/photo-affine/{photo}/{size}` on the photo pairs of
 /// [`photo_pair`] (skipped, with a note on stderr, when the shared data folder is absent),
 /// and each motion case again as `motion-uncorrected/…` without the interpolation-bias
-/// correction (what the correction costs, in the same run).
+/// correction (what the correction costs, in the same run). Every motion case widens the
+/// cut-offs (`MotionConfig::cutoff_widening`), as `vservo motion` does on whole images.
 pub fn bench_cases() -> Vec<BenchCase> {
     let mut cases = generated_bench_cases();
     cases.extend(photo_bench_cases());
@@ -253,8 +261,11 @@ fn generated_bench_cases() -> Vec<BenchCase> {
                 } else {
                     (i1.clone(), i2.clone())
                 };
-                let config =
-                    MotionConfig { interpolation_bias_correction: correction, ..MotionConfig::new(kind) };
+                let config = MotionConfig {
+                    interpolation_bias_correction: correction,
+                    cutoff_widening: true,
+                    ..MotionConfig::new(kind)
+                };
                 let mut est = MotionEstimator::new(config).expect("default configuration");
                 let group = if correction { "motion" } else { "motion-uncorrected" };
                 cases.push(BenchCase::new(format!("{group}/{}/{w}x{h}", kind.name()), move || {
@@ -285,6 +296,7 @@ fn photo_bench_cases() -> Vec<BenchCase> {
             for correction in [true, false] {
                 let config = MotionConfig {
                     interpolation_bias_correction: correction,
+                    cutoff_widening: true,
                     ..MotionConfig::new(MotionModelKind::Affine)
                 };
                 let mut est = MotionEstimator::new(config).expect("default configuration");

@@ -5,7 +5,8 @@
 //!
 //! ```text
 //! e(p) = I2(p + w_θ(p)) + ζ - I1(p)                     (gather.rs)
-//! w(p) = ψ(e(p) / c) / (e(p) / c), Tukey's biweight      (robust_weights.rs)
+//! w(p) = ψ(e(p) / c_p) / (e(p) / c_p), Tukey's biweight  (robust_weights.rs)
+//! c_p² = c² + (2 s)² |∇I1(p)|², s the last increment's size
 //! H Δ = -g,  H = Σ w φ φᵀ,  g = Σ w φ e                  (normal_equations.rs)
 //! θ ← θ + Δ
 //! ```
@@ -31,7 +32,7 @@ use crate::motion::model::{MotionModel, MotionModelKind};
 use crate::motion::normal_equations::{normal_equations, solve};
 use crate::motion::pyramid::{Pyramid, PyramidSource};
 use crate::motion::robust_weights::{
-    finer_level_cutoff, initial_cutoff, median_abs, tukey_cutoff, MAD_TO_SIGMA, SCALE_SAMPLE,
+    finer_level_cutoff, initial_cutoff, median_abs, tukey_cutoff, Cutoff, MAD_TO_SIGMA, SCALE_SAMPLE,
 };
 use crate::motion::stopping_rule::{converged, resolvable_displacement};
 use crate::motion::support::{build_supports, check_support, needed_pixels, LevelSupport};
@@ -86,6 +87,18 @@ pub struct MotionConfig {
     /// The video tracker's configuration (`video_tracking.rs`) turns it on: on the
     /// pedestrians clip `vtest.avi` its track keeps 780 of 795 frames against 634 without.
     pub extrapolation: bool,
+    /// Widen each pixel's Tukey cut-off by its gradient times twice the last increment,
+    /// `c_p² = c² + (2 s)² |∇I1(p)|²` (`motion/robust_weights.rs`), while the increments
+    /// shrink: the textured pixels, whose residuals hold the motion's error, are then not
+    /// left out before the estimate has converged. On the photo pairs of
+    /// `scripts/peers/ecc.py` it takes the passes per level from up to 1 6 10 1 2 to at most
+    /// 2 3 5 1 3 (level 0 first), at the same end-point errors (BENCHMARKS.md, issue 22
+    /// round 4). Off by default: it changes what the tracker's robust weights let in while
+    /// the motion is still unknown, and turned the tracker's `crossing` preset, started on
+    /// the true box, from 279 frames on target and 17 false to 171 and 116 (from its own
+    /// detection it went from 153 and 131 to 277 and 17). `vservo motion` and the bench's
+    /// whole-image cases turn it on.
+    pub cutoff_widening: bool,
 }
 
 impl Default for MotionConfig {
@@ -102,6 +115,7 @@ impl Default for MotionConfig {
             min_texture: 0.5,
             interpolation_bias_correction: true,
             extrapolation: false,
+            cutoff_widening: false,
         }
     }
 }
@@ -246,6 +260,20 @@ struct Iterate {
     zeta: f64,
     /// The next pass's Tukey cut-off, gray levels.
     cutoff: f64,
+    /// The spread `s` of the motion still unknown, level pixels: the last increment's
+    /// largest displacement of a corner of the support's box (0 before the first), which
+    /// widens each pixel's cut-off (`robust_weights.rs`); 0 for the rest of the estimate
+    /// once the increments grew twice in a row within a stage.
+    spread: f64,
+    /// The current stage's last increment (as `spread`), `None` before its first, and
+    /// whether it was larger than the one before it.
+    stage_change: Option<(f64, bool)>,
+    /// Whether the cut-offs are still widened: until two increments in a row are each
+    /// larger than the one before, in the same stage. One larger increment follows a step
+    /// cut short (brick 640x480, level 2: 0.67 then 1.05 level pixels, then 0.13); two in a
+    /// row are outliers drawing the estimate away, their pixels let in by the widening
+    /// (`independent_patch_is_rejected`, coffee: 0.030, 0.032, 0.036 … and 0.19 px off).
+    widening: bool,
     passes: usize,
     level_passes: [u16; MAX_LEVELS],
     /// Whether the current level's last stage met its tolerance.
@@ -254,6 +282,18 @@ struct Iterate {
     last: Option<(SMatrix<f64, 9, 9>, f64)>,
     /// The last pass's count of weights over 0.2.
     high_count: f64,
+}
+
+impl Iterate {
+    /// The spread after an increment of `change` level pixels: `change` while widening, which
+    /// ends for the rest of the estimate at the second increment in a row that is larger than
+    /// the one before it in the same stage.
+    fn update_spread(&mut self, change: f64) {
+        let grew = self.stage_change.map(|(last, grew)| (change >= last, grew));
+        self.widening &= grew.is_none_or(|(now, before)| !(now && before));
+        self.stage_change = Some((change, grew.is_some_and(|(now, _)| now)));
+        self.spread = if self.widening { change } else { 0.0 };
+    }
 }
 
 impl MotionEstimator {
@@ -522,6 +562,9 @@ impl MotionEstimator {
             theta,
             zeta,
             cutoff: initial_cutoff(self.config.scale_ceiling),
+            spread: 0.0,
+            stage_change: None,
+            widening: self.config.cutoff_widening,
             passes: 0,
             level_passes: [0; MAX_LEVELS],
             converged: false,
@@ -539,6 +582,7 @@ impl MotionEstimator {
         for (si, &stage) in stages.iter().enumerate() {
             let final_stage = level == 0 && si + 1 == stages.len();
             it.converged = false;
+            it.stage_change = None;
             let mut extrapolation = Extrapolation::default();
             for _ in 0..self.config.max_passes {
                 let (change, resolvable) =
@@ -552,6 +596,8 @@ impl MotionEstimator {
         if level > 0 {
             it.theta = to_finer_level(self.config.model, &frame, &it.theta);
             it.cutoff = finer_level_cutoff(it.cutoff, self.config.scale_ceiling);
+            // The same displacement is twice as many pixels at the finer level.
+            it.spread *= 2.0;
         }
         Ok(())
     }
@@ -571,7 +617,7 @@ impl MotionEstimator {
         extrapolation: &mut Extrapolation,
         it: &mut Iterate,
     ) -> Result<(f64, Option<f64>)> {
-        let sums = self.pass(level, stage, frame, &it.theta, it.zeta, it.cutoff, level == 0);
+        let sums = self.pass(level, stage, frame, it, level == 0);
         it.passes += 1;
         it.level_passes[level] = it.level_passes[level].saturating_add(1);
         let needed_now = self.needed(stage);
@@ -613,6 +659,7 @@ impl MotionEstimator {
             it.zeta += delta[8];
         }
         let change = corner_displacement(&delta, frame);
+        it.update_spread(change);
         let (lw, lh) = self.pyramid1.level_dimensions(level).unwrap_or((1, 1));
         let limit = 0.75 * lw.max(lh) as f64;
         let reach = corner_displacement_params(&it.theta, frame);
@@ -648,17 +695,15 @@ impl MotionEstimator {
         }
     }
 
-    /// One fused pass at `level`: warp image 2 by `theta`, residual, Tukey weight and
-    /// accumulation of the normal equations' moments, row by row.
-    #[allow(clippy::too_many_arguments)]
+    /// One fused pass at `level`: warp image 2 by `it.theta`, residual, Tukey weight (cut-off
+    /// `it.cutoff` widened by `it.spread`) and accumulation of the normal equations'
+    /// moments, row by row.
     fn pass(
         &mut self,
         level: usize,
         stage: MotionModelKind,
         frame: &Frame,
-        theta: &[f64; 8],
-        zeta: f64,
-        cutoff: f64,
+        it: &Iterate,
         record: bool,
     ) -> PassSums {
         let l1 = self.pyramid1.level(level);
@@ -674,11 +719,11 @@ impl MotionEstimator {
             mask: &support.mask,
             rows,
             columns,
-            theta: theta.map(|t| t as f32),
+            theta: it.theta.map(|t| t as f32),
             origin: [frame.origin[0] as f32, frame.origin[1] as f32],
             inv_half_size: (1.0 / frame.half_size) as f32,
-            zeta: zeta as f32,
-            inv_cutoff2: (1.0 / (cutoff * cutoff)) as f32,
+            zeta: it.zeta as f32,
+            cutoff: Cutoff::new(it.cutoff, it.spread),
             illumination: self.config.illumination,
         };
         self.sample.clear();

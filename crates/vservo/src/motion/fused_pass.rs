@@ -15,7 +15,7 @@ use crate::motion::gather::{floor_to_int, gather_residuals, GatherRow};
 use crate::motion::gradient::gradient_row;
 use crate::motion::isa::Isa;
 use crate::motion::pyramid::Level;
-use crate::motion::robust_weights::{tukey_weights, SCALE_SAMPLE};
+use crate::motion::robust_weights::{tukey_weights, Cutoff, WeightLanes, SCALE_SAMPLE};
 
 /// Lanes of the f32 accumulators (two SSE registers per accumulator on baseline x86-64, one
 /// AVX2 register); 16 (one AVX-512 register) in the AVX-512 build.
@@ -118,7 +118,8 @@ pub(super) struct PassInput<'a> {
     pub(super) origin: [f32; 2],
     pub(super) inv_half_size: f32,
     pub(super) zeta: f32,
-    pub(super) inv_cutoff2: f32,
+    /// Tukey's cut-off and its widening (`robust_weights.rs`).
+    pub(super) cutoff: Cutoff,
     /// Whether `ζ` is estimated (its moments are accumulated).
     pub(super) illumination: bool,
 }
@@ -231,7 +232,7 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
         gradient_row(img1, w, h, v, k0..k1, &mut row.gx, &mut row.gy);
 
         let mut acc = [[0.0f32; L]; ACCUMULATORS];
-        let inv_c2 = input.inv_cutoff2;
+        let cutoff = &input.cutoff;
         for c in chunk_lo..chunk_hi.min(chunks) {
             let r = c * L..(c + 1) * L;
             let e: &[f32; L] = row.residual[r.clone()].try_into().unwrap_or(&[0.0; L]);
@@ -239,7 +240,7 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
             let gx: &[f32; L] = row.gx[r.clone()].try_into().unwrap_or(&[0.0; L]);
             let gy: &[f32; L] = row.gy[r.clone()].try_into().unwrap_or(&[0.0; L]);
             let xs: &[f32; L] = row.x[r.clone()].try_into().unwrap_or(&[0.0; L]);
-            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L>(&mut acc, e, m, gx, gy, xs, inv_c2);
+            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L>(&mut acc, e, m, gx, gy, xs, cutoff);
             row.weight[r].copy_from_slice(&wt);
         }
         // The tail: one chunk whose lanes past the row's end are invalid (zero weight).
@@ -257,7 +258,7 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
                 &lanes(&row.gx),
                 &lanes(&row.gy),
                 &lanes(&row.x),
-                inv_c2,
+                cutoff,
             );
             row.weight[tail..w].copy_from_slice(&wt[..w - tail]);
         }
@@ -341,10 +342,10 @@ fn accumulate_lanes<const P: usize, const ILLUMINATION: bool, const FMA: bool, c
     gx: &[f32; L],
     gy: &[f32; L],
     x: &[f32; L],
-    inv_c2: f32,
+    cutoff: &Cutoff,
 ) -> [f32; L] {
     let half = P / 2;
-    let wt = tukey_weights(e, m, inv_c2);
+    let wt = tukey_weights(&WeightLanes { e, valid: m, gx, gy }, cutoff);
     let mut wgx = [0.0f32; L];
     let mut wgy = [0.0f32; L];
     for l in 0..L {
@@ -465,7 +466,7 @@ mod tests {
                                 origin: [cu as f32, cv as f32],
                                 inv_half_size: 1.0 / r as f32,
                                 zeta: 0.0,
-                                inv_cutoff2: 1.0 / 400.0,
+                                cutoff: Cutoff::new(20.0, if quadratic { 0.0 } else { 0.3 }),
                                 illumination: quadratic,
                             };
                             let mut row = RowScratch::default();

@@ -1,10 +1,24 @@
 //! Tukey's biweight and its robust scale (Odobez & Bouthemy 1995; `RMR.md`). Each pixel's
-//! weight, from its residual `e` and the cut-off `c`:
+//! weight, from its residual `e`, the cut-off `c` and its gradient `∇I1(p)`:
 //!
 //! ```text
-//! w(e) = (1 - (e / c)²)²   for |e| < c,   0 otherwise
+//! w(e) = (1 - e² / c_p²)²   for |e| < c_p,   0 otherwise
+//! c_p² = c² + (2 s)² |∇I1(p)|²
 //! c = clamp(4.685 · 1.4826 · median |e|, floor, ceiling)
 //! ```
+//!
+//! `s` is the spread of the motion still unknown: the last increment's largest displacement
+//! of a corner of the support's box, level pixels (0 before the first). A pixel's residual
+//! holds, besides the noise, the motion's error times its gradient, up to `|∇I1(p)| · s`:
+//! the many flat pixels set the median, and with `c` alone Tukey's weights drop the textured
+//! pixels, those that measure the motion, while the estimate is still off. The step, taken
+//! on pixels selected for small residuals, then falls short: on the photo pairs about 0.75
+//! to 0.85 of the error was left after each pass at level 2 (brick 640x480: 10 passes, the
+//! error 0.70 → 0.08 level pixels), where plain least squares takes 0.70 → 0.16 → 0.01
+//! (issue 22, round 4). The widening shrinks with the increments, so the last passes weigh
+//! nearly as Tukey's biweight with `c` does; and it ends for the rest of the estimate when
+//! two increments in a row grow (outliers let in and drawing the estimate away,
+//! `estimator.rs`). It is an option, `MotionConfig::cutoff_widening`, off by default.
 //!
 //! `1.4826 · median |e|` is the median absolute deviation scaled to the standard deviation of
 //! Gaussian noise (the residuals' median is taken to be 0 at the solution) and 4.685 gives
@@ -25,15 +39,62 @@ const UNBOUNDED_CUTOFF: f64 = 1.0e6;
 /// (less averaged) is larger.
 const FINER_LEVEL_WIDENING: f64 = 1.25;
 
-/// The Tukey weights `valid · (1 - e² / c²)²₊` of `L` pixels, given `1 / c²`: branch-free, so
-/// the lanes vectorise.
+/// How many times the last increment the motion may still be off by, in the widening of
+/// each pixel's cut-off (`c_p² = c² + (SPREAD_FACTOR · s)² |∇I1(p)|²`). 2: on the photo
+/// pairs of `scripts/peers/ecc.py` 1 left level 2 at 4 to 6 passes, 2 to 4 at 3 or 4
+/// passes (brick 640x480), 3 and 4 gave the same counts as 2 but for one pair.
+pub(super) const SPREAD_FACTOR: f64 = 2.0;
+
+/// One lane group's inputs to the weights: residuals, validity (1 or 0) and the gradient.
+pub(super) struct WeightLanes<'a, const L: usize> {
+    pub(super) e: &'a [f32; L],
+    pub(super) valid: &'a [f32; L],
+    pub(super) gx: &'a [f32; L],
+    pub(super) gy: &'a [f32; L],
+}
+
+/// A pass's cut-off: `c²` and `1 / c²` (both from `f64`), and `spread2 = (SPREAD_FACTOR ·
+/// s)²`, level pixels² (0: no widening).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Cutoff {
+    pub(super) square: f32,
+    pub(super) inverse_square: f32,
+    pub(super) spread2: f32,
+}
+
+impl Cutoff {
+    /// The cut-off `c` widened by the spread `s` (level pixels).
+    pub(super) fn new(c: f64, s: f64) -> Cutoff {
+        Cutoff {
+            square: (c * c) as f32,
+            inverse_square: (1.0 / (c * c)) as f32,
+            spread2: (SPREAD_FACTOR * s).powi(2) as f32,
+        }
+    }
+}
+
+/// The Tukey weights `valid · (1 - e² / c_p²)²₊` of `L` pixels, `c_p² = c² + spread2 ·
+/// |∇I1|²`: branch-free within the lanes, so they vectorise. Without widening
+/// (`spread2 = 0`) `e² · (1 / c²)`, with no division.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lane-indexed loops are what vectorises
-pub(super) fn tukey_weights<const L: usize>(e: &[f32; L], valid: &[f32; L], inv_cutoff2: f32) -> [f32; L] {
+pub(super) fn tukey_weights<const L: usize>(lanes: &WeightLanes<'_, L>, cutoff: &Cutoff) -> [f32; L] {
+    let WeightLanes { e, valid, gx, gy } = lanes;
+    let mut t = [0.0f32; L];
+    if cutoff.spread2 == 0.0 {
+        for l in 0..L {
+            t[l] = e[l] * e[l] * cutoff.inverse_square;
+        }
+    } else {
+        for l in 0..L {
+            let c2 = cutoff.square + cutoff.spread2 * (gx[l] * gx[l] + gy[l] * gy[l]);
+            t[l] = e[l] * e[l] / c2;
+        }
+    }
     let mut wt = [0.0f32; L];
     for l in 0..L {
         // (1 - t)² for t < 1, else 0, without a branch (so the lanes vectorise).
-        let r = (1.0 - e[l] * e[l] * inv_cutoff2).max(0.0);
+        let r = (1.0 - t[l]).max(0.0);
         wt[l] = r * r * valid[l];
     }
     wt
@@ -140,7 +201,23 @@ mod tests {
     #[test]
     fn tukey_weights_vanish_past_the_cutoff() {
         let e = [0.0, 1.0, -2.0, 3.0];
-        let w = tukey_weights(&e, &[1.0, 1.0, 1.0, 0.0], 1.0 / 4.0);
+        let zero = [0.0; 4];
+        let lanes = WeightLanes { e: &e, valid: &[1.0, 1.0, 1.0, 0.0], gx: &zero, gy: &zero };
+        let w = tukey_weights(&lanes, &Cutoff::new(2.0, 0.0));
         assert_eq!(w, [1.0, (0.75f32) * 0.75, 0.0, 0.0]);
+    }
+
+    /// The cut-off widens with the gradient times the spread: `c_p² = 4 + 0.25 · (3² + 4²)
+    /// = 10.25` for `e = 2` gives `(1 - 4 / 10.25)²`, where the gradient-free pixel beside
+    /// it is cut off at `e = 2 = c`; no spread, no widening.
+    #[test]
+    fn tukey_cutoff_widens_with_gradient_and_spread() {
+        let e = [2.0, 2.0];
+        let lanes = WeightLanes { e: &e, valid: &[1.0, 1.0], gx: &[3.0, 0.0], gy: &[4.0, 0.0] };
+        // s = 0.25: (2 s)² = 0.25.
+        let w = tukey_weights(&lanes, &Cutoff::new(2.0, 0.25));
+        let expected = (1.0f32 - 4.0 / 10.25).powi(2);
+        assert!((w[0] - expected).abs() < 1e-6 && w[1] == 0.0, "{w:?}");
+        assert_eq!(tukey_weights(&lanes, &Cutoff::new(2.0, 0.0)), [0.0, 0.0]);
     }
 }
