@@ -62,48 +62,66 @@ pub(super) fn dispatch_pass<const P: usize>(
     sample: &mut Vec<f32>,
     weights: Option<&mut [f32]>,
 ) -> PassSums {
+    // The widened cut-offs in a build of their own, so that without them the pass is the
+    // code it was before them (a division per pixel, and 3 % more instructions otherwise).
+    if input.cutoff.spread2 > 0.0 {
+        dispatch_widened::<P, true>(isa, input, row, sample, weights)
+    } else {
+        dispatch_widened::<P, false>(isa, input, row, sample, weights)
+    }
+}
+
+/// [`dispatch_pass`] for the instruction set and `ζ`, with (`WIDEN`) or without widened
+/// cut-offs.
+fn dispatch_widened<const P: usize, const WIDEN: bool>(
+    isa: Isa,
+    input: &PassInput<'_>,
+    row: &mut RowScratch,
+    sample: &mut Vec<f32>,
+    weights: Option<&mut [f32]>,
+) -> PassSums {
     match (isa, input.illumination) {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2Fma` is only ever produced by `Isa::detect` on a processor that
         // has both features.
-        (Isa::Avx2Fma, true) => unsafe { fused_pass_avx2::<P, true>(input, row, sample, weights) },
+        (Isa::Avx2Fma, true) => unsafe { fused_pass_avx2::<P, true, WIDEN>(input, row, sample, weights) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
-        (Isa::Avx2Fma, false) => unsafe { fused_pass_avx2::<P, false>(input, row, sample, weights) },
+        (Isa::Avx2Fma, false) => unsafe { fused_pass_avx2::<P, false, WIDEN>(input, row, sample, weights) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx512` is only ever produced by `Isa::detect` on a processor that
         // has the features `fused_pass_avx512` enables.
-        (Isa::Avx512, true) => unsafe { fused_pass_avx512::<P, true>(input, row, sample, weights) },
+        (Isa::Avx512, true) => unsafe { fused_pass_avx512::<P, true, WIDEN>(input, row, sample, weights) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
-        (Isa::Avx512, false) => unsafe { fused_pass_avx512::<P, false>(input, row, sample, weights) },
-        (_, true) => fused_pass::<P, false, true, LANES>(input, row, sample, weights),
-        (_, false) => fused_pass::<P, false, false, LANES>(input, row, sample, weights),
+        (Isa::Avx512, false) => unsafe { fused_pass_avx512::<P, false, WIDEN>(input, row, sample, weights) },
+        (_, true) => fused_pass::<P, false, true, LANES, WIDEN>(input, row, sample, weights),
+        (_, false) => fused_pass::<P, false, false, LANES, WIDEN>(input, row, sample, weights),
     }
 }
 
 /// [`fused_pass`] compiled with AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn fused_pass_avx2<const P: usize, const ILLUMINATION: bool>(
+unsafe fn fused_pass_avx2<const P: usize, const ILLUMINATION: bool, const WIDEN: bool>(
     input: &PassInput<'_>,
     row: &mut RowScratch,
     sample: &mut Vec<f32>,
     weights: Option<&mut [f32]>,
 ) -> PassSums {
-    fused_pass::<P, true, ILLUMINATION, LANES>(input, row, sample, weights)
+    fused_pass::<P, true, ILLUMINATION, LANES, WIDEN>(input, row, sample, weights)
 }
 
 /// [`fused_pass`] compiled with AVX-512 (16 lanes, 32 registers: the accumulators fit).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma,avx512f,avx512vl,avx512bw,avx512dq")]
-unsafe fn fused_pass_avx512<const P: usize, const ILLUMINATION: bool>(
+unsafe fn fused_pass_avx512<const P: usize, const ILLUMINATION: bool, const WIDEN: bool>(
     input: &PassInput<'_>,
     row: &mut RowScratch,
     sample: &mut Vec<f32>,
     weights: Option<&mut [f32]>,
 ) -> PassSums {
-    fused_pass::<P, true, ILLUMINATION, { 2 * LANES }>(input, row, sample, weights)
+    fused_pass::<P, true, ILLUMINATION, { 2 * LANES }, WIDEN>(input, row, sample, weights)
 }
 
 pub(super) struct PassInput<'a> {
@@ -138,7 +156,13 @@ pub(super) struct PassInput<'a> {
 /// with the row's powers of `y`, so no precision is lost over the image.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const L: usize>(
+fn fused_pass<
+    const P: usize,
+    const AVX2: bool,
+    const ILLUMINATION: bool,
+    const L: usize,
+    const WIDEN: bool,
+>(
     input: &PassInput<'_>,
     row: &mut RowScratch,
     sample: &mut Vec<f32>,
@@ -240,7 +264,7 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
             let gx: &[f32; L] = row.gx[r.clone()].try_into().unwrap_or(&[0.0; L]);
             let gy: &[f32; L] = row.gy[r.clone()].try_into().unwrap_or(&[0.0; L]);
             let xs: &[f32; L] = row.x[r.clone()].try_into().unwrap_or(&[0.0; L]);
-            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L>(&mut acc, e, m, gx, gy, xs, cutoff);
+            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L, WIDEN>(&mut acc, e, m, gx, gy, xs, cutoff);
             row.weight[r].copy_from_slice(&wt);
         }
         // The tail: one chunk whose lanes past the row's end are invalid (zero weight).
@@ -251,7 +275,7 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
                 l[..w - tail].copy_from_slice(&a[tail..w]);
                 l
             };
-            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L>(
+            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L, WIDEN>(
                 &mut acc,
                 &lanes(&row.residual),
                 &lanes(&row.valid),
@@ -335,7 +359,13 @@ fn lane_total<const L: usize>(lanes: &[f32; L]) -> f64 {
 /// into vector instructions (`f32` lanes; the row sums go to `f64`). Returns the weights.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lane-indexed loops are what vectorises
-fn accumulate_lanes<const P: usize, const ILLUMINATION: bool, const FMA: bool, const L: usize>(
+fn accumulate_lanes<
+    const P: usize,
+    const ILLUMINATION: bool,
+    const FMA: bool,
+    const L: usize,
+    const WIDEN: bool,
+>(
     acc: &mut [[f32; L]; ACCUMULATORS],
     e: &[f32; L],
     m: &[f32; L],
@@ -345,7 +375,7 @@ fn accumulate_lanes<const P: usize, const ILLUMINATION: bool, const FMA: bool, c
     cutoff: &Cutoff,
 ) -> [f32; L] {
     let half = P / 2;
-    let wt = tukey_weights(&WeightLanes { e, valid: m, gx, gy }, cutoff);
+    let wt = tukey_weights::<L, WIDEN>(&WeightLanes { e, valid: m, gx, gy }, cutoff);
     let mut wgx = [0.0f32; L];
     let mut wgy = [0.0f32; L];
     for l in 0..L {

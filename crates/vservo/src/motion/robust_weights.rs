@@ -74,27 +74,24 @@ impl Cutoff {
 }
 
 /// The Tukey weights `valid · (1 - e² / c_p²)²₊` of `L` pixels, `c_p² = c² + spread2 ·
-/// |∇I1|²`: branch-free within the lanes, so they vectorise. Without widening
-/// (`spread2 = 0`) `e² · (1 / c²)`, with no division.
+/// |∇I1|²` when `WIDEN`, else `c_p = c` (`e² · (1 / c²)`, no division: the code the
+/// estimator ran before the widening): branch-free, so the lanes vectorise.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lane-indexed loops are what vectorises
-pub(super) fn tukey_weights<const L: usize>(lanes: &WeightLanes<'_, L>, cutoff: &Cutoff) -> [f32; L] {
+pub(super) fn tukey_weights<const L: usize, const WIDEN: bool>(
+    lanes: &WeightLanes<'_, L>,
+    cutoff: &Cutoff,
+) -> [f32; L] {
     let WeightLanes { e, valid, gx, gy } = lanes;
-    let mut t = [0.0f32; L];
-    if cutoff.spread2 == 0.0 {
-        for l in 0..L {
-            t[l] = e[l] * e[l] * cutoff.inverse_square;
-        }
-    } else {
-        for l in 0..L {
-            let c2 = cutoff.square + cutoff.spread2 * (gx[l] * gx[l] + gy[l] * gy[l]);
-            t[l] = e[l] * e[l] / c2;
-        }
-    }
     let mut wt = [0.0f32; L];
     for l in 0..L {
+        let t = if WIDEN {
+            e[l] * e[l] / (cutoff.square + cutoff.spread2 * (gx[l] * gx[l] + gy[l] * gy[l]))
+        } else {
+            e[l] * e[l] * cutoff.inverse_square
+        };
         // (1 - t)² for t < 1, else 0, without a branch (so the lanes vectorise).
-        let r = (1.0 - t[l]).max(0.0);
+        let r = (1.0 - t).max(0.0);
         wt[l] = r * r * valid[l];
     }
     wt
@@ -203,7 +200,8 @@ mod tests {
         let e = [0.0, 1.0, -2.0, 3.0];
         let zero = [0.0; 4];
         let lanes = WeightLanes { e: &e, valid: &[1.0, 1.0, 1.0, 0.0], gx: &zero, gy: &zero };
-        let w = tukey_weights(&lanes, &Cutoff::new(2.0, 0.0));
+        let w = tukey_weights::<4, false>(&lanes, &Cutoff::new(2.0, 0.0));
+        assert_eq!(w, tukey_weights::<4, true>(&lanes, &Cutoff::new(2.0, 0.0)));
         assert_eq!(w, [1.0, (0.75f32) * 0.75, 0.0, 0.0]);
     }
 
@@ -215,9 +213,9 @@ mod tests {
         let e = [2.0, 2.0];
         let lanes = WeightLanes { e: &e, valid: &[1.0, 1.0], gx: &[3.0, 0.0], gy: &[4.0, 0.0] };
         // s = 0.25: (2 s)² = 0.25.
-        let w = tukey_weights(&lanes, &Cutoff::new(2.0, 0.25));
+        let w = tukey_weights::<2, true>(&lanes, &Cutoff::new(2.0, 0.25));
         let expected = (1.0f32 - 4.0 / 10.25).powi(2);
         assert!((w[0] - expected).abs() < 1e-6 && w[1] == 0.0, "{w:?}");
-        assert_eq!(tukey_weights(&lanes, &Cutoff::new(2.0, 0.0)), [0.0, 0.0]);
+        assert_eq!(tukey_weights::<2, true>(&lanes, &Cutoff::new(2.0, 0.0)), [0.0, 0.0]);
     }
 }
