@@ -660,11 +660,14 @@ fn passes_per_level_on_the_photo_pairs() {
     assert!(over.is_empty(), "{over:#?}");
 }
 
+/// Passes per level, level 0 first.
+type PerLevel = [usize; 5];
+
 /// Passes per level measured on the photo pairs (level 0 first), asserted as bounds: with
 /// the default options, and with the cut-offs widened (`MotionConfig::cutoff_widening`, as
 /// `vservo motion` and the bench run; issue 22 round 4: level 2 from up to 10 passes to at
 /// most 5, level 1 from up to 6 to at most 3).
-const PHOTO_PASSES: [(&str, (usize, usize), [usize; 5], [usize; 5]); 10] = [
+const PHOTO_PASSES: [(&str, (usize, usize), PerLevel, PerLevel); 10] = [
     ("astronaut.png", (256, 256), [2, 2, 5, 1, 2], [2, 2, 4, 1, 2]),
     ("astronaut.png", (640, 480), [1, 4, 5, 1, 2], [1, 2, 4, 1, 2]),
     ("brick.png", (256, 256), [1, 5, 4, 1, 3], [1, 2, 3, 1, 3]),
