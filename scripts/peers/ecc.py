@@ -18,7 +18,8 @@ M = [[0.01, -0.012], [0.008, -0.005]], so I2(p + d(p)) = I1(p); Gaussian noise s
 (numpy's generator, seeds 1 and 2, so not the same noise as the bench) and 8-bit rounding.
 
 For each pair, in one process and one run, alternating:
-- `vservo motion I1 I2 --json --repeat N` (affine; both pyramids included, PNG decoding not):
+- `vservo motion I1 I2 --json --repeat N` (affine; both pyramids included, PNG decoding not;
+  the cut-offs widened, `vservo motion`'s default, `MotionConfig::cutoff_widening`):
   the median of N estimates, with and without the interpolation-bias correction;
 - OpenCV: `cv2.findTransformECCMultiScale` (OpenCV >= 5; its default parameters: 4 levels,
   50 iterations or 1e-6 per level, Gaussian filter 5, affine) when it exists, else a
