@@ -91,7 +91,7 @@ pub struct MotionConfig {
     /// `c_p² = c² + (2 s)² |∇I1(p)|²` (`motion/robust_weights.rs`), while the increments
     /// shrink: the textured pixels, whose residuals hold the motion's error, are then not
     /// left out before the estimate has converged. On the photo pairs of
-    /// `scripts/peers/ecc.py` it takes the passes per level from up to 1 6 10 1 2 to at most
+    /// `scripts/peers/ecc.py` it takes the most passes per level from 2 6 10 1 3 to
     /// 2 3 5 1 3 (level 0 first), at the same end-point errors (BENCHMARKS.md, issue 22
     /// round 4). Off by default: it changes what the tracker's robust weights let in while
     /// the motion is still unknown, and turned the tracker's `crossing` preset, started on

@@ -40,9 +40,11 @@ const UNBOUNDED_CUTOFF: f64 = 1.0e6;
 const FINER_LEVEL_WIDENING: f64 = 1.25;
 
 /// How many times the last increment the motion may still be off by, in the widening of
-/// each pixel's cut-off (`c_p² = c² + (SPREAD_FACTOR · s)² |∇I1(p)|²`). 2: on the photo
-/// pairs of `scripts/peers/ecc.py` 1 left level 2 at 4 to 6 passes, 2 to 4 at 3 or 4
-/// passes (brick 640x480), 3 and 4 gave the same counts as 2 but for one pair.
+/// each pixel's cut-off (`c_p² = c² + (SPREAD_FACTOR · s)² |∇I1(p)|²`). 2: measured on the
+/// photo pairs of `scripts/peers/ecc.py` (issue 22 round 4, without the end at growing
+/// increments), 1 left level 2 at 5 and 6 passes on brick and hubble 640x480, 2 at 4 and 5;
+/// 3 gave the same counts as 2 on all ten pairs, 4 too but for coffee 256x256 (2 passes
+/// fewer).
 pub(super) const SPREAD_FACTOR: f64 = 2.0;
 
 /// One lane group's inputs to the weights: residuals, validity (1 or 0) and the gradient.
