@@ -15,7 +15,7 @@ use crate::motion::gather::{floor_to_int, gather_residuals, GatherRow};
 use crate::motion::gradient::gradient_row;
 use crate::motion::isa::Isa;
 use crate::motion::pyramid::Level;
-use crate::motion::robust_weights::{tukey_weights, SCALE_SAMPLE};
+use crate::motion::robust_weights::{tukey_weights, Cutoff, WeightLanes, SCALE_SAMPLE};
 
 /// Lanes of the f32 accumulators (two SSE registers per accumulator on baseline x86-64, one
 /// AVX2 register); 16 (one AVX-512 register) in the AVX-512 build.
@@ -62,48 +62,66 @@ pub(super) fn dispatch_pass<const P: usize>(
     sample: &mut Vec<f32>,
     weights: Option<&mut [f32]>,
 ) -> PassSums {
+    // The widened cut-offs in a build of their own, so that without them the pass is the
+    // code it was before them (a division per pixel, and 3 % more instructions otherwise).
+    if input.cutoff.spread2 > 0.0 {
+        dispatch_widened::<P, true>(isa, input, row, sample, weights)
+    } else {
+        dispatch_widened::<P, false>(isa, input, row, sample, weights)
+    }
+}
+
+/// [`dispatch_pass`] for the instruction set and `ζ`, with (`WIDEN`) or without widened
+/// cut-offs.
+fn dispatch_widened<const P: usize, const WIDEN: bool>(
+    isa: Isa,
+    input: &PassInput<'_>,
+    row: &mut RowScratch,
+    sample: &mut Vec<f32>,
+    weights: Option<&mut [f32]>,
+) -> PassSums {
     match (isa, input.illumination) {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2Fma` is only ever produced by `Isa::detect` on a processor that
         // has both features.
-        (Isa::Avx2Fma, true) => unsafe { fused_pass_avx2::<P, true>(input, row, sample, weights) },
+        (Isa::Avx2Fma, true) => unsafe { fused_pass_avx2::<P, true, WIDEN>(input, row, sample, weights) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
-        (Isa::Avx2Fma, false) => unsafe { fused_pass_avx2::<P, false>(input, row, sample, weights) },
+        (Isa::Avx2Fma, false) => unsafe { fused_pass_avx2::<P, false, WIDEN>(input, row, sample, weights) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx512` is only ever produced by `Isa::detect` on a processor that
         // has the features `fused_pass_avx512` enables.
-        (Isa::Avx512, true) => unsafe { fused_pass_avx512::<P, true>(input, row, sample, weights) },
+        (Isa::Avx512, true) => unsafe { fused_pass_avx512::<P, true, WIDEN>(input, row, sample, weights) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
-        (Isa::Avx512, false) => unsafe { fused_pass_avx512::<P, false>(input, row, sample, weights) },
-        (_, true) => fused_pass::<P, false, true, LANES>(input, row, sample, weights),
-        (_, false) => fused_pass::<P, false, false, LANES>(input, row, sample, weights),
+        (Isa::Avx512, false) => unsafe { fused_pass_avx512::<P, false, WIDEN>(input, row, sample, weights) },
+        (_, true) => fused_pass::<P, false, true, LANES, WIDEN>(input, row, sample, weights),
+        (_, false) => fused_pass::<P, false, false, LANES, WIDEN>(input, row, sample, weights),
     }
 }
 
 /// [`fused_pass`] compiled with AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn fused_pass_avx2<const P: usize, const ILLUMINATION: bool>(
+unsafe fn fused_pass_avx2<const P: usize, const ILLUMINATION: bool, const WIDEN: bool>(
     input: &PassInput<'_>,
     row: &mut RowScratch,
     sample: &mut Vec<f32>,
     weights: Option<&mut [f32]>,
 ) -> PassSums {
-    fused_pass::<P, true, ILLUMINATION, LANES>(input, row, sample, weights)
+    fused_pass::<P, true, ILLUMINATION, LANES, WIDEN>(input, row, sample, weights)
 }
 
 /// [`fused_pass`] compiled with AVX-512 (16 lanes, 32 registers: the accumulators fit).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma,avx512f,avx512vl,avx512bw,avx512dq")]
-unsafe fn fused_pass_avx512<const P: usize, const ILLUMINATION: bool>(
+unsafe fn fused_pass_avx512<const P: usize, const ILLUMINATION: bool, const WIDEN: bool>(
     input: &PassInput<'_>,
     row: &mut RowScratch,
     sample: &mut Vec<f32>,
     weights: Option<&mut [f32]>,
 ) -> PassSums {
-    fused_pass::<P, true, ILLUMINATION, { 2 * LANES }>(input, row, sample, weights)
+    fused_pass::<P, true, ILLUMINATION, { 2 * LANES }, WIDEN>(input, row, sample, weights)
 }
 
 pub(super) struct PassInput<'a> {
@@ -118,7 +136,8 @@ pub(super) struct PassInput<'a> {
     pub(super) origin: [f32; 2],
     pub(super) inv_half_size: f32,
     pub(super) zeta: f32,
-    pub(super) inv_cutoff2: f32,
+    /// Tukey's cut-off and its widening (`robust_weights.rs`).
+    pub(super) cutoff: Cutoff,
     /// Whether `ζ` is estimated (its moments are accumulated).
     pub(super) illumination: bool,
 }
@@ -137,7 +156,13 @@ pub(super) struct PassInput<'a> {
 /// with the row's powers of `y`, so no precision is lost over the image.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const L: usize>(
+fn fused_pass<
+    const P: usize,
+    const AVX2: bool,
+    const ILLUMINATION: bool,
+    const L: usize,
+    const WIDEN: bool,
+>(
     input: &PassInput<'_>,
     row: &mut RowScratch,
     sample: &mut Vec<f32>,
@@ -231,7 +256,7 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
         gradient_row(img1, w, h, v, k0..k1, &mut row.gx, &mut row.gy);
 
         let mut acc = [[0.0f32; L]; ACCUMULATORS];
-        let inv_c2 = input.inv_cutoff2;
+        let cutoff = &input.cutoff;
         for c in chunk_lo..chunk_hi.min(chunks) {
             let r = c * L..(c + 1) * L;
             let e: &[f32; L] = row.residual[r.clone()].try_into().unwrap_or(&[0.0; L]);
@@ -239,7 +264,7 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
             let gx: &[f32; L] = row.gx[r.clone()].try_into().unwrap_or(&[0.0; L]);
             let gy: &[f32; L] = row.gy[r.clone()].try_into().unwrap_or(&[0.0; L]);
             let xs: &[f32; L] = row.x[r.clone()].try_into().unwrap_or(&[0.0; L]);
-            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L>(&mut acc, e, m, gx, gy, xs, inv_c2);
+            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L, WIDEN>(&mut acc, e, m, gx, gy, xs, cutoff);
             row.weight[r].copy_from_slice(&wt);
         }
         // The tail: one chunk whose lanes past the row's end are invalid (zero weight).
@@ -250,14 +275,14 @@ fn fused_pass<const P: usize, const AVX2: bool, const ILLUMINATION: bool, const 
                 l[..w - tail].copy_from_slice(&a[tail..w]);
                 l
             };
-            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L>(
+            let wt = accumulate_lanes::<P, ILLUMINATION, AVX2, L, WIDEN>(
                 &mut acc,
                 &lanes(&row.residual),
                 &lanes(&row.valid),
                 &lanes(&row.gx),
                 &lanes(&row.gy),
                 &lanes(&row.x),
-                inv_c2,
+                cutoff,
             );
             row.weight[tail..w].copy_from_slice(&wt[..w - tail]);
         }
@@ -334,17 +359,23 @@ fn lane_total<const L: usize>(lanes: &[f32; L]) -> f64 {
 /// into vector instructions (`f32` lanes; the row sums go to `f64`). Returns the weights.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lane-indexed loops are what vectorises
-fn accumulate_lanes<const P: usize, const ILLUMINATION: bool, const FMA: bool, const L: usize>(
+fn accumulate_lanes<
+    const P: usize,
+    const ILLUMINATION: bool,
+    const FMA: bool,
+    const L: usize,
+    const WIDEN: bool,
+>(
     acc: &mut [[f32; L]; ACCUMULATORS],
     e: &[f32; L],
     m: &[f32; L],
     gx: &[f32; L],
     gy: &[f32; L],
     x: &[f32; L],
-    inv_c2: f32,
+    cutoff: &Cutoff,
 ) -> [f32; L] {
     let half = P / 2;
-    let wt = tukey_weights(e, m, inv_c2);
+    let wt = tukey_weights::<L, WIDEN>(&WeightLanes { e, valid: m, gx, gy }, cutoff);
     let mut wgx = [0.0f32; L];
     let mut wgy = [0.0f32; L];
     for l in 0..L {
@@ -465,7 +496,7 @@ mod tests {
                                 origin: [cu as f32, cv as f32],
                                 inv_half_size: 1.0 / r as f32,
                                 zeta: 0.0,
-                                inv_cutoff2: 1.0 / 400.0,
+                                cutoff: Cutoff::new(20.0, if quadratic { 0.0 } else { 0.3 }),
                                 illumination: quadratic,
                             };
                             let mut row = RowScratch::default();
