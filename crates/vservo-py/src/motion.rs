@@ -24,6 +24,7 @@ fn config(
     illumination: bool,
     levels: Option<usize>,
     origin: Option<(f64, f64)>,
+    cutoff_widening: bool,
 ) -> PyResult<MotionConfig> {
     let kind = MotionModelKind::from_name(model).ok_or_else(|| {
         PyValueError::new_err(format!(
@@ -35,22 +36,38 @@ fn config(
         illumination,
         levels: levels.unwrap_or(DEFAULT_LEVELS),
         origin: origin.map(|(x, y)| [x, y]),
+        cutoff_widening,
         ..MotionConfig::default()
     })
 }
 
-/// Runs `estimator` on the images with the interpreter detached; `image1 = None` is the
-/// sequence case (the previous image 2's pyramid is image 1's).
+/// Where an estimate's image 1 comes from.
+#[derive(Clone, Copy)]
+enum Image1<'a, 'py> {
+    /// Given: both pyramids built.
+    Given(&'a Bound<'py, PyAny>),
+    /// The previous image 2, its pyramid reused (`estimate_next`).
+    PreviousImage2,
+    /// The previous image 1, its pyramid kept (`estimate_against`).
+    Kept,
+}
+
+/// Runs `estimator` on the images with the interpreter detached, image 1 as `image1` says.
 fn run(
     py: Python<'_>,
     estimator: &mut MotionEstimator,
-    image1: Option<&Bound<'_, PyAny>>,
+    image1: Image1<'_, '_>,
     image2: &Bound<'_, PyAny>,
     mask: Option<&Bound<'_, PyAny>>,
     warm_start: Option<MotionModel>,
 ) -> PyResult<MotionEstimate> {
     let i2 = arrays::image(image2, "image2")?;
-    let i1 = image1.map(|i| arrays::image(i, "image1")).transpose()?;
+    // A plain flag into the detached closures (the `Bound` in `Image1` is not `Send`).
+    let against = matches!(image1, Image1::Kept);
+    let i1 = match image1 {
+        Image1::Given(i) => Some(arrays::image(i, "image1")?),
+        Image1::PreviousImage2 | Image1::Kept => None,
+    };
     if let Some(i1) = &i1 {
         if i1.dtype_name() != i2.dtype_name() {
             return Err(PyTypeError::new_err(format!(
@@ -74,11 +91,23 @@ fn run(
         }
         (None, ImageArg::U8(b)) => {
             let b = arrays::view_u8(b)?;
-            py.detach(|| estimator.estimate_next(&b, support, warm))
+            py.detach(|| {
+                if against {
+                    estimator.estimate_against(&b, support, warm)
+                } else {
+                    estimator.estimate_next(&b, support, warm)
+                }
+            })
         }
         (None, ImageArg::F32(b)) => {
             let b = arrays::view_f32(b)?;
-            py.detach(|| estimator.estimate_next(&b, support, warm))
+            py.detach(|| {
+                if against {
+                    estimator.estimate_against(&b, support, warm)
+                } else {
+                    estimator.estimate_next(&b, support, warm)
+                }
+            })
         }
         // The dtypes were compared above.
         _ => return Err(PyTypeError::new_err("image1 and image2 must have the same dtype")),
@@ -148,7 +177,7 @@ fn reusable(py: Python<'_>, config: &MotionConfig) -> Option<MotionEstimator> {
 #[pyfunction]
 // The Python signature: keyword arguments with defaults, one a parameter.
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (image1, image2, model = "affine", mask = None, illumination = false, levels = None, origin = None))]
+#[pyo3(signature = (image1, image2, model = "affine", mask = None, illumination = false, levels = None, origin = None, cutoff_widening = false))]
 pub fn estimate_motion(
     py: Python<'_>,
     image1: &Bound<'_, PyAny>,
@@ -158,13 +187,14 @@ pub fn estimate_motion(
     illumination: bool,
     levels: Option<usize>,
     origin: Option<(f64, f64)>,
+    cutoff_widening: bool,
 ) -> PyResult<MotionResult> {
-    let config = config(model, illumination, levels, origin)?;
+    let config = config(model, illumination, levels, origin, cutoff_widening)?;
     let mut estimator = match reusable(py, &config) {
         Some(e) => e,
         None => MotionEstimator::new(config).py_err()?,
     };
-    match run(py, &mut estimator, Some(image1), image2, mask, None) {
+    match run(py, &mut estimator, Image1::Given(image1), image2, mask, None) {
         Ok(estimate) => {
             let slot = Arc::new(Mutex::new(Weights::InEstimator(Box::new(estimator))));
             LAST.with(|l| *l.borrow_mut() = Arc::downgrade(&slot));
@@ -315,8 +345,9 @@ impl MotionResult {
     }
 }
 
-/// The estimator kept from frame to frame: its buffers and pyramids are reused, and
-/// `estimate_next` builds one pyramid instead of two.
+/// The estimator kept from frame to frame: its buffers and pyramids are reused;
+/// `estimate_next` and `estimate_against` build one pyramid instead of two, `estimate_again`
+/// none.
 #[pyclass(name = "MotionEstimator", module = "vservo")]
 pub struct PyMotionEstimator {
     inner: MotionEstimator,
@@ -325,14 +356,16 @@ pub struct PyMotionEstimator {
 #[pymethods]
 impl PyMotionEstimator {
     #[new]
-    #[pyo3(signature = (model = "affine", illumination = false, levels = None, origin = None))]
+    #[pyo3(signature = (model = "affine", illumination = false, levels = None, origin = None, cutoff_widening = false))]
     fn new(
         model: &str,
         illumination: bool,
         levels: Option<usize>,
         origin: Option<(f64, f64)>,
+        cutoff_widening: bool,
     ) -> PyResult<Self> {
-        let inner = MotionEstimator::new(config(model, illumination, levels, origin)?).py_err()?;
+        let config = config(model, illumination, levels, origin, cutoff_widening)?;
+        let inner = MotionEstimator::new(config).py_err()?;
         Ok(Self { inner })
     }
 
@@ -347,7 +380,7 @@ impl PyMotionEstimator {
         warm_start: Option<PyRef<'_, MotionResult>>,
     ) -> PyResult<MotionResult> {
         let warm = warm_start.map(|r| *r.estimate.model());
-        let e = run(py, &mut self.inner, Some(image1), image2, mask, warm)?;
+        let e = run(py, &mut self.inner, Image1::Given(image1), image2, mask, warm)?;
         Ok(MotionResult::copied(py, e, &self.inner))
     }
 
@@ -361,7 +394,38 @@ impl PyMotionEstimator {
         warm_start: Option<PyRef<'_, MotionResult>>,
     ) -> PyResult<MotionResult> {
         let warm = warm_start.map(|r| *r.estimate.model());
-        let e = run(py, &mut self.inner, None, image2, mask, warm)?;
+        let e = run(py, &mut self.inner, Image1::PreviousImage2, image2, mask, warm)?;
+        Ok(MotionResult::copied(py, e, &self.inner))
+    }
+
+    /// The motion from the last call's `image1` to a new `image2` (image 1's pyramid reused):
+    /// one reference image against several others.
+    #[pyo3(signature = (image2, mask = None, warm_start = None))]
+    fn estimate_against(
+        &mut self,
+        py: Python<'_>,
+        image2: &Bound<'_, PyAny>,
+        mask: Option<&Bound<'_, PyAny>>,
+        warm_start: Option<PyRef<'_, MotionResult>>,
+    ) -> PyResult<MotionResult> {
+        let warm = warm_start.map(|r| *r.estimate.model());
+        let e = run(py, &mut self.inner, Image1::Kept, image2, mask, warm)?;
+        Ok(MotionResult::copied(py, e, &self.inner))
+    }
+
+    /// The motion between the last call's two images again, over another `mask` or from
+    /// another start (no pyramid built).
+    #[pyo3(signature = (mask = None, warm_start = None))]
+    fn estimate_again(
+        &mut self,
+        py: Python<'_>,
+        mask: Option<&Bound<'_, PyAny>>,
+        warm_start: Option<PyRef<'_, MotionResult>>,
+    ) -> PyResult<MotionResult> {
+        let warm = warm_start.map(|r| *r.estimate.model());
+        let mask: Option<GrayImage> = mask.map(|m| arrays::mask(m, "mask")).transpose()?;
+        let inner = &mut self.inner;
+        let e = py.detach(|| inner.estimate_again(mask.as_ref(), warm.as_ref())).py_err()?;
         Ok(MotionResult::copied(py, e, &self.inner))
     }
 
@@ -384,6 +448,11 @@ impl PyMotionEstimator {
     #[getter]
     fn origin(&self) -> Option<(f64, f64)> {
         self.inner.config().origin.map(|o| (o[0], o[1]))
+    }
+    /// Whether the robust cut-off widens with the gradient while the steps shrink.
+    #[getter]
+    fn cutoff_widening(&self) -> bool {
+        self.inner.config().cutoff_widening
     }
     fn __repr__(&self) -> String {
         let c = self.inner.config();

@@ -47,13 +47,15 @@ def test_same_parameters_as_the_command(tmp_path, vservo_bin, similarity_640):
     a, b = similarity_640
     write_pgm(tmp_path / "a.pgm", a)
     write_pgm(tmp_path / "b.pgm", b)
-    for model in ["constant", "affine", "quadratic"]:
+    # `vservo motion` widens the cut-offs unless told not to; the library does not unless asked.
+    for model, widening in [("constant", True), ("affine", True), ("quadratic", True), ("affine", False)]:
+        flags = [] if widening else ["--no-cutoff-widening"]
         out = subprocess.run(
-            [vservo_bin, "motion", str(tmp_path / "a.pgm"), str(tmp_path / "b.pgm"), "--model", model, "--json"],
+            [vservo_bin, "motion", str(tmp_path / "a.pgm"), str(tmp_path / "b.pgm"), "--model", model, "--json", *flags],
             check=True, capture_output=True, text=True,
         ).stdout
         cli = json.loads(out)
-        r = vservo.estimate_motion(a, b, model=model)
+        r = vservo.estimate_motion(a, b, model=model, cutoff_widening=widening)
         names = ["c1", "c2", "a1", "a2", "a3", "a4", "q1", "q2"]
         # The same code on the same bytes: the same numbers, to the last bit JSON keeps.
         assert list(r.params) == [cli["params"][n] for n in names]
@@ -120,6 +122,40 @@ def test_sequence_reuses_the_pyramid_and_warm_starts():
         assert r.translation == pytest.approx(cold.translation, abs=0.02)
     with pytest.raises(vservo.SizeMismatchError):
         est.estimate_next(np.zeros((100, 100), np.float32))
+
+
+def test_cutoff_widening_is_an_option_with_the_same_motion(similarity_640):
+    a, b = similarity_640
+    plain = vservo.estimate_motion(a, b)
+    widened = vservo.estimate_motion(a, b, cutoff_widening=True)
+    assert widened.translation == pytest.approx(plain.translation, abs=0.01)
+    assert vservo.MotionEstimator(cutoff_widening=True).cutoff_widening
+    assert not vservo.MotionEstimator().cutoff_widening
+
+
+def test_estimate_against_and_again_reuse_pyramids_with_the_fresh_estimates_numbers():
+    y, x = np.mgrid[0:160, 0:200]
+    base = 128 + 40 * np.sin(0.21 * x + 0.05 * y) * np.cos(0.17 * y) + 20 * np.cos(0.13 * x - 0.11 * y)
+    frames = [np.ascontiguousarray(np.roll(base, k, axis=1), dtype=np.float32) for k in range(3)]
+    est = vservo.MotionEstimator(model="constant", levels=3)
+    with pytest.raises(vservo.EstimationError, match="previous pair"):
+        est.estimate_again()
+    with pytest.raises(vservo.EstimationError, match="previous image"):
+        est.estimate_against(frames[1])
+    est.estimate(frames[0], frames[1])
+    # Image 1 kept: frame 0 against frame 2 is the fresh estimate of that pair, to the bit.
+    against = est.estimate_against(frames[2])
+    fresh = vservo.MotionEstimator(model="constant", levels=3).estimate(frames[0], frames[2])
+    assert against.translation == fresh.translation
+    assert against.translation == pytest.approx((2.0, 0.0), abs=0.02)
+    # The same pair again over the left half only: as a fresh estimate with that mask.
+    mask = np.zeros((160, 200), np.uint8)
+    mask[:, :100] = 1
+    again = est.estimate_again(mask=mask)
+    masked = vservo.MotionEstimator(model="constant", levels=3).estimate(frames[0], frames[2], mask=mask)
+    assert again.translation == masked.translation
+    assert np.array_equal(again.weights, masked.weights)
+    assert not again.weights[:, 100:].any() and again.weights[:, :100].any()
 
 
 @pytest.mark.parametrize(

@@ -23,6 +23,7 @@ def estimate_motion(
     illumination: bool = False,
     levels: Optional[int] = None,
     origin: Optional[Tuple[float, float]] = None,
+    cutoff_widening: bool = False,
 ) -> MotionResult:
     """The dominant 2-D parametric motion from ``image1`` to ``image2`` (robust
     multiresolution estimator, Odobez & Bouthemy 1995): a point at ``(u, v)`` (column, row)
@@ -33,6 +34,9 @@ def estimate_motion(
     ``"quadratic"`` (8). ``mask``: support pixels (non-zero), same shape. ``illumination``:
     also estimate a global intensity offset ζ. ``levels``: pyramid levels (default 5).
     ``origin``: the model's origin in pixels (default: the support's centre of gravity).
+    ``cutoff_widening``: widen each pixel's robust cut-off by its gradient times the last
+    step while the steps shrink (fewer passes on whole photographs, as ``vservo motion``
+    does; off by default, as in the library, for supports that another motion crosses).
     The GIL is released during the estimate.
 
     Raises ``TypeError`` (not an array, wrong dtype), ``ValueError`` (not 2-D, not
@@ -87,7 +91,8 @@ class MotionResult:
 
 class MotionEstimator:
     """The estimator kept over a sequence: buffers and pyramids reused; ``estimate_next``
-    builds one pyramid instead of two. Pass the previous result as ``warm_start``."""
+    and ``estimate_against`` build one pyramid instead of two, ``estimate_again`` none. Pass
+    the previous result as ``warm_start``."""
 
     def __init__(
         self,
@@ -95,6 +100,7 @@ class MotionEstimator:
         illumination: bool = False,
         levels: Optional[int] = None,
         origin: Optional[Tuple[float, float]] = None,
+        cutoff_widening: bool = False,
     ) -> None: ...
     def estimate(
         self,
@@ -107,6 +113,16 @@ class MotionEstimator:
         self, image2: _Image, mask: Optional[_Mask] = None, warm_start: Optional[MotionResult] = None
     ) -> MotionResult:
         """The motion from the previous call's ``image2`` to this one."""
+    def estimate_against(
+        self, image2: _Image, mask: Optional[_Mask] = None, warm_start: Optional[MotionResult] = None
+    ) -> MotionResult:
+        """The motion from the previous call's ``image1`` to this ``image2`` (image 1's
+        pyramid kept): one reference image against several others."""
+    def estimate_again(
+        self, mask: Optional[_Mask] = None, warm_start: Optional[MotionResult] = None
+    ) -> MotionResult:
+        """The motion between the previous call's two images again, over another ``mask``
+        or from another start; no pyramid is built."""
     @property
     def model(self) -> str: ...
     @property
@@ -115,6 +131,8 @@ class MotionEstimator:
     def levels(self) -> int: ...
     @property
     def origin(self) -> Optional[Tuple[float, float]]: ...
+    @property
+    def cutoff_widening(self) -> bool: ...
 
 def interaction_matrix(x: float, y: float, depth: float) -> _F64_2:
     """The 2×6 interaction matrix of the normalized image point ``(x, y)`` at depth ``Z``."""
