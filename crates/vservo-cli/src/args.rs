@@ -261,6 +261,17 @@ pub fn recording_summary(stats: &SharedStats) -> serde_json::Value {
     })
 }
 
+/// Says on stderr that an annotated video is Y4M because ffmpeg's encoder, installed, did
+/// not start (an MP4 was expected), and why.
+pub fn warn_encoder_fallback(written: &vservo_video::background::WrittenVideo) {
+    if let Some(e) = &written.encoder_error {
+        eprintln!(
+            "vservo: warning: ffmpeg's encoder did not start ({e}); the video is {}",
+            written.path.display()
+        );
+    }
+}
+
 /// `WIDTHxHEIGHT` in pixels, each side 16 to 8192.
 pub fn parse_size(text: &str) -> Result<(usize, usize), String> {
     let (w, h) = text.split_once(['x', 'X']).ok_or_else(|| format!("`{text}`: expected WIDTHxHEIGHT"))?;

@@ -186,15 +186,27 @@ pub fn video_queue_depth(width: usize, height: usize) -> usize {
 /// // An odd width: Y4M whether or not ffmpeg is installed.
 /// let mut writer = VideoFileWriter::create(&dir.join("annotated"), 5, 2, 25.0)?;
 /// writer.write(&GrayImage::filled(5, 2, 9), &[(0, 0, [0, 255, 0])])?;
-/// let path = writer.finish()?;
-/// assert_eq!(path, dir.join("annotated.y4m"));
+/// let written = writer.finish()?;
+/// assert_eq!(written.path, dir.join("annotated.y4m"));
+/// assert_eq!(written.encoder_error, None);
 /// # std::fs::remove_dir_all(&dir)?;
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 #[derive(Debug)]
 pub struct VideoFileWriter {
     writer: BackgroundWriter,
-    path: Arc<OnceLock<PathBuf>>,
+    opened: Arc<OnceLock<WrittenVideo>>,
+}
+
+/// The file a [`VideoFileWriter`] wrote, and why it is Y4M where an MP4 was possible.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WrittenVideo {
+    /// `STEM.mp4` or `STEM.y4m`.
+    pub path: PathBuf,
+    /// The error of `ffmpeg`'s encoder when it was installed but did not start (the video is
+    /// then Y4M): for the caller to tell its user. `None` when the choice was the plain one
+    /// (MP4 through ffmpeg, or Y4M without it or for an odd size).
+    pub encoder_error: Option<String>,
 }
 
 impl VideoFileWriter {
@@ -202,15 +214,15 @@ impl VideoFileWriter {
     /// (checked here), with [`video_queue_depth`] frames of queue.
     pub fn create(stem: &Path, width: usize, height: usize, fps: f64) -> crate::Result<Self> {
         check_fps(fps)?;
-        let path = Arc::new(OnceLock::new());
-        let (stem, chosen) = (stem.to_path_buf(), Arc::clone(&path));
+        let opened = Arc::new(OnceLock::new());
+        let (stem, chosen) = (stem.to_path_buf(), Arc::clone(&opened));
         let open = move || {
-            let (file, path) = VideoFile::create(&stem, width, height, fps)?;
-            let _ = chosen.set(path);
+            let (file, written) = VideoFile::create(&stem, width, height, fps)?;
+            let _ = chosen.set(written);
             Ok(file)
         };
         let writer = BackgroundWriter::spawn_with(open, video_queue_depth(width, height))?;
-        Ok(Self { writer, path })
+        Ok(Self { writer, opened })
     }
 
     /// Hands the frame to the thread (see [`BackgroundWriter::write`]).
@@ -219,9 +231,9 @@ impl VideoFileWriter {
     }
 
     /// Ends the video (see [`BackgroundWriter::finish`]); the file written.
-    pub fn finish(self) -> crate::Result<PathBuf> {
+    pub fn finish(self) -> crate::Result<WrittenVideo> {
         self.writer.finish()?;
-        self.path.get().cloned().ok_or_else(|| stopped("the video file was not opened"))
+        self.opened.get().cloned().ok_or_else(|| stopped("the video file was not opened"))
     }
 }
 
@@ -232,19 +244,21 @@ enum VideoFile {
 }
 
 impl VideoFile {
-    /// `STEM.mp4` when `ffmpeg` can encode it, else `STEM.y4m`; and its path.
-    fn create(stem: &Path, width: usize, height: usize, fps: f64) -> crate::Result<(Self, PathBuf)> {
+    /// `STEM.mp4` when `ffmpeg` can encode it, else `STEM.y4m`; and what was written.
+    fn create(stem: &Path, width: usize, height: usize, fps: f64) -> crate::Result<(Self, WrittenVideo)> {
+        let mut encoder_error = None;
         // ffmpeg's encoders want even sizes.
         if width.is_multiple_of(2) && height.is_multiple_of(2) && crate::ffmpeg::mp4_encoder().is_ok() {
             let path = stem.with_extension("mp4");
-            if let Ok(writer) = FfmpegWriter::create(&path, width, height, fps) {
-                return Ok((VideoFile::Mp4(writer), path));
+            match FfmpegWriter::create(&path, width, height, fps) {
+                Ok(writer) => return Ok((VideoFile::Mp4(writer), WrittenVideo { path, encoder_error })),
+                Err(e) => encoder_error = Some(e.to_string()),
             }
         }
         let path = stem.with_extension("y4m");
         let file = File::create(&path).map_err(|e| VideoError::io(path.display().to_string(), e))?;
         let writer = Y4mWriter::new(BufWriter::new(file), width, height, fps, Y4mColour::Yuv420)?;
-        Ok((VideoFile::Y4m(writer), path))
+        Ok((VideoFile::Y4m(writer), WrittenVideo { path, encoder_error }))
     }
 }
 

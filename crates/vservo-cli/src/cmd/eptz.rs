@@ -333,7 +333,11 @@ pub fn run(args: &EptzArgs) -> CliResult<()> {
     bar.finish_and_clear();
     crate::foxglove::finish(recorder)?;
     let video_path = match writer {
-        Some(w) => Some(w.finish().map_err(|e| CliError::Run(format!("writing the view: {e}")))?),
+        Some(w) => {
+            let written = w.finish().map_err(|e| CliError::Run(format!("writing the view: {e}")))?;
+            crate::args::warn_encoder_fallback(&written);
+            Some(written.path)
+        }
         None => None,
     };
     csv.flush().map_err(|e| CliError::io(&csv_path, e))?;

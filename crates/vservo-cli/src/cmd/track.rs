@@ -353,10 +353,12 @@ impl AnnotatedVideo {
         self.writer.write(image, &self.marks).map_err(|e| CliError::Run(format!("annotated video: {e}")))
     }
 
-    /// Ends the video; its file name.
+    /// Ends the video; its file name. A Y4M written because ffmpeg's encoder did not start
+    /// is said on stderr.
     fn finish(self) -> CliResult<String> {
-        let path = self.writer.finish().map_err(|e| CliError::Run(format!("annotated video: {e}")))?;
-        Ok(path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())
+        let written = self.writer.finish().map_err(|e| CliError::Run(format!("annotated video: {e}")))?;
+        crate::args::warn_encoder_fallback(&written);
+        Ok(written.path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())
     }
 }
 
