@@ -353,6 +353,22 @@ pub struct PyMotionEstimator {
     inner: MotionEstimator,
 }
 
+impl PyMotionEstimator {
+    /// An estimate to `image2` from `image1`, its result's weights copied out.
+    fn estimate_from(
+        &mut self,
+        py: Python<'_>,
+        image1: Image1<'_, '_>,
+        image2: &Bound<'_, PyAny>,
+        mask: Option<&Bound<'_, PyAny>>,
+        warm_start: Option<PyRef<'_, MotionResult>>,
+    ) -> PyResult<MotionResult> {
+        let warm = warm_start.map(|r| *r.estimate.model());
+        let e = run(py, &mut self.inner, image1, image2, mask, warm)?;
+        Ok(MotionResult::copied(py, e, &self.inner))
+    }
+}
+
 #[pymethods]
 impl PyMotionEstimator {
     #[new]
@@ -379,9 +395,7 @@ impl PyMotionEstimator {
         mask: Option<&Bound<'_, PyAny>>,
         warm_start: Option<PyRef<'_, MotionResult>>,
     ) -> PyResult<MotionResult> {
-        let warm = warm_start.map(|r| *r.estimate.model());
-        let e = run(py, &mut self.inner, Image1::Given(image1), image2, mask, warm)?;
-        Ok(MotionResult::copied(py, e, &self.inner))
+        self.estimate_from(py, Image1::Given(image1), image2, mask, warm_start)
     }
 
     /// The motion from the previous call's `image2` to this `image2` (its pyramid reused).
@@ -393,9 +407,7 @@ impl PyMotionEstimator {
         mask: Option<&Bound<'_, PyAny>>,
         warm_start: Option<PyRef<'_, MotionResult>>,
     ) -> PyResult<MotionResult> {
-        let warm = warm_start.map(|r| *r.estimate.model());
-        let e = run(py, &mut self.inner, Image1::PreviousImage2, image2, mask, warm)?;
-        Ok(MotionResult::copied(py, e, &self.inner))
+        self.estimate_from(py, Image1::PreviousImage2, image2, mask, warm_start)
     }
 
     /// The motion from the last call's `image1` to a new `image2` (image 1's pyramid reused):
@@ -408,9 +420,7 @@ impl PyMotionEstimator {
         mask: Option<&Bound<'_, PyAny>>,
         warm_start: Option<PyRef<'_, MotionResult>>,
     ) -> PyResult<MotionResult> {
-        let warm = warm_start.map(|r| *r.estimate.model());
-        let e = run(py, &mut self.inner, Image1::Kept, image2, mask, warm)?;
-        Ok(MotionResult::copied(py, e, &self.inner))
+        self.estimate_from(py, Image1::Kept, image2, mask, warm_start)
     }
 
     /// The motion between the last call's two images again, over another `mask` or from
