@@ -108,9 +108,9 @@ pub fn video_tracker_config(
     config.loss.min_visible_share = 0.0;
     config.motion_gate = Some(MotionGate::default());
     config.motion.extrapolation = true;
-    // A detected track is confirmed by its own motion before it is reported `tracking`: on
-    // `vtest.avi` a track started on the background a person uncovered sat still at the lamp
-    // post's foot, `tracking`, for 697 frames (BENCHMARKS.md, "Tracker, round 4").
+    // A detected or taken-back track is confirmed by its own motion before it is reported
+    // `tracking`: on `vtest.avi` a track taken back on a look-alike at the lamp post's foot
+    // sat still there, `tracking`, for 697 frames (BENCHMARKS.md, "Tracker, round 4").
     let confirmation = MotionConfirmation::default();
     config.motion_confirmation =
         Some(MotionConfirmation { min_path: confirmation.min_path / s as f64, ..confirmation });

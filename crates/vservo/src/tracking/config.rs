@@ -405,8 +405,9 @@ pub struct TrackerConfig {
     /// Refuse an abrupt change of the fitted motion to another object's (`None`: every fit is
     /// taken; see [`MotionGate`]).
     pub motion_gate: Option<MotionGate>,
-    /// A track started from a detection is [`TrackState::Confirming`](super::TrackState::Confirming)
-    /// until its support has moved (`None`: tracking at once; see [`MotionConfirmation`]).
+    /// A track the tracker starts itself (detected or taken back) is
+    /// [`TrackState::Confirming`](super::TrackState::Confirming) until it has moved (`None`:
+    /// tracking at once; see [`MotionConfirmation`]).
     pub motion_confirmation: Option<MotionConfirmation>,
     /// With the affine model, add to the velocity at `s` the part of the camera rotation's
     /// field the affine fit over the support cannot hold (see [`rotation_curvature_correction`](super::rotation_curvature_correction));
